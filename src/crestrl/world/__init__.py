@@ -1,1 +1,27 @@
+"""The RL-free simulation world: cells, placodes, fields, one ``step``, arrival."""
 
+from crestrl.world.world import (
+    ARRIVED,
+    FOLLOWER,
+    LEADER,
+    MOVING,
+    PLACODE,
+    REMOVED,
+    Sensing,
+    StepResult,
+    World,
+    sdf1_field,
+)
+
+__all__ = [
+    "ARRIVED",
+    "FOLLOWER",
+    "LEADER",
+    "MOVING",
+    "PLACODE",
+    "REMOVED",
+    "Sensing",
+    "StepResult",
+    "World",
+    "sdf1_field",
+]

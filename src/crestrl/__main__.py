@@ -1,0 +1,5 @@
+import sys
+
+from crestrl.cli import main
+
+sys.exit(main())

@@ -1,0 +1,514 @@
+"""Scenario configuration: typed, frozen dataclasses loaded from TOML and validated on load.
+
+A config file has one table per section below; every key is optional and falls back to the
+documented default (the defaults are those of ``docs/model.md``, which lists the paper's value
+beside each). Loading refuses, with one line naming the key, the value and what is allowed:
+an unknown section or key, a value of the wrong type, a value out of range, overlapping explicit
+positions and an unstable diffusion setting.
+
+``--set section.key=value`` overrides (see :func:`apply_overrides`) are applied to the raw
+table before validation, so they are checked exactly like the file.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+import typing
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal
+
+import tomli_w
+
+from crestrl.errors import ConfigError
+from crestrl.fields.diffusion import check_stability
+
+__all__ = [
+    "ArrivalConfig",
+    "BoxConfig",
+    "C3aConfig",
+    "CellTypeConfig",
+    "Config",
+    "EpisodeConfig",
+    "GridConfig",
+    "PhysicsConfig",
+    "PlacodeConfig",
+    "Sdf1Config",
+    "StartConfig",
+    "apply_overrides",
+    "bundled_scenarios",
+    "load_config",
+    "resolve_config",
+]
+
+
+def _f(default: Any, doc: str, **limits: Any) -> Any:
+    """A dataclass field with a docstring and optional numeric limits (min, max, gt, lt)."""
+    return field(default=default, metadata={"doc": doc, **limits})
+
+
+def _flist(default: Sequence[Any], doc: str, **limits: Any) -> Any:
+    return field(default_factory=lambda: tuple(default), metadata={"doc": doc, **limits})
+
+
+@dataclass(frozen=True)
+class ScenarioInfo:
+    name: str = _f("custom", "Short name of the scenario, used in run names and reports.")
+    description: str = _f("", "One sentence saying what the scenario models.")
+
+
+@dataclass(frozen=True)
+class BoxConfig:
+    size: float = _f(10.0, "Side of the square box [0, size]^2 (paper: 10).", gt=0.0)
+
+
+@dataclass(frozen=True)
+class CellTypeConfig:
+    count: int = _f(0, "Number of cells of this type.", min=0, max=5000)
+    w_local: float = _f(
+        0.0,
+        "Weight of the local C3a cue: reward R = w_local R_local + (1 - w_local) R_step, and "
+        "the agent-based direction unit((1 - w_local) g_sdf1 + w_local g_c3a) (paper 3.2).",
+        min=0.0,
+        max=1.0,
+    )
+
+
+@dataclass(frozen=True)
+class CellsConfig:
+    diameter: float = _f(0.5, "Diameter of every NC cell (paper: 0.5).", gt=0.0)
+
+
+@dataclass(frozen=True)
+class StartConfig:
+    layout: Literal["uniform", "region", "explicit"] = _f(
+        "uniform",
+        "Initial positions: 'uniform' over the whole box, 'region' uniform inside `region`, "
+        "'explicit' from `positions` (leaders first, then followers).",
+    )
+    region: tuple[float, ...] = _flist(
+        (0.0, 10.0, 0.0, 10.0),
+        "[xmin, xmax, ymin, ymax] of the area holding the cells (layout 'region').",
+    )
+    positions: tuple[tuple[float, ...], ...] = _flist((), "Explicit [x, y] of every NC cell.")
+    placode_clearance: float = _f(
+        0.0, "Extra distance kept from placode contact when drawing random starts.", min=0.0
+    )
+    max_tries: int = _f(100000, "Rejection-sampling attempts before giving up.", min=1)
+
+
+@dataclass(frozen=True)
+class PlacodeConfig:
+    layout: Literal["explicit", "top_row"] = _f(
+        "explicit",
+        "'explicit' uses `positions`; 'top_row' puts `count` touching placode cells along the "
+        "top wall (paper 3.3).",
+    )
+    positions: tuple[tuple[float, ...], ...] = _flist(((5.0, 5.0),), "Placode centres [x, y].")
+    count: int = _f(20, "Number of placode cells for layout 'top_row'.", min=1)
+    diameter: float = _f(0.5, "Diameter of placode cells (paper: 0.5).", gt=0.0)
+
+
+@dataclass(frozen=True)
+class PhysicsConfig:
+    dt: float = _f(0.1, "Particle time step (paper: 0.1).", gt=0.0)
+    mass: float = _f(1.0, "Cell mass m (paper: 1).", gt=0.0)
+    tau: float = _f(0.5, "Damping relaxation time; drag force -(m/tau) v (paper: 0.5).", gt=0.0)
+    force_law: Literal["constant", "proportional"] = _f(
+        "constant",
+        "Self-driven force magnitude: 'constant' = force_gain (authors' code; MODEL_NOTES 3.1) "
+        "or 'proportional' = force_gain |grad C| (paper eq. 1 literally).",
+    )
+    force_gain: float = _f(0.4, "A0 in eq. 1 (paper: 0.4).", min=0.0)
+    repulsion_strength: float = _f(100.0, "B in eq. 2 (paper: 100).", min=0.0)
+    repulsion_length: float = _f(0.08, "E in eq. 2 (paper: 0.08).", gt=0.0)
+    contact_mass: float = _f(
+        80.0,
+        "Inertia that contact forces act on: acceleration = F_contact / contact_mass. The paper's "
+        "m = 1 makes a first contact throw cells apart at speed ~10; the authors' code uses 80 "
+        "(MODEL_NOTES 3.2). Set 1.0 for the literal paper.",
+        gt=0.0,
+    )
+    neighbors: Literal["cell_list", "dense"] = _f(
+        "cell_list", "Contact search: a cell list (O(N)) or all pairs (O(N^2), the reference)."
+    )
+
+
+@dataclass(frozen=True)
+class GridConfig:
+    spacing: float = _f(0.1, "Distance between field nodes, dx = dy (paper: 0.1).", gt=0.0)
+
+
+@dataclass(frozen=True)
+class Sdf1Config:
+    diffusivity: float = _f(1.0, "D (paper: 1).", gt=0.0)
+    dt: float = _f(0.001, "FTCS time step (paper: 0.001).", gt=0.0)
+    boundary: Literal["zero_flux", "absorbing"] = _f(
+        "zero_flux", "Wall condition: zero flux (paper) or C = 0 (authors' code)."
+    )
+    decay: float = _f(0.0, "Linear decay rate k in dC/dt = D lap C - k C.", min=0.0)
+    source_value: float = _f(1.0, "Value held on the nodes a placode covers (paper: 1).", gt=0.0)
+    warmup_time: float = _f(
+        1.0,
+        "Diffusion time before the field is frozen (MODEL_NOTES 3.3; the code used 1).",
+        gt=0.0,
+    )
+
+
+@dataclass(frozen=True)
+class C3aConfig:
+    enabled: bool = _f(False, "Cells secrete C3a (co-attraction); off for 'CIL without CoA'.")
+    diffusivity: float = _f(1.0, "D (paper: 1).", gt=0.0)
+    dt: float = _f(0.001, "FTCS time step; dt_particle / dt substeps per particle step.", gt=0.0)
+    boundary: Literal["zero_flux", "absorbing"] = _f("zero_flux", "Wall condition.")
+    decay: float = _f(0.0, "Linear decay rate k.", min=0.0)
+    source_value: float = _f(1.0, "Value held on the nodes a cell covers (paper: 1).", gt=0.0)
+    sensing: Literal["others", "ring"] = _f(
+        "others",
+        "How a cell reads C3a without its own secretion (MODEL_NOTES 3.4): 'others' keeps one "
+        "field per cell made by all other cells (exact, N fields); 'ring' averages the shared "
+        "field on a ring around the cell (cheap, biased by the cell's own trail).",
+    )
+    ring_radius: float = _f(0.5, "Radius of the sensing ring for sensing = 'ring'.", gt=0.0)
+
+
+@dataclass(frozen=True)
+class ArrivalConfig:
+    rule: Literal["remove", "stay", "chain"] = _f(
+        "remove",
+        "What an arrived cell does (MODEL_NOTES 3.8): 'remove' leaves the box; 'stay' is frozen "
+        "where it touched; 'chain' is frozen and counts as a target for later cells.",
+    )
+    required: Literal["all", "leaders"] = _f(
+        "all", "Which NC cells must arrive for the episode to end early."
+    )
+
+
+@dataclass(frozen=True)
+class EpisodeConfig:
+    max_steps: int = _f(10000, "Particle steps before an episode is truncated (paper: 10,000).")
+
+
+@dataclass(frozen=True)
+class Config:
+    """The whole scenario. Sections mirror the TOML tables."""
+
+    seed: int = _f(0, "Root seed; every generator of a run is spawned from it.", min=0)
+    scenario: ScenarioInfo = field(default_factory=ScenarioInfo)
+    box: BoxConfig = field(default_factory=BoxConfig)
+    cells: CellsConfig = field(default_factory=CellsConfig)
+    leaders: CellTypeConfig = field(default_factory=lambda: CellTypeConfig(count=1))
+    followers: CellTypeConfig = field(default_factory=lambda: CellTypeConfig(w_local=1.0))
+    start: StartConfig = field(default_factory=StartConfig)
+    placodes: PlacodeConfig = field(default_factory=PlacodeConfig)
+    physics: PhysicsConfig = field(default_factory=PhysicsConfig)
+    grid: GridConfig = field(default_factory=GridConfig)
+    sdf1: Sdf1Config = field(default_factory=Sdf1Config)
+    c3a: C3aConfig = field(default_factory=C3aConfig)
+    arrival: ArrivalConfig = field(default_factory=ArrivalConfig)
+    episode: EpisodeConfig = field(default_factory=EpisodeConfig)
+
+    @property
+    def n_cells(self) -> int:
+        return self.leaders.count + self.followers.count
+
+    @property
+    def c3a_substeps(self) -> int:
+        return round(self.physics.dt / self.c3a.dt)
+
+    @property
+    def sdf1_substeps(self) -> int:
+        return round(self.sdf1.warmup_time / self.sdf1.dt)
+
+    def placode_positions(self) -> tuple[tuple[float, float], ...]:
+        """Centres of the placode cells, (P, 2)."""
+        p = self.placodes
+        if p.layout == "top_row":
+            size, d = self.box.size, p.diameter
+            spacing = size / p.count
+            y = size - d / 2
+            return tuple(((i + 0.5) * spacing, y) for i in range(p.count))
+        return tuple((float(x), float(y)) for x, y in p.positions)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def to_toml(self) -> str:
+        return tomli_w.dumps(_tomlable(self.to_dict()))
+
+    def replace(self, **sections: Any) -> Config:
+        return dataclasses.replace(self, **sections)
+
+
+# ----------------------------------------------------------------------------- loading
+
+
+def bundled_scenarios() -> list[str]:
+    """Names of the scenario files shipped in ``crestrl/configs``."""
+    root = resources.files("crestrl") / "configs"
+    return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml"))
+
+
+def _read_source(source: str | Path) -> tuple[dict[str, Any], str]:
+    path = Path(source)
+    if path.suffix == ".toml" or path.exists():
+        if not path.is_file():
+            raise ConfigError(f"config file {str(source)!r} does not exist")
+        text = path.read_text(encoding="utf-8")
+        label = str(path)
+    else:
+        name = str(source)
+        if name not in bundled_scenarios():
+            raise ConfigError(
+                f"unknown scenario {name!r}: give a .toml path or one of "
+                f"{', '.join(bundled_scenarios())}"
+            )
+        text = (resources.files("crestrl") / "configs" / f"{name}.toml").read_text("utf-8")
+        label = name
+    try:
+        return tomllib.loads(text), label
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{label}: not valid TOML ({exc})") from None
+
+
+def _parse_value(text: str) -> Any:
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text  # bare words such as chain or zero_flux
+
+
+def apply_overrides(raw: dict[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
+    """Apply ``section.key=value`` strings (value in TOML syntax, bare words allowed)."""
+    out = {k: dict(v) if isinstance(v, Mapping) else v for k, v in raw.items()}
+    for item in overrides:
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ConfigError(f"--set {item!r}: expected section.key=value")
+        parts = key.split(".")
+        if len(parts) == 1:
+            out[parts[0]] = _parse_value(value.strip())
+        elif len(parts) == 2:
+            section = out.setdefault(parts[0], {})
+            if not isinstance(section, dict):
+                raise ConfigError(f"--set {item!r}: {parts[0]!r} is not a section")
+            section[parts[1]] = _parse_value(value.strip())
+        else:
+            raise ConfigError(f"--set {item!r}: expected section.key=value")
+    return out
+
+
+def load_config(source: str | Path, overrides: Sequence[str] = ()) -> Config:
+    """Load a TOML path or a bundled scenario name, apply overrides, validate."""
+    raw, label = _read_source(source)
+    raw = apply_overrides(raw, overrides)
+    return resolve_config(raw, label=label)
+
+
+def resolve_config(raw: Mapping[str, Any], *, label: str = "config") -> Config:
+    """Build and validate a :class:`Config` from a raw nested mapping."""
+    try:
+        cfg = _build(Config, raw, "")
+        _validate(cfg)
+    except ConfigError as exc:
+        raise ConfigError(f"{label}: {exc}") from None
+    return cfg
+
+
+def _type_name(tp: Any) -> str:
+    if tp is float:
+        return "a number"
+    if tp is int:
+        return "an integer"
+    if tp is bool:
+        return "true or false"
+    if tp is str:
+        return "a string"
+    return str(tp)
+
+
+def _convert(tp: Any, value: Any, key: str) -> Any:
+    origin = typing.get_origin(tp)
+    if origin is Literal:
+        choices = typing.get_args(tp)
+        if value not in choices:
+            allowed = ", ".join(repr(c) for c in choices)
+            raise ConfigError(f"{key} = {value!r} is not allowed; choose one of {allowed}")
+        return value
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if not isinstance(value, list | tuple):
+            raise ConfigError(f"{key} = {value!r} must be a list")
+        inner = args[0]
+        return tuple(_convert(inner, v, f"{key}[{i}]") for i, v in enumerate(value))
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key} = {value!r} must be true or false")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{key} = {value!r} must be an integer")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"{key} = {value!r} must be a number")
+        if not math.isfinite(value):
+            raise ConfigError(f"{key} = {value!r} must be a finite number")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{key} = {value!r} must be a string")
+        return value
+    raise TypeError(f"unsupported config type {tp!r} for {key}")  # pragma: no cover
+
+
+def _check_limits(meta: Mapping[str, Any], value: Any, key: str) -> None:
+    if not isinstance(value, int | float) or isinstance(value, bool):
+        return
+    lo, hi = meta.get("min"), meta.get("max")
+    gt, lt = meta.get("gt"), meta.get("lt")
+    if lo is not None and value < lo:
+        raise ConfigError(f"{key} = {value!r} is out of range; it must be >= {lo}")
+    if hi is not None and value > hi:
+        raise ConfigError(f"{key} = {value!r} is out of range; it must be <= {hi}")
+    if gt is not None and value <= gt:
+        raise ConfigError(f"{key} = {value!r} is out of range; it must be > {gt}")
+    if lt is not None and value >= lt:
+        raise ConfigError(f"{key} = {value!r} is out of range; it must be < {lt}")
+
+
+def _build(cls: Any, raw: Any, prefix: str) -> Any:
+    if not isinstance(raw, Mapping):
+        raise ConfigError(f"{prefix.rstrip('.')} must be a table, got {raw!r}")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(raw) - set(fields))
+    if unknown:
+        where = f"section [{prefix.rstrip('.')}]" if prefix else "the top level"
+        raise ConfigError(
+            f"unknown key {prefix}{unknown[0]} in {where}; allowed: {', '.join(sorted(fields))}"
+        )
+    kwargs: dict[str, Any] = {}
+    for name, value in raw.items():
+        tp = hints[name]
+        key = f"{prefix}{name}"
+        if dataclasses.is_dataclass(tp) and isinstance(tp, type):
+            default = fields[name].default_factory()  # type: ignore[operator]
+            merged = value
+            if isinstance(value, Mapping):
+                merged = {**dataclasses.asdict(default), **value}
+            kwargs[name] = _build(tp, merged, f"{key}.")
+        else:
+            converted = _convert(tp, value, key)
+            _check_limits(fields[name].metadata, converted, key)
+            kwargs[name] = converted
+    return cls(**kwargs)
+
+
+def _validate(cfg: Config) -> None:
+    size, d = cfg.box.size, cfg.cells.diameter
+    if cfg.n_cells < 1:
+        raise ConfigError("leaders.count + followers.count must be at least 1")
+    substeps = cfg.physics.dt / cfg.c3a.dt
+    if abs(substeps - round(substeps)) > 1e-9 or round(substeps) < 1:
+        raise ConfigError(
+            f"physics.dt / c3a.dt = {substeps:g} must be a whole number of diffusion substeps"
+        )
+    ratio = cfg.box.size / cfg.grid.spacing
+    if abs(ratio - round(ratio)) > 1e-9:
+        raise ConfigError(
+            f"box.size / grid.spacing = {ratio:g} must be a whole number of grid intervals"
+        )
+    check_stability(
+        cfg.sdf1.diffusivity, cfg.sdf1.dt, cfg.grid.spacing, cfg.sdf1.decay, name="sdf1"
+    )
+    if cfg.c3a.enabled:
+        check_stability(
+            cfg.c3a.diffusivity, cfg.c3a.dt, cfg.grid.spacing, cfg.c3a.decay, name="c3a"
+        )
+    for kind in ("leaders", "followers"):
+        t: CellTypeConfig = getattr(cfg, kind)
+        if t.count and t.w_local > 0 and not cfg.c3a.enabled:
+            raise ConfigError(
+                f"{kind}.w_local = {t.w_local} needs c3a.enabled = true (C3a is what the local "
+                "cue reads); set it to 0 or enable C3a"
+            )
+    if cfg.episode.max_steps < 1:
+        raise ConfigError(f"episode.max_steps = {cfg.episode.max_steps} must be >= 1")
+    placodes = cfg.placode_positions()
+    if not placodes:
+        raise ConfigError("placodes.positions must list at least one placode")
+    for i, centre in enumerate(placodes):
+        _check_point(centre, f"placodes.positions[{i}]", size, cfg.placodes.diameter)
+    region = cfg.start.region
+    if len(region) != 4 or not (region[0] < region[1] and region[2] < region[3]):
+        raise ConfigError(
+            f"start.region = {list(region)} must be [xmin, xmax, ymin, ymax] with xmin < xmax "
+            "and ymin < ymax"
+        )
+    if cfg.start.layout == "region" and (
+        region[0] < 0 or region[2] < 0 or region[1] > size or region[3] > size
+    ):
+        raise ConfigError(f"start.region = {list(region)} must lie inside the box [0, {size}]")
+    if cfg.start.layout == "explicit":
+        pos: Sequence[Sequence[float]] = cfg.start.positions
+        if len(pos) != cfg.n_cells:
+            raise ConfigError(
+                f"start.positions has {len(pos)} entries; layout 'explicit' needs one [x, y] per "
+                f"NC cell ({cfg.n_cells})"
+            )
+        for i, p in enumerate(pos):
+            _check_point(p, f"start.positions[{i}]", size, d)
+        contact = (d + cfg.placodes.diameter) / 2
+        for i, p in enumerate(pos):
+            for j in range(i):
+                gap = math.dist(p, pos[j])
+                if gap < d:
+                    raise ConfigError(
+                        f"start.positions[{j}] and [{i}] overlap (centre distance {gap:.3g} < "
+                        f"diameter {d})"
+                    )
+            for k, q in enumerate(placodes):
+                if math.dist(p, q) <= contact:
+                    raise ConfigError(
+                        f"start.positions[{i}] = {list(p)} touches placode {k} (distance "
+                        f"{math.dist(p, q):.3g} <= {contact})"
+                    )
+
+
+def _check_point(p: Sequence[float], key: str, size: float, diameter: float) -> None:
+    if len(p) != 2:
+        raise ConfigError(f"{key} = {list(p)} must be [x, y]")
+    r = diameter / 2
+    if not all(r <= c <= size - r for c in p):
+        raise ConfigError(
+            f"{key} = {list(p)} must keep the whole cell inside the box: each coordinate in "
+            f"[{r}, {size - r}]"
+        )
+
+
+def _tomlable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _tomlable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_tomlable(v) for v in obj]
+    return obj
+
+
+def field_docs(cls: type = Config) -> dict[str, str]:
+    """``section.key -> docstring`` for every documented field (used by the docs and --help)."""
+    out: dict[str, str] = {}
+    hints = typing.get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        tp = hints[f.name]
+        if dataclasses.is_dataclass(tp) and isinstance(tp, type):
+            for k, v in field_docs(tp).items():
+                out[f"{f.name}.{k}"] = v
+        elif "doc" in f.metadata:
+            out[f.name] = f.metadata["doc"]
+    return out

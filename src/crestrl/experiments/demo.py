@@ -1,0 +1,67 @@
+"""The main job of ``make demo``: a baseline simulation of the agent-based model with a figure."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from crestrl.config import load_config
+from crestrl.experiments import figures
+from crestrl.experiments.runs import write_run_metadata
+from crestrl.experiments.simulate import simulate
+from crestrl.fields.gradient import gradient_at, unit
+from crestrl.io import atomic
+from crestrl.io.rundir import staged_run_dir
+from crestrl.io.trajectory import save_npz, write_extxyz
+from crestrl.policies import GradientPolicy
+from crestrl.world import World
+
+
+def run_demo(out: Path, *, episodes: int = 200, seed: int = 0, force: bool = False) -> None:
+    """Single leader (3.1) arrival statistics and one 3.2 episode without and with CoA."""
+    single = load_config("single_leader", [f"seed={seed}"])
+    print(f"[1/3] agent-based model, single_leader, {episodes} episodes")
+    res = simulate(single, lambda w: GradientPolicy(w.w_local), episodes, seed)
+    summary = {"single_leader": res.summary()}
+    steps = [s for e in res.arrival_steps for s in e if s is not None]
+
+    trajs = {}
+    for k, name in enumerate(("leaders_cil", "leaders_coa")):
+        print(f"[{k + 2}/3] agent-based model, {name}, one episode with trajectory")
+        cfg = load_config(name, [f"seed={seed}"])
+        # episode 0 of the same seed: the same initial configuration for both cases
+        one = simulate(cfg, lambda w: GradientPolicy(w.w_local), 1, seed, save_trajectories=1)
+        trajs[name] = one.episodes[0].trajectory
+        summary[name] = {
+            "arrival_steps": one.episodes[0].arrival_steps,
+            "steps": one.episodes[0].steps,
+        }
+
+    world = World(single)
+    g = np.linspace(0.25, single.box.size - 0.25, 20)
+    pts = np.array([(x, y) for y in g for x in g])
+    dirs = unit(gradient_at(world.sdf1, pts, single.grid.spacing, single.sdf1.boundary))
+    fig, axes = figures.new_figure(4)
+    figures.field_image(axes[0], np.asarray(world.sdf1), single.box.size, cmap="magma")
+    figures.direction_map(axes[0], pts, dirs, "Sdf1 and its gradient directions (Fig. 4B)")
+    figures.arrival_histogram(axes[1], [("agent-based model", steps)])
+    axes[1].set_title(f"single_leader, {episodes} random starts (Fig. S1)")
+    for ax, (name, traj) in zip(axes[2:], trajs.items(), strict=True):
+        assert traj is not None
+        title = "10 leaders, CIL + CoA" if name == "leaders_coa" else "10 leaders, CIL only"
+        figures.trajectory_paths(ax, traj, title)
+    fig.tight_layout()
+
+    with staged_run_dir(out, force=force) as stage:
+        write_run_metadata(stage, single, command=["crestrl", "demo"], episodes=episodes)
+        atomic.write_json(stage / "summary.json", summary)
+        with atomic.atomic_path(stage / "demo.png") as tmp:
+            fig.savefig(tmp, dpi=110, format="png")
+        for name, traj in trajs.items():
+            assert traj is not None
+            save_npz(traj, stage / f"{name}.npz")
+            write_extxyz(traj, stage / f"{name}.extxyz")
+    mean = float(np.mean(steps)) if steps else float("nan")
+    print(f"single_leader mean arrival {mean:.2f} steps over {len(steps)} arrivals")
+    print(f"figure: {out / 'demo.png'}; summary: {out / 'summary.json'}")

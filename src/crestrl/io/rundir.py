@@ -1,0 +1,143 @@
+"""Run directories that appear complete or not at all.
+
+A run writes all its outputs into a hidden staging directory beside the requested output
+directory and only renames it into place when everything succeeded. A crashed or interrupted
+run therefore never leaves a half-written run directory, and never damages the results of an
+earlier run at the same path.
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+import shutil
+import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+from crestrl.errors import OutputExistsError
+from crestrl.io.atomic import fsync_dir
+
+__all__ = ["check_can_write", "staged_run_dir"]
+
+StrPath = str | os.PathLike[str]
+
+
+def _refusal(out: Path) -> str | None:
+    """Why ``out`` may not be written without force, or ``None`` if it may."""
+    # lexists, not exists: a dangling symlink is still something we would overwrite.
+    if not os.path.lexists(out):
+        return None
+    if out.is_dir():
+        with os.scandir(out) as entries:
+            if next(entries, None) is None:
+                return None  # an empty directory holds nothing to lose
+        return f"output directory {out} already exists and is not empty"
+    return f"output path {out} already exists and is not a directory"
+
+
+def check_can_write(out: StrPath, force: bool = False) -> None:
+    """Raise :class:`~crestrl.errors.OutputExistsError` if a run may not write to ``out``.
+
+    ``out`` may be written if it does not exist, is an empty directory, or ``force`` is true.
+    Nothing is created or changed on disk, so a CLI can call this before starting long work.
+    """
+    if force:
+        return
+    reason = _refusal(Path(out))
+    if reason is not None:
+        raise OutputExistsError(f"{reason}; pass --force to overwrite it or choose another --out")
+
+
+def _new_sibling_dir(target: Path, tag: str) -> Path:
+    """Create a hidden, uniquely named directory beside ``target`` and return its path."""
+    while True:
+        candidate = target.with_name(f".{target.name}.{tag}-{secrets.token_hex(4)}")
+        try:
+            # os.mkdir rather than tempfile.mkdtemp: mkdtemp creates mode 0o700, and this
+            # directory becomes the user's run directory, which should get the usual umask mode.
+            os.mkdir(candidate)
+        except FileExistsError:
+            continue
+        return candidate
+
+
+def _free_sibling_name(target: Path, tag: str) -> Path:
+    while True:
+        candidate = target.with_name(f".{target.name}.{tag}-{secrets.token_hex(4)}")
+        if not os.path.lexists(candidate):
+            return candidate
+
+
+def _remove(path: Path) -> None:
+    """Delete a file, symlink or directory tree; warn instead of failing if that is impossible."""
+    try:
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        else:
+            path.unlink()
+    except OSError as exc:
+        # The new results are already in place; failing now would report a successful run as
+        # failed, so only tell the user where the leftover is.
+        warnings.warn(f"could not delete the previous output at {path}: {exc}", stacklevel=3)
+
+
+def _commit(staging: Path, target: Path, force: bool) -> None:
+    """Move ``staging`` onto ``target``, replacing an existing ``target`` (checked by caller)."""
+    if os.path.lexists(target):
+        if not force:
+            # Something appeared at target while the run was working. Keep the results in the
+            # staging directory rather than deleting hours of work.
+            reason = _refusal(target)
+            if reason is not None:
+                raise OutputExistsError(
+                    f"{reason} (it appeared during the run); the results were kept in {staging}"
+                )
+        # Two renames: POSIX cannot rename a directory onto a non-empty one, and Windows onto
+        # any existing one. Between them target briefly does not exist, but it is never partial.
+        backup = _free_sibling_name(target, "old")
+        os.rename(target, backup)
+        try:
+            os.rename(staging, target)
+        except BaseException:
+            os.rename(backup, target)
+            raise
+        fsync_dir(target.parent)
+        _remove(backup)
+    else:
+        os.rename(staging, target)
+        fsync_dir(target.parent)
+
+
+@contextmanager
+def staged_run_dir(out: StrPath, *, force: bool = False) -> Iterator[Path]:
+    """Yield a fresh, empty staging directory that becomes ``out`` when the block succeeds.
+
+    First checks, before creating anything, that ``out`` may be written (see
+    :func:`check_can_write`); raises :class:`~crestrl.errors.OutputExistsError` if not. Then
+    creates the parent directories of ``out`` if needed and a hidden staging directory
+    ``.<name>.staging-<random>`` in the same parent (so the final rename stays on one file
+    system and is atomic).
+
+    - If the block raises (including ``KeyboardInterrupt``), the staging directory is deleted
+      and ``out`` is left exactly as it was.
+    - If the block succeeds and ``out`` does not exist, the staging directory is renamed to
+      ``out``. If ``out`` exists (an empty directory, or anything with ``force``), it is renamed
+      to a hidden backup, the staging directory is renamed to ``out`` and the backup is deleted.
+    - If moving into place fails, the staging directory is kept and the error propagates.
+    """
+    given = Path(out)
+    check_can_write(given, force)
+    # Work on an absolute path so that "." or "runs/x/.." still have a name and a parent.
+    target = Path(os.path.abspath(given))
+    if not target.name:
+        raise ValueError(f"output directory {given} has no name (a file-system root?)")
+    target.parent.mkdir(parents=True, exist_ok=True)
+    staging = _new_sibling_dir(target, "staging")
+    try:
+        yield staging
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    _commit(staging, target, force)

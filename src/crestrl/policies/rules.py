@@ -1,0 +1,61 @@
+"""The agent-based model (the paper's "theoretical solution") and a random baseline."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from crestrl.fields.gradient import unit
+from crestrl.world import Sensing
+
+__all__ = ["GradientPolicy", "RandomPolicy"]
+
+
+class GradientPolicy:
+    """Gradient following: every cell points along unit((1 - w) g_sdf1 + w g_c3a).
+
+    ``g_sdf1`` and ``g_c3a`` are the *unit* gradient directions a cell senses and ``w`` its
+    type's ``w_local``: a leader without CoA (w = 0) follows Sdf1 exactly, a follower (w = 1)
+    its sensed C3a, a CoA leader (paper w_l = 0.3) the weighted sum of the two unit cues,
+    renormalised. Weighting unit vectors rather than raw gradients mirrors the reward, which
+    scores directions only. Where the combination vanishes the cell has no drive.
+
+    Args:
+        w_local: per-cell weights (N,), usually ``World.w_local``.
+    """
+
+    name = "gradient"
+
+    def __init__(self, w_local: NDArray[np.float64]) -> None:
+        self.w_local = np.asarray(w_local, dtype=np.float64)
+
+    def reset(self, world: int, rng: np.random.Generator) -> None:
+        del world, rng  # deterministic
+
+    def act(self, observations: Sensing) -> NDArray[np.float64]:
+        w = self.w_local[:, None]
+        return unit((1.0 - w) * observations.sdf1 + w * observations.c3a)
+
+
+class RandomPolicy:
+    """A uniformly random direction for every cell at every step (a lower bound).
+
+    Each world draws from the generator of its current episode.
+    """
+
+    name = "random"
+
+    def __init__(self) -> None:
+        self._rngs: dict[int, np.random.Generator] = {}
+
+    def reset(self, world: int, rng: np.random.Generator) -> None:
+        self._rngs[world] = rng
+
+    def act(self, observations: Sensing) -> NDArray[np.float64]:
+        nb, nc = observations.positions.shape[:2]
+        psi = np.zeros((nb, nc))
+        for b in range(nb):
+            rng = self._rngs.get(b)
+            if rng is not None:
+                psi[b] = rng.uniform(0.0, 2 * np.pi, size=nc)
+        return np.stack([np.cos(psi), np.sin(psi)], axis=-1)

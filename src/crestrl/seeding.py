@@ -1,0 +1,23 @@
+"""One root seed, spread into independent per-episode, per-component generators.
+
+Episode ``k`` of a run with root seed ``s`` always gets the same generators, whatever ran
+before it or in parallel with it, so a start configuration can be replayed by index (the
+learned policy and the agent-based model are compared on the same starts this way).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+# Component keys: fixed small integers so that adding a component never shifts the others.
+START, POLICY, NOISE, TRAIN = 0, 1, 2, 3
+
+
+def generator(seed: int, *key: int) -> np.random.Generator:
+    """A generator for ``(seed, key...)``, e.g. ``generator(seed, START, episode)``."""
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=tuple(key)))
+
+
+def episode_generators(seed: int, episode: int) -> tuple[np.random.Generator, np.random.Generator]:
+    """(start, policy) generators of one evaluation episode."""
+    return generator(seed, START, episode), generator(seed, POLICY, episode)

@@ -1,0 +1,464 @@
+"""The one simulation world: NC cells, placode cells, the Sdf1 and C3a fields and arrival.
+
+The world knows nothing of RL. It holds ``n_worlds`` independent copies of one scenario (a
+batch, B) so that many episodes run through the compiled kernels at once; a single box is
+simply ``n_worlds = 1``. Each :meth:`World.step` takes one unit direction per NC cell and world
+(the "action" of the paper: psi as a vector), applies the forces of section 2.1 with the
+leapfrog of eqs. 5-7, applies the arrival rule, and advances C3a by ``c3a_substeps`` FTCS
+substeps with the cells at their new positions (section 2.2). Environments, the agent-based
+model and the experiments all wrap a ``World``.
+
+Particle arrays hold the NC cells first (leaders, then followers), then the placodes, so the
+contact kernel sees placodes as fixed obstacles. Shapes: B worlds, N NC cells, P placodes,
+M = N + P particles.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+from numpy.typing import NDArray
+
+from crestrl.config import Config
+from crestrl.errors import ConfigError
+from crestrl.fields import kernels as fk
+from crestrl.fields.gradient import ring_gradient, unit
+from crestrl.fields.grid import Grid
+from crestrl.physics.forces import contact_acceleration_reference
+from crestrl.physics.integrate import final_kick, half_kick_drift
+from crestrl.physics.kernels import contact_acceleration_cell_list, leapfrog_batch
+
+__all__ = [
+    "ARRIVED",
+    "FOLLOWER",
+    "LEADER",
+    "MOVING",
+    "PLACODE",
+    "REMOVED",
+    "Sensing",
+    "StepResult",
+    "World",
+    "sdf1_field",
+]
+
+LEADER, FOLLOWER, PLACODE = 0, 1, 2
+MOVING, ARRIVED, REMOVED = 0, 1, 2
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Sensing:
+    """What each NC cell senses at its current position; arrays over (B, N) cells.
+
+    ``sdf1`` and ``c3a`` are unit gradient directions (B, N, 2), exactly zero where the
+    gradient vanishes; ``*_norm`` are the raw gradient magnitudes (B, N). ``c3a`` excludes each
+    cell's own secretion (config ``c3a.sensing``). ``moving`` marks cells that have not arrived.
+    """
+
+    positions: Array
+    sdf1: Array
+    c3a: Array
+    sdf1_norm: Array
+    c3a_norm: Array
+    kinds: NDArray[np.int8]
+    moving: NDArray[np.bool_]
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """Outcome of one step, per world: ``arrived`` (B, N) marks cells that arrived in this step;
+    ``terminated`` (B,) every required cell has arrived; ``truncated`` (B,) max_steps came first.
+    Worlds that had already ended before the step are neither stepped nor reported again.
+    """
+
+    arrived: NDArray[np.bool_]
+    terminated: NDArray[np.bool_]
+    truncated: NDArray[np.bool_]
+    stepped: NDArray[np.bool_]
+
+
+@lru_cache(maxsize=16)
+def sdf1_field(cfg: Config) -> Array:
+    """The stationary Sdf1 field (MODEL_NOTES 3.3), computed once per scenario and cached.
+
+    FTCS from zero with the placode nodes held at ``sdf1.source_value`` for
+    ``sdf1.warmup_time``, then frozen; shape (n, n), read-only.
+    """
+    grid = Grid(cfg.box.size, cfg.grid.spacing)
+    s = cfg.sdf1
+    c = np.zeros(grid.shape)
+    table = grid.source_table(np.asarray(cfg.placode_positions()), cfg.placodes.diameter / 2)
+    held = table[table >= 0].astype(np.int64)
+    r = s.diffusivity * s.dt / cfg.grid.spacing**2
+    fk.diffuse(
+        c,
+        held,
+        s.source_value,
+        r,
+        s.decay * s.dt,
+        s.boundary == "absorbing",
+        cfg.sdf1_substeps,
+        np.empty_like(c),
+    )
+    c.setflags(write=False)
+    return c
+
+
+class World:
+    """A batch of ``n_worlds`` boxes of one scenario. See the module docstring.
+
+    Args:
+        config: a validated :class:`~crestrl.config.Config`.
+        n_worlds: number of independent copies stepped together (B).
+    """
+
+    def __init__(self, config: Config, n_worlds: int = 1) -> None:
+        if n_worlds < 1:
+            raise ValueError(f"n_worlds must be >= 1, got {n_worlds}")
+        self.config = cfg = config
+        self.n_worlds = n_worlds
+        self.grid = Grid(cfg.box.size, cfg.grid.spacing)
+        self.n_cells = nc = cfg.n_cells
+        placodes = np.asarray(cfg.placode_positions(), dtype=np.float64).reshape(-1, 2)
+        self.n_placodes = placodes.shape[0]
+        m = nc + self.n_placodes
+        self.kinds = np.empty(m, dtype=np.int8)
+        self.kinds[: cfg.leaders.count] = LEADER
+        self.kinds[cfg.leaders.count : nc] = FOLLOWER
+        self.kinds[nc:] = PLACODE
+        self.diameters = np.full(m, cfg.cells.diameter)
+        self.diameters[nc:] = cfg.placodes.diameter
+        self.w_local = np.where(
+            self.kinds[:nc] == LEADER, cfg.leaders.w_local, cfg.followers.w_local
+        )
+        self.placode_positions = placodes
+        self.sdf1 = sdf1_field(cfg)
+        self._c3a_r = cfg.c3a.diffusivity * cfg.c3a.dt / cfg.grid.spacing**2
+        self._required = (
+            self.kinds[:nc] == LEADER
+            if cfg.arrival.required == "leaders"
+            else np.ones(nc, dtype=bool)
+        )
+        if not self._required.any():
+            raise ConfigError(
+                "arrival.required = 'leaders' needs at least one leader (leaders.count >= 1)"
+            )
+        b = n_worlds
+        self.positions = np.zeros((b, m, 2))
+        self.positions[:, nc:] = placodes
+        self.velocities = np.zeros((b, m, 2))
+        self.states = np.full((b, m), MOVING, dtype=np.int8)
+        self.states[:, nc:] = ARRIVED  # placodes are fixed targets
+        self.arrival_step = np.full((b, nc), -1, dtype=np.int64)
+        self.step_count = np.zeros(b, dtype=np.int64)
+        self.ended = np.ones(b, dtype=bool)  # no episode until reset
+        self._accel_contact = np.zeros((b, m, 2))
+        self.c3a: Array | None = None
+        self.c3a_others: Array | None = None
+        if cfg.c3a.enabled:
+            self.c3a = np.zeros((b, *self.grid.shape))
+            self._work = np.empty(self.grid.shape)
+            if cfg.c3a.sensing == "others":
+                self.c3a_others = np.zeros((b, nc, *self.grid.shape))
+                self._work_many = np.empty((nc, *self.grid.shape))
+
+    # ------------------------------------------------------------------ set-up
+
+    def reset(
+        self,
+        rngs: Sequence[np.random.Generator] | np.random.Generator | None = None,
+        positions: Array | None = None,
+        worlds: Sequence[int] | NDArray[np.int64] | None = None,
+    ) -> Sensing:
+        """Start new episodes in ``worlds`` (default: all) and return the sensing of all.
+
+        Starts come from ``positions`` ((len(worlds), N, 2) or (N, 2)) when given, else from
+        the config's start layout, one generator per reset world (a single generator is
+        accepted for a single world).
+        """
+        cfg = self.config
+        nc = self.n_cells
+        idx = np.arange(self.n_worlds) if worlds is None else np.asarray(worlds, dtype=np.int64)
+        if isinstance(rngs, np.random.Generator):
+            rngs = [rngs]
+        if positions is not None:
+            pos = np.asarray(positions, dtype=np.float64)
+            pos = np.broadcast_to(pos, (len(idx), nc, 2)) if pos.ndim == 2 else pos
+            if pos.shape != (len(idx), nc, 2):
+                raise ValueError(
+                    f"positions must have shape ({len(idx)}, {nc}, 2), got {np.shape(positions)}"
+                )
+        elif cfg.start.layout == "explicit":
+            pos = np.broadcast_to(
+                np.asarray(cfg.start.positions, dtype=np.float64), (len(idx), nc, 2)
+            )
+        else:
+            if rngs is None or len(rngs) != len(idx):
+                raise ValueError("reset needs one generator per reset world for a random start")
+            pos = np.stack([self._draw_start(r) for r in rngs])
+        self.positions[idx, :nc] = pos
+        self.velocities[idx] = 0.0
+        self.states[idx, :nc] = MOVING
+        self.arrival_step[idx] = -1
+        self.step_count[idx] = 0
+        self.ended[idx] = False
+        self._accel_contact[idx] = self._contact(idx)
+        if self.c3a is not None:
+            self.c3a[idx] = 0.0
+        if self.c3a_others is not None:
+            self.c3a_others[idx] = 0.0
+        return self.sense()
+
+    def _draw_start(self, rng: np.random.Generator) -> Array:
+        """Uniform random non-overlapping centres by rejection, (N, 2)."""
+        cfg = self.config
+        d = cfg.cells.diameter
+        r = d / 2
+        if cfg.start.layout == "uniform":
+            lo, hi = np.array([r, r]), np.array([cfg.box.size - r] * 2)
+        else:
+            x0, x1, y0, y1 = cfg.start.region
+            lo, hi = np.array([x0 + r, y0 + r]), np.array([x1 - r, y1 - r])
+        if np.any(hi <= lo):
+            raise ConfigError(f"start.region = {list(cfg.start.region)} cannot hold one cell")
+        contact = (d + cfg.placodes.diameter) / 2 + cfg.start.placode_clearance
+        placed = np.empty((self.n_cells, 2))
+        count = 0
+        for _ in range(cfg.start.max_tries):
+            p = lo + (hi - lo) * rng.random(2)
+            if np.any(np.hypot(*(self.placode_positions - p).T) <= contact):
+                continue
+            if count and np.any(np.hypot(*(placed[:count] - p).T) < d):
+                continue
+            placed[count] = p
+            count += 1
+            if count == self.n_cells:
+                return placed
+        raise ConfigError(
+            f"could not place {self.n_cells} non-overlapping cells (start.layout = "
+            f"{cfg.start.layout!r}, region {list(cfg.start.region)}) within start.max_tries = "
+            f"{cfg.start.max_tries}"
+        )
+
+    # ------------------------------------------------------------------ dynamics
+
+    def _contact(self, idx: NDArray[np.int64]) -> Array:
+        """Contact acceleration at the current positions of worlds ``idx``, (len, M, 2)."""
+        p = self.config.physics
+        out = np.zeros((len(idx), *self.positions.shape[1:]))
+        for k, b in enumerate(idx):
+            active = self.states[b] != REMOVED
+            args = (
+                self.positions[b],
+                self.diameters,
+                active,
+                self.config.box.size,
+                p.repulsion_strength,
+                p.repulsion_length,
+                p.contact_mass,
+            )
+            if p.neighbors == "dense":
+                out[k] = contact_acceleration_reference(*args)
+            else:
+                contact_acceleration_cell_list(*args, out[k])
+        return out
+
+    def self_force_magnitude(self, sensing: Sensing) -> Array:
+        """A in eq. 1 for every NC cell (B, N): constant, or proportional to |grad C|.
+
+        The proportional law uses the gradient a cell's guidance weighs:
+        A = gain ((1 - w) |grad Sdf1| + w |grad C3a|).
+        """
+        p = self.config.physics
+        if p.force_law == "constant":
+            return np.full((self.n_worlds, self.n_cells), p.force_gain)
+        w = self.w_local
+        return p.force_gain * ((1 - w) * sensing.sdf1_norm + w * sensing.c3a_norm)
+
+    def step(self, directions: Array, sensing: Sensing | None = None) -> StepResult:
+        """Advance every running world one particle step.
+
+        Args:
+            directions: (B, N, 2) force directions, normalised here; a zero row means no
+                self-driven force. Arrived and removed cells ignore theirs.
+            sensing: the last :meth:`sense`, needed only by the proportional force law
+                (recomputed when omitted).
+        """
+        cfg = self.config
+        ph = cfg.physics
+        nc, nb = self.n_cells, self.n_worlds
+        directions = np.asarray(directions, dtype=np.float64).reshape(nb, nc, 2)
+        running = ~self.ended
+        mobile = (self.states == MOVING) & running[:, None]
+        mobile[:, nc:] = False
+        if ph.force_law == "proportional":
+            mag = self.self_force_magnitude(sensing if sensing is not None else self.sense())
+        else:
+            mag = np.full((nb, nc), ph.force_gain)
+        drive = np.zeros_like(self.positions)
+        drive[:, :nc] = unit(directions) * (mag / ph.mass)[..., None]
+        drive[~mobile] = 0.0
+        active = self.states != REMOVED
+
+        if ph.neighbors == "dense":
+            self._step_reference(drive, mobile)
+        else:
+            leapfrog_batch(
+                self.positions,
+                self.velocities,
+                self._accel_contact,
+                drive,
+                mobile,
+                active,
+                self.diameters,
+                cfg.box.size,
+                ph.repulsion_strength,
+                ph.repulsion_length,
+                ph.contact_mass,
+                ph.dt,
+                ph.tau,
+            )
+        self.step_count[running] += 1
+        arrived = self._apply_arrival(running)
+        if self.c3a is not None:
+            self._advance_c3a(np.flatnonzero(running))
+        done = np.all((self.arrival_step >= 0) | ~self._required, axis=1)
+        terminated = running & done
+        truncated = running & ~done & (self.step_count >= cfg.episode.max_steps)
+        self.ended |= terminated | truncated
+        return StepResult(
+            arrived=arrived, terminated=terminated, truncated=truncated, stepped=running
+        )
+
+    def _step_reference(self, drive: Array, mobile: NDArray[np.bool_]) -> None:
+        """Readable NumPy version of :func:`crestrl.physics.kernels.leapfrog_batch`."""
+        ph = self.config.physics
+        m3 = mobile[..., None]
+        accel = np.where(m3, drive + self._accel_contact, 0.0)
+        new_pos, v_half = half_kick_drift(self.positions, self.velocities, accel, ph.dt, ph.tau)
+        self.positions = np.where(m3, new_pos, self.positions)
+        self._accel_contact = self._contact(np.arange(self.n_worlds))
+        accel_new = np.where(m3, drive + self._accel_contact, 0.0)
+        self.velocities = np.where(m3, final_kick(v_half, accel_new, ph.dt, ph.tau), 0.0)
+
+    def _apply_arrival(self, running: NDArray[np.bool_]) -> NDArray[np.bool_]:
+        """Mark cells touching a placode (or, for 'chain', an arrived cell); (B, N) new ones."""
+        cfg = self.config
+        nc = self.n_cells
+        moving = (self.states[:, :nc] == MOVING) & running[:, None]
+        hit = np.zeros_like(moving)
+        if not moving.any():
+            return hit
+        # Targets: the placodes always; for 'chain' also every cell frozen in an earlier step
+        # (a cell touching one that arrives in this step arrives on the next).
+        target = self.states == ARRIVED if cfg.arrival.rule == "chain" else self.kinds == PLACODE
+        target = np.broadcast_to(target, self.states.shape)
+        p = self.positions
+        diff = p[:, :nc, None, :] - p[:, None, :, :]
+        dist = np.sqrt((diff**2).sum(-1))  # (B, N, M)
+        reach = (self.diameters[:nc, None] + self.diameters[None, :]) / 2
+        touch = (dist <= reach) & target[:, None, :]
+        hit = moving & touch.any(axis=2)
+        if hit.any():
+            b, i = np.nonzero(hit)
+            self.arrival_step[b, i] = self.step_count[b]
+            self.states[b, i] = REMOVED if cfg.arrival.rule == "remove" else ARRIVED
+            self.velocities[b, i] = 0.0
+            if cfg.arrival.rule == "remove":
+                worlds = np.unique(b)
+                self._accel_contact[worlds] = self._contact(worlds)
+        return hit
+
+    def _advance_c3a(self, idx: NDArray[np.int64]) -> None:
+        """FTCS substeps of C3a in worlds ``idx`` with every non-removed cell held as a source."""
+        cfg = self.config.c3a
+        assert self.c3a is not None
+        nc = self.n_cells
+        absorbing = cfg.boundary == "absorbing"
+        decay_dt = cfg.decay * cfg.dt
+        radius = self.config.cells.diameter / 2
+        exclude = np.arange(nc, dtype=np.int64)
+        for b in idx:
+            table = self.grid.source_table(self.positions[b, :nc], radius)
+            table[self.states[b, :nc] == REMOVED] = -1
+            held = table[table >= 0].astype(np.int64)
+            fk.diffuse(
+                self.c3a[b],
+                held,
+                cfg.source_value,
+                self._c3a_r,
+                decay_dt,
+                absorbing,
+                self.config.c3a_substeps,
+                self._work,
+            )
+            if self.c3a_others is not None:
+                fk.diffuse_others(
+                    self.c3a_others[b],
+                    table,
+                    exclude,
+                    cfg.source_value,
+                    self._c3a_r,
+                    decay_dt,
+                    absorbing,
+                    self.config.c3a_substeps,
+                    self._work_many,
+                )
+
+    # ------------------------------------------------------------------ sensing
+
+    def sense(self) -> Sensing:
+        """Gradients at every NC cell's centre (see :class:`Sensing`)."""
+        cfg = self.config
+        nb, nc = self.n_worlds, self.n_cells
+        pos = np.ascontiguousarray(self.positions[:, :nc]).reshape(nb * nc, 2)
+        g_s = fk.gradient_at_nb(self.sdf1, pos, cfg.grid.spacing, cfg.sdf1.boundary == "absorbing")
+        if self.c3a is None:
+            g_c = np.zeros_like(pos)
+        elif self.c3a_others is not None:
+            g_c = fk.gradient_at_each_nb(
+                self.c3a_others.reshape(nb * nc, *self.grid.shape),
+                pos,
+                cfg.grid.spacing,
+                cfg.c3a.boundary == "absorbing",
+            )
+        else:
+            g_c = np.concatenate(
+                [
+                    ring_gradient(
+                        self.c3a[b],
+                        pos[b * nc : (b + 1) * nc],
+                        cfg.c3a.ring_radius,
+                        16,
+                        cfg.grid.spacing,
+                        cfg.c3a.boundary,
+                    )
+                    for b in range(nb)
+                ]
+            )
+        g_s3 = g_s.reshape(nb, nc, 2)
+        g_c3 = g_c.reshape(nb, nc, 2)
+        return Sensing(
+            positions=pos.reshape(nb, nc, 2),
+            sdf1=unit(g_s3),
+            c3a=unit(g_c3),
+            sdf1_norm=np.hypot(g_s3[..., 0], g_s3[..., 1]),
+            c3a_norm=np.hypot(g_c3[..., 0], g_c3[..., 1]),
+            kinds=np.broadcast_to(self.kinds[:nc], (nb, nc)),
+            moving=self.states[:, :nc] == MOVING,
+        )
+
+    # ------------------------------------------------------------------ views
+
+    @property
+    def cell_positions(self) -> Array:
+        """(B, N, 2) view of the NC cell centres."""
+        return self.positions[:, : self.n_cells]
+
+    def done(self) -> NDArray[np.bool_]:
+        """(B,) every required cell has arrived."""
+        return np.all((self.arrival_step >= 0) | ~self._required, axis=1)

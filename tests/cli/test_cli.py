@@ -1,0 +1,156 @@
+"""The CLI end to end: every bundled scenario, the summary contract, errors, determinism."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from crestrl.cli import main
+from crestrl.config import bundled_scenarios
+from crestrl.io.trajectory import load_npz
+
+
+def _run(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "crestrl", *args], capture_output=True, text=True, timeout=300
+    )
+
+
+@pytest.mark.parametrize("scenario", bundled_scenarios())
+def test_simulate_every_bundled_scenario(tmp_path, scenario):
+    out = tmp_path / "run"
+    code = main(
+        [
+            "simulate",
+            scenario,
+            "--episodes",
+            "2",
+            "--seed",
+            "3",
+            "--out",
+            str(out),
+            "--save-trajectories",
+            "1",
+            "--set",
+            "episode.max_steps=60",
+            "--quiet",
+        ]
+    )
+    assert code == 0
+    summary = json.loads((out / "summary.json").read_text())
+    for key in ("episodes", "seed", "arrival_steps", "mean_arrival_steps", "arrived_fraction"):
+        assert key in summary
+    assert summary["episodes"] == 2 and summary["seed"] == 3
+    n_cells = len(summary["arrival_steps"][0])
+    assert all(len(e) == n_cells for e in summary["arrival_steps"])
+    assert 0.0 <= summary["arrived_fraction"] <= 1.0
+    assert "seed = 3" in (out / "config.toml").read_text()
+    assert (out / "arrivals.csv").read_text().count("\n") == 1 + 2 * n_cells
+    traj = load_npz(out / "trajectories" / "episode_0000.npz")
+    assert traj.positions.shape[1] >= n_cells + 1
+    assert (out / "trajectories" / "episode_0000.extxyz").stat().st_size > 0
+
+
+def test_same_seed_same_summary(tmp_path):
+    args = ["simulate", "single_leader", "--episodes", "20", "--quiet"]
+    assert main([*args, "--seed", "9", "--out", str(tmp_path / "a")]) == 0
+    assert main([*args, "--seed", "9", "--out", str(tmp_path / "b")]) == 0
+    a = (tmp_path / "a" / "summary.json").read_bytes()
+    b = (tmp_path / "b" / "summary.json").read_bytes()
+    assert a == b
+    assert main([*args, "--seed", "10", "--out", str(tmp_path / "c")]) == 0
+    assert (tmp_path / "c" / "summary.json").read_bytes() != a
+
+
+def test_random_policy_is_reproducible(tmp_path):
+    args = [
+        "simulate",
+        "single_leader",
+        "--policy",
+        "random",
+        "--episodes",
+        "2",
+        "--quiet",
+        "--set",
+        "episode.max_steps=200",
+    ]
+    main([*args, "--out", str(tmp_path / "a")])
+    main([*args, "--out", str(tmp_path / "b")])
+    a = json.loads((tmp_path / "a" / "summary.json").read_text())
+    b = json.loads((tmp_path / "b" / "summary.json").read_text())
+    assert a == b and a["policy"] == "random"
+
+
+@pytest.mark.parametrize(
+    ("args", "fragment"),
+    [
+        (["simulate", "single_leader", "--set", "physics.tau=-2"], "physics.tau"),
+        (["simulate", "single_leader", "--set", "bogus"], "section.key=value"),
+        (["simulate", "nowhere.toml"], "does not exist"),
+        (["simulate", "single_leader", "--episodes", "0"], "at least 1"),
+        (["simulate", "single_leader", "--policy", "ddpg"], "invalid choice"),
+    ],
+)
+def test_bad_input_one_line_exit_2_nothing_written(tmp_path, args, fragment):
+    out = tmp_path / "out"
+    proc = _run(*args, "--out", str(out))
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert fragment in lines[0]
+    assert "Traceback" not in proc.stderr
+    assert not out.exists()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_malformed_config_file(tmp_path):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text("[leaders]\ncount = 'many'\n")
+    proc = _run("simulate", str(cfg), "--out", str(tmp_path / "out"))
+    assert proc.returncode == 2
+    assert proc.stderr.count("\n") == 1 and "leaders.count" in proc.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_existing_output_is_not_overwritten(tmp_path):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "precious.txt").write_text("keep")
+    code = main(["simulate", "single_leader", "--episodes", "1", "--out", str(out), "--quiet"])
+    assert code == 2
+    assert (out / "precious.txt").read_text() == "keep"
+    assert sorted(p.name for p in out.iterdir()) == ["precious.txt"]
+    code = main(
+        ["simulate", "single_leader", "--episodes", "1", "--out", str(out), "--quiet", "--force"]
+    )
+    assert code == 0 and not (out / "precious.txt").exists()
+
+
+def test_help_documents_every_option():
+    proc = _run("simulate", "--help")
+    assert proc.returncode == 0
+    for opt in ("--policy", "--episodes", "--seed", "--out", "--save-trajectories", "--set"):
+        assert opt in proc.stdout
+
+
+def test_trajectory_matches_summary(tmp_path):
+    out = tmp_path / "run"
+    main(
+        [
+            "simulate",
+            "single_leader",
+            "--episodes",
+            "1",
+            "--out",
+            str(out),
+            "--quiet",
+            "--save-trajectories",
+            "1",
+        ]
+    )
+    summary = json.loads((out / "summary.json").read_text())
+    traj = load_npz(out / "trajectories" / "episode_0000.npz")
+    assert traj.positions.shape[0] == summary["arrival_steps"][0][0] + 1
+    assert np.all(traj.positions[0, 1] == [5.0, 5.0])

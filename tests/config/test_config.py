@@ -1,0 +1,95 @@
+"""Config loading and validation: every refusal names the key, the value and what is allowed."""
+
+import pytest
+
+from crestrl.config import Config, bundled_scenarios, load_config, resolve_config
+from crestrl.errors import ConfigError
+
+
+def test_bundled_scenarios_load():
+    names = bundled_scenarios()
+    assert {"single_leader", "leaders_cil", "leaders_coa", "leaders_followers"} <= set(names)
+    for name in names:
+        cfg = load_config(name)
+        assert isinstance(cfg, Config)
+        assert cfg.scenario.name == name
+
+
+def test_defaults_are_the_recommended_ones(single_leader):
+    p = single_leader.physics
+    assert (p.dt, p.mass, p.tau, p.force_gain) == (0.1, 1.0, 0.5, 0.4)
+    assert (p.repulsion_strength, p.repulsion_length, p.contact_mass) == (100.0, 0.08, 80.0)
+    assert single_leader.grid.spacing == 0.1
+    assert single_leader.c3a_substeps == 100
+    assert single_leader.episode.max_steps == 10000
+
+
+def test_top_row_placodes():
+    cfg = load_config("leaders_followers")
+    pos = cfg.placode_positions()
+    assert len(pos) == 20
+    assert all(y == pytest.approx(9.75) for _, y in pos)
+    assert pos[0][0] == pytest.approx(0.25) and pos[-1][0] == pytest.approx(9.75)
+
+
+def test_overrides_are_validated_like_the_file():
+    cfg = load_config("single_leader", ["arrival.rule=chain", "physics.tau=0.25", "seed=5"])
+    assert cfg.arrival.rule == "chain" and cfg.physics.tau == 0.25 and cfg.seed == 5
+
+
+@pytest.mark.parametrize(
+    ("overrides", "fragments"),
+    [
+        (["physics.taux=1"], ["physics.taux", "allowed", "tau"]),
+        (["nosuch.key=1"], ["nosuch", "allowed"]),
+        (["physics.tau=fast"], ["physics.tau", "'fast'", "number"]),
+        (["physics.tau=-1"], ["physics.tau", "-1", "> 0"]),
+        (["leaders.count=1.5"], ["leaders.count", "integer"]),
+        (["arrival.rule=bounce"], ["arrival.rule", "'bounce'", "'remove'", "'chain'"]),
+        (["c3a.enabled=true", "c3a.dt=0.004", "physics.dt=0.1"], ["c3a", "0.4", "0.25"]),
+        (["sdf1.dt=0.003"], ["sdf1", "0.3", "limit"]),
+        (["leaders.w_local=0.3"], ["leaders.w_local", "c3a.enabled"]),
+        (
+            ["start.layout=explicit", "start.positions=[[1.0, 1.0]]", "leaders.count=2"],
+            ["start.positions", "2"],
+        ),
+        (
+            [
+                "start.layout=explicit",
+                "leaders.count=2",
+                "start.positions=[[1.0, 1.0], [1.2, 1.0]]",
+            ],
+            ["overlap", "0.2"],
+        ),
+        (["start.layout=explicit", "start.positions=[[5.2, 5.0]]"], ["touches placode"]),
+        (["start.layout=explicit", "start.positions=[[0.1, 5.0]]"], ["inside the box"]),
+        (["physics.dt=0.1005"], ["whole number"]),
+    ],
+)
+def test_bad_values_are_refused_with_one_clear_line(overrides, fragments):
+    with pytest.raises(ConfigError) as info:
+        load_config("single_leader", overrides)
+    msg = str(info.value)
+    assert "\n" not in msg
+    for frag in fragments:
+        assert frag in msg, (frag, msg)
+
+
+def test_unknown_scenario_lists_the_bundled_ones():
+    with pytest.raises(ConfigError, match="single_leader"):
+        load_config("no_such_scenario")
+
+
+def test_resolved_config_round_trips_through_toml(tmp_path):
+    cfg = load_config("leaders_followers", ["seed=11"])
+    path = tmp_path / "c.toml"
+    path.write_text(cfg.to_toml())
+    assert load_config(path) == cfg
+    assert resolve_config(cfg.to_dict()) == cfg
+
+
+def test_malformed_toml(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text("[physics\ntau = 1\n")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load_config(path)

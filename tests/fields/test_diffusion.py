@@ -1,0 +1,248 @@
+"""Tests of the FTCS scheme of eq. 9: conservation, the heat kernel, stability, numba = NumPy."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+
+from crestrl.errors import ConfigError
+from crestrl.fields import (
+    Grid,
+    check_stability,
+    diffuse,
+    diffuse_batch,
+    diffuse_others,
+    diffuse_reference,
+    ftcs_step_reference,
+    stability_number,
+)
+
+GRID = Grid()
+N = GRID.n
+R = 0.1  # D dt / dx^2 with the paper's D = 1, dt = 0.001, dx = 0.1
+RADIUS = 0.25
+CASES = [
+    ("zero_flux", 0.0),
+    ("zero_flux", 0.002),
+    ("absorbing", 0.0),
+    ("absorbing", 0.002),
+]
+
+
+@pytest.fixture(autouse=True)
+def _raise_on_fp_errors() -> Iterator[None]:
+    with np.errstate(all="raise"):
+        yield
+
+
+def _centres(rng: np.random.Generator, count: int) -> np.ndarray:
+    # Include a source that overlaps a wall so held-versus-wall precedence is exercised.
+    pts = rng.uniform(0.5, 9.5, size=(count, 2))
+    pts[0] = (0.05, 3.0)
+    return pts
+
+
+def _held(centres: np.ndarray) -> np.ndarray:
+    return GRID.source_table(centres, RADIUS).ravel()
+
+
+# --- stability -------------------------------------------------------------------------------
+
+
+def test_stability_number_of_paper_settings() -> None:
+    assert stability_number(1.0, 0.001, 0.1) == pytest.approx(0.4, rel=1e-12)
+    assert stability_number(1.0, 0.001, 0.1, decay=2.0) == pytest.approx(0.402, rel=1e-12)
+    assert check_stability(1.0, 0.001, 0.1, name="c3a") == pytest.approx(0.1, rel=1e-12)
+    # Exactly on the limit (4 r = 1 up to rounding) is still accepted.
+    assert check_stability(1.0, 0.0025, 0.1) == pytest.approx(0.25, rel=1e-12)
+
+
+def test_unstable_dt_is_refused_with_the_number() -> None:
+    with pytest.raises(ConfigError) as info:
+        check_stability(1.0, 0.003, 0.1, name="c3a")
+    message = str(info.value)
+    assert message.startswith("c3a: D*dt/dx^2 = 0.3 exceeds the 2D FTCS limit 0.25")
+    assert "reduce dt to at most 0.0025" in message
+    assert "\n" not in message
+
+
+def test_decay_tightens_the_limit() -> None:
+    with pytest.raises(ConfigError, match=r"= 1\.05 exceeds .*at most 0\.00238095"):
+        check_stability(1.0, 0.0025, 0.1, decay=20.0, name="gdnf")
+
+
+@pytest.mark.parametrize(
+    ("D", "dt", "dx", "decay"),
+    [(0.0, 0.001, 0.1, 0.0), (1.0, -0.001, 0.1, 0.0), (1.0, 0.001, 0.0, 0.0), (1, 1e-3, 0.1, -1)],
+)
+def test_non_positive_parameters_are_refused(D: float, dt: float, dx: float, decay: float) -> None:
+    with pytest.raises(ConfigError, match="must be"):
+        check_stability(D, dt, dx, decay)
+
+
+def test_unknown_boundary_is_refused() -> None:
+    with pytest.raises(ConfigError, match="periodic"):
+        ftcs_step_reference(np.zeros((5, 5)), R, 0.0, "periodic")
+
+
+# --- physics of the reference and the kernel --------------------------------------------------
+
+
+def test_mass_is_conserved_with_zero_flux_walls() -> None:
+    C0 = np.random.default_rng(0).random(GRID.shape)
+    mass0 = GRID.integrate(C0)
+    none = np.empty(0, dtype=np.int64)
+    ref = diffuse_reference(C0, none, 1.0, R, 0.0, "zero_flux", 2000)
+    compiled = C0.copy()
+    diffuse(compiled, none, 1.0, R, 0.0, False, 2000, np.empty_like(compiled))
+    assert abs(GRID.integrate(ref) - mass0) / mass0 < 1e-10
+    assert abs(GRID.integrate(compiled) - mass0) / mass0 < 1e-10
+    # The field really did diffuse: the random field has almost flattened.
+    assert np.ptp(ref) < 0.05 * np.ptp(C0)
+
+
+def test_point_pulse_matches_the_heat_kernel() -> None:
+    dx, D, t = GRID.spacing, 1.0, 0.5
+    dt = 0.001
+    C0 = np.zeros(GRID.shape)
+    C0[N // 2, N // 2] = 1.0 / dx**2  # unit mass at the centre node (5, 5)
+    r = check_stability(D, dt, dx)
+    C = C0.copy()
+    diffuse(C, np.empty(0, dtype=np.int64), 1.0, r, 0.0, False, round(t / dt), np.empty_like(C))
+    x = GRID.coords
+    r2 = (x[None, :] - 5.0) ** 2 + (x[:, None] - 5.0) ** 2
+    exact = np.exp(-r2 / (4.0 * D * t)) / (4.0 * np.pi * D * t)
+    error = np.abs(C - exact).max() / exact.max()
+    assert error < 0.02
+    assert GRID.integrate(C) == pytest.approx(1.0, rel=1e-12)
+
+
+def test_absorbing_walls_are_zero_except_held_nodes() -> None:
+    centres = np.array([(0.0, 5.0), (5.0, 5.0)])
+    held = _held(centres)
+    C = np.random.default_rng(1).random(GRID.shape)
+    diffuse(C, held, 1.0, R, 0.0, True, 7, np.empty_like(C))
+    edge = np.zeros(GRID.shape, dtype=bool)
+    edge[0, :] = edge[-1, :] = edge[:, 0] = edge[:, -1] = True
+    on_source = np.zeros(N * N, dtype=bool)
+    on_source[held[held >= 0]] = True
+    on_source = on_source.reshape(GRID.shape)
+    assert np.abs(C[edge & ~on_source]).max() == 0.0
+    assert (C[on_source] == 1.0).all()
+    assert on_source[edge].sum() == 5  # the wall column of the source at x = 0
+
+
+def test_zero_substeps_only_holds() -> None:
+    held = np.array([3, -1, 7], dtype=np.int64)
+    C = np.zeros(GRID.shape)
+    diffuse(C, held, 2.5, R, 0.0, False, 0, np.empty_like(C))
+    assert C.sum() == 5.0
+    assert C.flat[3] == 2.5
+
+
+# --- numba kernels equal the NumPy reference --------------------------------------------------
+
+
+@pytest.mark.parametrize(("boundary", "decay_dt"), CASES)
+def test_diffuse_equals_reference_with_moving_sources(boundary: str, decay_dt: float) -> None:
+    rng = np.random.default_rng(2)
+    centres = _centres(rng, 4)
+    ref = rng.random(GRID.shape)
+    compiled = ref.copy()
+    work = np.empty_like(compiled)
+    for substeps in (17, 100, 1, 0, 10):  # odd counts end in the scratch buffer
+        held = _held(centres)
+        ref = diffuse_reference(ref, held, 1.0, R, decay_dt, boundary, substeps)
+        diffuse(compiled, held, 1.0, R, decay_dt, boundary == "absorbing", substeps, work)
+        centres = centres + rng.normal(0.0, 0.3, size=centres.shape)
+    assert np.abs(compiled - ref).max() <= 1e-12
+    assert ref.max() > 0.5  # not a trivially empty field
+
+
+@pytest.mark.parametrize(("boundary", "decay_dt"), CASES)
+def test_diffuse_others_equals_separate_reference_runs(boundary: str, decay_dt: float) -> None:
+    rng = np.random.default_rng(4)
+    S, F = 4, 6
+    centres = _centres(rng, S)
+    exclude = np.array([0, 1, 2, 3, -1, 1], dtype=np.int64)
+    fields = rng.random((F, N, N))
+    refs = [f.copy() for f in fields]
+    work = np.empty_like(fields)
+    for step, substeps in enumerate((13, 100)):
+        table = GRID.source_table(centres, RADIUS)
+        if step == 1:
+            table[2] = -1  # source 2 holds nothing this step
+        diffuse_others(
+            fields, table, exclude, 1.0, R, decay_dt, boundary == "absorbing", substeps, work
+        )
+        for f in range(F):
+            held = np.concatenate([table[s] for s in range(S) if s != exclude[f]])
+            refs[f] = diffuse_reference(refs[f], held, 1.0, R, decay_dt, boundary, substeps)
+        centres = centres + rng.normal(0.0, 0.3, size=centres.shape)
+    assert np.abs(fields - np.stack(refs)).max() <= 1e-12
+    # The field that excludes source 1 is not held there; the one that holds all sources is.
+    own = table[1][table[1] >= 0]
+    assert (fields[4].flat[own] == 1.0).all()
+    assert fields[1].flat[own].min() < 0.99
+
+
+@pytest.mark.parametrize(("boundary", "decay_dt"), CASES)
+def test_diffuse_batch_equals_reference_per_world(boundary: str, decay_dt: float) -> None:
+    rng = np.random.default_rng(5)
+    F = 5
+    fields = rng.random((F, N, N))
+    rows = [_held(_centres(rng, 1 + f)) for f in range(F)]
+    width = max(len(r) for r in rows)
+    held = np.full((F, width), -1, dtype=np.int64)
+    for f, r in enumerate(rows):
+        held[f, : len(r)] = r
+    refs = [diffuse_reference(fields[f], held[f], 1.0, R, decay_dt, boundary, 31) for f in range(F)]
+    diffuse_batch(
+        fields, held, 1.0, R, decay_dt, boundary == "absorbing", 31, np.empty_like(fields)
+    )
+    assert np.abs(fields - np.stack(refs)).max() <= 1e-12
+
+
+@pytest.mark.parametrize("boundary", ["zero_flux", "absorbing"])
+def test_float32_stays_float32_and_close_to_float64(boundary: str) -> None:
+    rng = np.random.default_rng(6)
+    held = _held(_centres(rng, 3))
+    C64 = rng.random(GRID.shape)
+    ref64 = diffuse_reference(C64, held, 1.0, R, 0.002, boundary, 100)
+    ref32 = diffuse_reference(C64.astype(np.float32), held, 1.0, R, 0.002, boundary, 100)
+    C32 = C64.astype(np.float32)
+    diffuse(C32, held, 1.0, R, 0.002, boundary == "absorbing", 100, np.empty_like(C32))
+    assert C32.dtype == np.float32
+    assert ref32.dtype == np.float32
+    assert np.abs(C32 - ref64).max() <= 1e-5
+    assert np.abs(ref32 - ref64).max() <= 1e-5
+
+
+@pytest.mark.parametrize("shape", [(2, 2), (3, 2), (4, 7)])
+def test_tiny_and_rectangular_fields_equal_reference(shape: tuple[int, int]) -> None:
+    rng = np.random.default_rng(7)
+    held = np.array([1, -1], dtype=np.int64)
+    for boundary in ("zero_flux", "absorbing"):
+        C = rng.random(shape)
+        ref = diffuse_reference(C, held, 1.0, 0.2, 0.01, boundary, 9)
+        diffuse(C, held, 1.0, 0.2, 0.01, boundary == "absorbing", 9, np.empty_like(C))
+        assert np.abs(C - ref).max() <= 1e-12
+
+
+def test_kernels_refuse_mismatched_scratch() -> None:
+    one = np.zeros(1, dtype=np.int64)
+    with pytest.raises(ValueError, match="work must have"):
+        diffuse(np.zeros((5, 5)), one, 1.0, R, 0.0, False, 3, np.zeros((4, 4)))
+    with pytest.raises(ValueError, match="work must have"):
+        diffuse_batch(
+            np.zeros((3, 5, 5)),
+            one.reshape(1, 1).repeat(3, 0),
+            1.0,
+            R,
+            0.0,
+            False,
+            3,
+            np.zeros((3, 4, 4)),
+        )

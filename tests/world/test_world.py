@@ -1,0 +1,191 @@
+"""The world as a whole: terminal speed, walls, dense clusters, arrival, C3a sensing."""
+
+import numpy as np
+import pytest
+
+from crestrl.config import load_config
+from crestrl.policies import GradientPolicy
+from crestrl.world import ARRIVED, MOVING, REMOVED, World
+
+
+def _world(name="single_leader", *sets):
+    return World(load_config(name, list(sets)))
+
+
+def test_free_cell_reaches_terminal_speed_in_the_world():
+    w = _world()
+    w.reset(positions=np.array([[1.0, 1.0]]))
+    for _ in range(40):
+        w.step(np.array([[[1.0, 0.0]]]))
+    speed = np.hypot(*w.velocities[0, 0])
+    assert speed == pytest.approx(0.4 * 0.5 / 1.0, rel=0.01)
+    assert w.positions[0, 0, 1] == pytest.approx(1.0, abs=1e-12)
+
+
+def test_cell_pressed_against_a_wall_stays_inside():
+    w = _world()
+    w.reset(positions=np.array([[1.0, 3.0]]))
+    xs, vs = [], []
+    for _ in range(1000):
+        w.step(np.array([[[-1.0, -1.0]]]))
+        xs.append(w.positions[0, 0].copy())
+        vs.append(np.hypot(*w.velocities[0, 0]))
+    xs = np.array(xs)
+    r = 0.25
+    assert xs.min() > 0.0  # the centre never leaves the box
+    assert xs.min() > r - 0.05  # penetration into the wall stays small
+    # Eq. 2 jumps from 0 to B at contact, so a pressed cell chatters at the wall instead of
+    # resting; the chatter (measured: up to 0.051) stays well below the terminal speed 0.2.
+    assert max(vs[500:]) < 0.1
+    assert np.abs(xs[500:] - r).max() < 0.02
+
+
+def test_forty_cells_pushed_together_stay_stable():
+    cfg = load_config(
+        "leaders_cil",
+        ["leaders.count=40", "placodes.positions=[[0.3, 9.7]]", "episode.max_steps=5000"],
+    )
+    w = World(cfg)
+    w.reset(np.random.default_rng(3))
+    centre = np.array([5.0, 5.0])
+    max_speed, min_dist = 0.0, np.inf
+    iu = np.triu_indices(40, 1)
+    for _ in range(2000):
+        w.step(centre - w.cell_positions)
+        v = np.hypot(*w.velocities[0, :40].T)
+        max_speed = max(max_speed, float(v.max()))
+        p = w.cell_positions[0]
+        diff = p[:, None] - p[None]
+        min_dist = min(min_dist, float(np.sqrt((diff**2).sum(-1))[iu].min()))
+    assert np.all(w.states[0, :40] == MOVING)
+    assert max_speed < 1.0
+    assert min_dist > 0.35
+    # the cluster really is packed: mean nearest-neighbour distance near one diameter
+    p = w.cell_positions[0]
+    diff = p[:, None] - p[None]
+    dist = np.sqrt((diff**2).sum(-1)) + np.eye(40) * 99
+    assert dist.min(axis=1).mean() < 0.55
+
+
+def test_arrival_on_touching_the_placode_and_removal():
+    w = _world()
+    w.reset(positions=np.array([[4.0, 5.0]]))
+    steps = 0
+    while True:
+        res = w.step(np.array([[[1.0, 0.0]]]))
+        steps += 1
+        if res.terminated[0]:
+            break
+        gap = np.hypot(*(w.positions[0, 0] - w.placode_positions[0]))
+        assert gap > 0.5
+    assert w.arrival_step[0, 0] == steps
+    assert w.states[0, 0] == REMOVED
+    assert np.hypot(*(w.positions[0, 0] - w.placode_positions[0])) <= 0.5
+    # an ended world is not stepped again
+    before = w.positions.copy()
+    res = w.step(np.array([[[1.0, 0.0]]]))
+    assert not res.stepped[0] and w.step_count[0] == steps
+    np.testing.assert_array_equal(w.positions, before)
+
+
+def test_chain_arrival_counts_arrived_cells():
+    cfg = load_config(
+        "leaders_cil",
+        [
+            "leaders.count=2",
+            "arrival.rule=chain",
+            "start.layout=explicit",
+            "start.positions=[[4.2, 5.0], [3.5, 5.0]]",
+        ],
+    )
+    w = World(cfg)
+    w.reset()
+    for _ in range(200):
+        res = w.step(np.array([[[1.0, 0.0], [1.0, 0.0]]]))
+        if res.terminated[0]:
+            break
+    assert res.terminated[0]
+    assert np.all(w.states[0, :2] == ARRIVED)
+    assert w.arrival_step[0, 0] < w.arrival_step[0, 1]
+    # the second cell touched the first (frozen) cell, not the placode
+    assert np.hypot(*(w.positions[0, 1] - w.placode_positions[0])) > 0.5
+
+
+def test_lone_cell_senses_no_c3a_of_its_own():
+    w = _world("leaders_coa", "leaders.count=1", "leaders.w_local=0.3")
+    w.reset(positions=np.array([[2.0, 2.0]]))
+    for _ in range(50):
+        w.step(np.array([[[1.0, 0.3]]]))
+        s = w.sense()
+        assert np.all(s.c3a == 0.0)
+    assert w.c3a is not None and w.c3a.max() == pytest.approx(1.0)
+
+
+def test_c3a_of_a_neighbour_points_to_it():
+    w = _world(
+        "leaders_coa",
+        "leaders.count=2",
+        "start.layout=explicit",
+        "start.positions=[[1.5, 5.0], [3.0, 5.0]]",
+    )
+    w.reset()
+    for _ in range(20):
+        w.step(np.zeros((1, 2, 2)))
+    s = w.sense()
+    np.testing.assert_allclose(s.c3a[0, 0], [1.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(s.c3a[0, 1], [-1.0, 0.0], atol=1e-9)
+
+
+def test_gradient_policy_single_leader_episode_is_deterministic():
+    w = _world()
+    pol = GradientPolicy(w.w_local)
+    out = []
+    for _ in range(2):
+        s = w.reset(np.random.default_rng(7))
+        n = 0
+        while True:
+            r = w.step(pol.act(s))
+            s = w.sense()
+            n += 1
+            if r.terminated[0] or r.truncated[0]:
+                break
+        out.append((n, w.positions.copy()))
+    assert out[0][0] == out[1][0]
+    np.testing.assert_array_equal(out[0][1], out[1][1])
+
+
+@pytest.mark.parametrize("scenario", ["leaders_cil", "leaders_coa", "leaders_followers"])
+def test_compiled_step_equals_the_reference(scenario):
+    """The fused cell-list leapfrog equals the readable dense NumPy path."""
+    runs = []
+    for neighbors in ("cell_list", "dense"):
+        w = _world(scenario, f"physics.neighbors={neighbors}")
+        pol = GradientPolicy(w.w_local)
+        s = w.reset(np.random.default_rng(5))
+        for _ in range(60):
+            w.step(pol.act(s), s)
+            s = w.sense()
+        runs.append((w.positions.copy(), w.velocities.copy(), w.arrival_step.copy()))
+    np.testing.assert_allclose(runs[0][0], runs[1][0], rtol=0, atol=1e-10)
+    np.testing.assert_allclose(runs[0][1], runs[1][1], rtol=0, atol=1e-10)
+    np.testing.assert_array_equal(runs[0][2], runs[1][2])
+
+
+def test_batched_worlds_equal_single_worlds():
+    cfg = load_config("leaders_coa", ["leaders.count=4"])
+    starts = [np.random.default_rng(s) for s in (1, 2, 3)]
+    batch = World(cfg, n_worlds=3)
+    pol = GradientPolicy(batch.w_local)
+    s = batch.reset(starts)
+    for _ in range(30):
+        batch.step(pol.act(s))
+        s = batch.sense()
+    for b, seed in enumerate((1, 2, 3)):
+        one = World(cfg)
+        s1 = one.reset(np.random.default_rng(seed))
+        for _ in range(30):
+            one.step(pol.act(s1))
+            s1 = one.sense()
+        np.testing.assert_array_equal(one.positions[0], batch.positions[b])
+        assert one.c3a_others is not None and batch.c3a_others is not None
+        np.testing.assert_array_equal(one.c3a_others[0], batch.c3a_others[b])
