@@ -33,6 +33,7 @@ __all__ = [
     "C3aConfig",
     "CellTypeConfig",
     "Config",
+    "EnvConfig",
     "EpisodeConfig",
     "GridConfig",
     "PhysicsConfig",
@@ -194,6 +195,24 @@ class EpisodeConfig:
 
 
 @dataclass(frozen=True)
+class EnvConfig:
+    observation: tuple[Literal["position", "sdf1", "c3a"], ...] = _flist(
+        (),
+        "Observed features, in this order (MODEL_NOTES 3.5): 'position' (x, y rescaled to "
+        "(-0.5, 0.5)), 'sdf1' and 'c3a' (unit gradient directions). Empty = per cell type: "
+        "position, then sdf1 unless w_local = 1, then c3a when w_local > 0 (what the reward "
+        "needs).",
+    )
+    action: Literal["angle", "direction"] = _f(
+        "angle",
+        "'angle': one value a in [-1, 1] mapped to psi = pi (a + 1) (paper); 'direction': a "
+        "2-D vector whose direction is the force direction (no wrap, no saturation).",
+    )
+    step_reward: float = _f(-0.1, "R_step for every step that does not arrive (paper: -0.1).")
+    arrival_reward: float = _f(0.0, "R_step on the step a cell arrives (paper: 0).")
+
+
+@dataclass(frozen=True)
 class Config:
     """The whole scenario. Sections mirror the TOML tables."""
 
@@ -211,6 +230,7 @@ class Config:
     c3a: C3aConfig = field(default_factory=C3aConfig)
     arrival: ArrivalConfig = field(default_factory=ArrivalConfig)
     episode: EpisodeConfig = field(default_factory=EpisodeConfig)
+    env: EnvConfig = field(default_factory=EnvConfig)
 
     @property
     def n_cells(self) -> int:

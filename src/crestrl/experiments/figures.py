@@ -31,7 +31,9 @@ def direction_map(
     ax: Axes, points: NDArray[np.float64], directions: NDArray[np.float64], title: str
 ) -> None:
     """Unit force directions at grid points (Fig. 4A/B)."""
-    ax.quiver(points[:, 0], points[:, 1], directions[:, 0], directions[:, 1], angles="xy")
+    ax.quiver(
+        points[:, 0], points[:, 1], directions[:, 0], directions[:, 1], angles="xy", color="c"
+    )
     ax.set_title(title)
     ax.set_aspect("equal")
 
