@@ -33,6 +33,7 @@ __all__ = [
     "C3aConfig",
     "CellTypeConfig",
     "Config",
+    "DDPGConfig",
     "EnvConfig",
     "EpisodeConfig",
     "GridConfig",
@@ -40,6 +41,7 @@ __all__ = [
     "PlacodeConfig",
     "Sdf1Config",
     "StartConfig",
+    "TrainConfig",
     "apply_overrides",
     "bundled_scenarios",
     "load_config",
@@ -195,6 +197,221 @@ class EpisodeConfig:
 
 
 @dataclass(frozen=True)
+class DDPGConfig:
+    """Hyper-parameters of one DDPG learner (actor, critic, replay, exploration)."""
+
+    hidden: tuple[int, ...] = _f(
+        (64, 128, 64),
+        "Widths of the hidden ReLU layers of actor and critic (paper: 64-128-64, He init).",
+    )
+    action: Literal["angle", "direction"] = _f(
+        "angle",
+        "Action parameterisation. 'angle' (paper): one tanh output a in [-1, 1], force angle "
+        "psi = pi (a + 1); it wraps at psi = 0 / 2 pi, which a continuous actor cannot follow "
+        "(MODEL_NOTES 3.9). 'direction': two unbounded outputs u, the force points along "
+        "u / |u|; the critic sees that unit vector.",
+    )
+    direction_norm_penalty: float = _f(
+        1e-2,
+        "Weight of (|u| - 1)^2 in the actor loss for action 'direction': keeps |u| near 1 so "
+        "u / |u| stays well conditioned.",
+        min=0.0,
+    )
+    actor_lr: float = _f(1e-4, "Adam learning rate of the actor (paper: 1e-4).", gt=0.0)
+    critic_lr: float = _f(
+        1e-4,
+        "Adam learning rate of the critic (paper: 1e-4; the authors' code used 1e-3).",
+        gt=0.0,
+    )
+    target_rate: float = _f(
+        0.1,
+        "Soft target update rate phi, theta' <- phi theta + (1 - phi) theta' (paper eq. 14: 0.1).",
+        gt=0.0,
+        max=1.0,
+    )
+    gamma: float = _f(
+        1.0,
+        "Discount factor (paper: 1.0 for leaders, 0.0 for followers). gamma = 1 has no finite "
+        "value for states that never terminate; MODEL_NOTES 5 used 0.99-0.995.",
+        min=0.0,
+        max=1.0,
+    )
+    batch_size: int = _f(64, "Minibatch size of one update.", min=1)
+    memory_size: int = _f(10000, "Replay capacity in transitions (authors' code: 10,000).", min=1)
+    learning_starts: int = _f(
+        10000,
+        "Transitions stored before updates begin (paper: training starts when the memory is "
+        "full, so the default equals memory_size). Must not exceed memory_size.",
+        min=0,
+    )
+    updates_per_step: int = _f(
+        1, "Gradient updates per call of DDPG.train_step (one per env step by default).", min=0
+    )
+    reward_scale: float = _f(
+        1.0, "Factor applied to rewards when they are stored in the replay memory.", gt=0.0
+    )
+    grad_clip: float = _f(
+        0.0,
+        "Maximum global gradient norm of each network per update; 0 turns clipping off.",
+        min=0.0,
+    )
+    noise: Literal["ou", "gaussian_angle"] = _f(
+        "ou",
+        "Exploration noise. 'ou' (paper): an Ornstein-Uhlenbeck process per slot, added to the "
+        "angle action a (then clipped to [-1, 1]) or, for action 'direction', pi times its value "
+        "used as a rotation angle. 'gaussian_angle': independent normal rotations of the force "
+        "direction with standard deviation angle_sigma.",
+    )
+    ou_theta: float = _f(0.15, "OU mean-reversion rate theta (paper: 0.15).", gt=0.0)
+    ou_sigma: float = _f(0.2, "OU diffusion sigma (paper's delta: 0.2).", min=0.0)
+    ou_dt: float = _f(
+        1.0,
+        "OU time step: x += theta (0 - x) dt + sigma sqrt(dt) N(0, 1) per decision. The "
+        "stationary std stays sigma / sqrt(2 theta); a smaller dt only lengthens the correlation "
+        "(1 / (theta dt) decisions). Must keep theta dt <= 1.",
+        gt=0.0,
+    )
+    angle_sigma: float = _f(
+        0.5,
+        "Standard deviation in radians of the rotation drawn by noise 'gaussian_angle' "
+        "(MODEL_NOTES 5 decayed 0.5 -> 0.05).",
+        min=0.0,
+    )
+    sigma_final: float = _f(
+        0.01,
+        "Noise sigma (ou_sigma or angle_sigma, whichever noise is active) reached at the end of "
+        "the linear decay (authors' code: OU 0.2 -> 0.01). Unused when sigma_decay_steps = 0.",
+        min=0.0,
+    )
+    sigma_decay_steps: int = _f(
+        0,
+        "Env steps over which the noise sigma decays linearly to sigma_final; 0 = no decay "
+        "(the paper states none).",
+        min=0,
+    )
+    torch_threads: int = _f(
+        1,
+        "torch.set_num_threads value applied when an agent is built (small MLPs run fastest on "
+        "one thread); 0 leaves torch's setting alone.",
+        min=0,
+    )
+
+    def __post_init__(self) -> None:
+        # The config loader checks the numeric limits before building; this repeats the check
+        # for direct construction and adds the checks that involve several fields.
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                continue
+            meta = f.metadata
+            bad = (
+                ("min" in meta and value < meta["min"], f">= {meta.get('min')}"),
+                ("max" in meta and value > meta["max"], f"<= {meta.get('max')}"),
+                ("gt" in meta and value <= meta["gt"], f"> {meta.get('gt')}"),
+                ("lt" in meta and value >= meta["lt"], f"< {meta.get('lt')}"),
+            )
+            for failed, rule in bad:
+                if failed:
+                    raise ConfigError(f"{f.name} = {value!r} is out of range; it must be {rule}")
+        if any(isinstance(h, bool) or not isinstance(h, int) or h < 1 for h in self.hidden):
+            raise ConfigError(f"hidden = {list(self.hidden)} must list positive integers")
+        if self.action not in ("angle", "direction"):
+            raise ConfigError(f"action = {self.action!r}; choose 'angle' or 'direction'")
+        if self.noise not in ("ou", "gaussian_angle"):
+            raise ConfigError(f"noise = {self.noise!r}; choose 'ou' or 'gaussian_angle'")
+        if self.learning_starts > self.memory_size:
+            raise ConfigError(
+                f"learning_starts = {self.learning_starts} exceeds memory_size = "
+                f"{self.memory_size}; updates would never begin"
+            )
+        if self.batch_size > self.memory_size:
+            raise ConfigError(
+                f"batch_size = {self.batch_size} exceeds memory_size = {self.memory_size}"
+            )
+        if self.ou_theta * self.ou_dt > 1.0:
+            raise ConfigError(
+                f"ou_theta * ou_dt = {self.ou_theta * self.ou_dt:g} must be <= 1 (the Euler OU "
+                "step overshoots the mean otherwise)"
+            )
+
+    @property
+    def sigma(self) -> float:
+        """Initial noise sigma of the active noise (ou_sigma or angle_sigma)."""
+        return self.ou_sigma if self.noise == "ou" else self.angle_sigma
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """How training gathers data and when it stops (the learner itself: [leader_agent])."""
+
+    n_worlds: int = _f(
+        1,
+        "Worlds stepped together to collect transitions (paper: 1; MODEL_NOTES 5: 32 worlds "
+        "through the compiled simulator gave far more data per minute).",
+        min=1,
+        max=4096,
+    )
+    action_repeat: int = _f(
+        1,
+        "Env steps each training decision is held for; its reward is the discounted sum over "
+        "those steps and it bootstraps with gamma^k (MODEL_NOTES 5: the decisive change). "
+        "Evaluation always decides every step.",
+        min=1,
+        max=1000,
+    )
+    episode_max_steps: int = _f(
+        0,
+        "Cap on training episodes, which are then truncated and bootstrapped (0 = "
+        "episode.max_steps, as in the paper). Evaluation uses episode.max_steps.",
+        min=0,
+    )
+    total_env_steps: int = _f(
+        1_000_000,
+        "Training budget in env steps, summed over worlds (one world-step each).",
+        min=1,
+    )
+    max_episodes: int = _f(
+        0, "Also stop after this many finished training episodes (0 = no cap).", min=0
+    )
+    max_minutes: float = _f(
+        0.0, "Also stop after this much wall time (0 = no limit; not reproducible).", min=0.0
+    )
+    finetune_fraction: float = _f(
+        0.0,
+        "Final fraction of total_env_steps trained with learning rates times "
+        "finetune_lr_factor (MODEL_NOTES 5 cut them 5x).",
+        min=0.0,
+        max=1.0,
+    )
+    finetune_lr_factor: float = _f(0.2, "Learning-rate factor of the fine-tuning phase.", gt=0.0)
+    checkpoint_every: int = _f(500, "Write a checkpoint every this many finished episodes.", min=1)
+    log_every: int = _f(
+        20_000, "Write scalar logs (CSV, TensorBoard) every this many env steps.", min=1
+    )
+    eval_every: int = _f(
+        0,
+        "Run a quick evaluation (direction error, arrival on eval_episodes starts) every this "
+        "many env steps (0 = only at the end).",
+        min=0,
+    )
+    eval_episodes: int = _f(500, "Episodes of each quick evaluation.", min=1)
+    init_from: str = _f(
+        "", "A previous run directory whose final networks initialise this run (paper 3.2)."
+    )
+    sim_threads: int = _f(
+        1,
+        "numba threads of the simulator during training (0 = leave numba's setting). One is "
+        "fastest beside one torch thread on a shared 2-core machine.",
+        min=0,
+    )
+    use_target_actor: bool = _f(
+        False,
+        "Evaluate and export the target actor (a Polyak average of the actor) instead of the "
+        "online one: it does not swing between updates.",
+    )
+
+
+@dataclass(frozen=True)
 class EnvConfig:
     observation: tuple[Literal["position", "sdf1", "c3a"], ...] = _flist(
         (),
@@ -231,6 +448,9 @@ class Config:
     arrival: ArrivalConfig = field(default_factory=ArrivalConfig)
     episode: EpisodeConfig = field(default_factory=EpisodeConfig)
     env: EnvConfig = field(default_factory=EnvConfig)
+    leader_agent: DDPGConfig = field(default_factory=DDPGConfig)
+    follower_agent: DDPGConfig = field(default_factory=lambda: DDPGConfig(gamma=0.0))
+    train: TrainConfig = field(default_factory=TrainConfig)
 
     @property
     def n_cells(self) -> int:

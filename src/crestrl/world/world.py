@@ -411,12 +411,37 @@ class World:
 
     # ------------------------------------------------------------------ sensing
 
+    def sdf1_gradient(self, points: Array) -> Array:
+        """Raw Sdf1 gradient at arbitrary points (M, 2) -> (M, 2) (bilinear, see fields)."""
+        cfg = self.config
+        pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
+        return fk.gradient_at_nb(self.sdf1, pts, cfg.grid.spacing, cfg.sdf1.boundary == "absorbing")
+
+    def probe(self, points: Array) -> Sensing:
+        """What a lone cell would sense at each of ``points`` (M, 2): one world of M probes.
+
+        Only Sdf1 is sensed (C3a reads zero); used to map a policy over the box (Fig. 4).
+        """
+        pts = np.asarray(points, dtype=np.float64).reshape(1, -1, 2)
+        g = self.sdf1_gradient(pts).reshape(pts.shape)
+        zeros = np.zeros_like(g)
+        m = pts.shape[1]
+        return Sensing(
+            positions=pts.copy(),
+            sdf1=unit(g),
+            c3a=zeros,
+            sdf1_norm=np.hypot(g[..., 0], g[..., 1]),
+            c3a_norm=zeros[..., 0],
+            kinds=np.full((1, m), LEADER, dtype=np.int8),
+            moving=np.ones((1, m), dtype=bool),
+        )
+
     def sense(self) -> Sensing:
         """Gradients at every NC cell's centre (see :class:`Sensing`)."""
         cfg = self.config
         nb, nc = self.n_worlds, self.n_cells
         pos = np.ascontiguousarray(self.positions[:, :nc]).reshape(nb * nc, 2)
-        g_s = fk.gradient_at_nb(self.sdf1, pos, cfg.grid.spacing, cfg.sdf1.boundary == "absorbing")
+        g_s = self.sdf1_gradient(pos)
         if self.c3a is None:
             g_c = np.zeros_like(pos)
         elif self.c3a_others is not None:

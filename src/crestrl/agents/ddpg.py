@@ -1,0 +1,467 @@
+"""Deep deterministic policy gradient learner (paper section 2.3, algorithm of Fig. 3).
+
+One :class:`DDPG` holds an actor mu(s), a critic Q(s, a), their target copies mu' and Q', two
+Adam optimisers, a replay memory and one exploration-noise process per environment slot. It does
+not know the environment: a training loop calls
+
+    raw, directions = agent.act(obs, explore=True)      # directions (B, 2) drive the cells
+    agent.store(obs, raw, reward, next_obs, discount)   # discount from discount_for(...)
+    logs = agent.train_step()                           # updates_per_step updates, or {}
+
+and evaluation calls :meth:`DDPG.policy_directions`. All randomness (initial weights, noise,
+minibatches) comes from the ``seed`` given to the constructor, through private generators: the
+global NumPy and torch random states are neither read nor advanced.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import os
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from numpy.typing import ArrayLike, NDArray
+from torch import nn
+
+from crestrl.agents.networks import Actor, Critic
+from crestrl.agents.noise import GaussianAngleNoise, LinearSchedule, OUNoise
+from crestrl.agents.replay import ReplayBuffer, ReplaySample
+from crestrl.config import DDPGConfig
+
+__all__ = ["DDPG", "discount_for", "soft_update", "td_target"]
+
+_FORMAT = 1  # version of the state_dict layout
+
+Noise = OUNoise | GaussianAngleNoise
+
+
+# ----------------------------------------------------------------------------- pure functions
+
+
+def td_target(reward: torch.Tensor, discount: torch.Tensor, next_q: torch.Tensor) -> torch.Tensor:
+    """Critic regression target y = r + discount * Q'(s', mu'(s')) (paper Fig. 3).
+
+    The paper writes y_i = r_i + gamma Q'(s_{i+1}, mu'(s_{i+1})); ``discount`` generalises gamma
+    per transition: 0 at termination (y = r), gamma^k for a non-terminal decision held k steps
+    (a truncated episode bootstraps like any other). All three arguments share one shape.
+    """
+    return reward + discount * next_q
+
+
+def discount_for(gamma: float, steps: ArrayLike, terminated: ArrayLike) -> NDArray[np.float32]:
+    """Bootstrap factor of transitions: gamma^steps where not terminated, 0 where terminated.
+
+    ``steps`` (>= 1) is how many env steps the decision was held (1 without action repeat);
+    ``terminated`` is true when the episode ended by reaching its goal during those steps, not
+    by the step cap (truncation keeps gamma^steps). Broadcasts; returns float32 of that shape.
+    """
+    if not 0.0 <= gamma <= 1.0:
+        raise ValueError(f"gamma = {gamma} must lie in [0, 1]")
+    k = np.asarray(steps)
+    if np.any(k < 1):
+        raise ValueError("steps must be >= 1")
+    done = np.asarray(terminated, dtype=bool)
+    return np.where(done, 0.0, np.power(float(gamma), k)).astype(np.float32)
+
+
+def _paired_tensors(target: nn.Module, source: nn.Module) -> Iterator[tuple[Any, Any]]:
+    t_items = [*target.named_parameters(), *target.named_buffers()]
+    s_items = [*source.named_parameters(), *source.named_buffers()]
+    if [n for n, _ in t_items] != [n for n, _ in s_items]:
+        raise ValueError("soft_update: target and source have different parameters/buffers")
+    for (_, t), (_, s) in zip(t_items, s_items, strict=True):
+        yield t, s
+
+
+@torch.no_grad()
+def soft_update(target: nn.Module, source: nn.Module, rate: float) -> None:
+    """theta' <- theta' + rate (theta - theta') for every parameter and buffer, in place.
+
+    This is the paper's eq. 14, theta' <- phi theta + (1 - phi) theta' with phi = ``rate``;
+    rate 1 copies the source. Integer buffers (counters) cannot be mixed and are copied.
+    """
+    if not 0.0 <= rate <= 1.0:
+        raise ValueError(f"soft update rate {rate} must lie in [0, 1]")
+    for t, s in _paired_tensors(target, source):
+        if t.is_floating_point():
+            t.lerp_(s, rate)
+        else:
+            t.copy_(s)
+
+
+# ----------------------------------------------------------------------------- helpers
+
+
+def _to_torch_tree(obj: Any) -> Any:
+    """NumPy arrays -> tensors, recursively, so a checkpoint loads with weights_only=True."""
+    if isinstance(obj, np.ndarray):
+        return torch.from_numpy(np.ascontiguousarray(obj))
+    if isinstance(obj, dict):
+        return {k: _to_torch_tree(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return type(obj)(_to_torch_tree(v) for v in obj)
+    return obj
+
+
+def _rotate(u: NDArray[np.float32], angle: NDArray[np.float64]) -> NDArray[np.float32]:
+    """Rotate the 2-D rows of u (B, 2) counter-clockwise by angle (B,) radians."""
+    c, s = np.cos(angle), np.sin(angle)
+    x, y = u[:, 0], u[:, 1]
+    return np.stack((c * x - s * y, s * x + c * y), axis=-1).astype(np.float32)
+
+
+def _mean_logs(logs: list[dict[str, float]]) -> dict[str, float]:
+    return {k: float(np.mean([d[k] for d in logs])) for k in logs[0]}
+
+
+# ----------------------------------------------------------------------------- the learner
+
+
+class DDPG:
+    """DDPG agent for ``obs_dim``-dimensional states (paper Fig. 3), see the module docstring.
+
+    Attributes used by training loops: ``actor``, ``critic``, ``actor_target``,
+    ``critic_target``, ``replay`` (a :class:`ReplayBuffer` of ``config.memory_size``),
+    ``updates`` (gradient updates done) and ``env_steps`` (exploring :meth:`act` calls so far;
+    it drives the noise decay, and a loop that counts env steps differently, e.g. with action
+    repeat, may assign it).
+    """
+
+    def __init__(self, obs_dim: int, config: DDPGConfig, seed: int) -> None:
+        if obs_dim < 1:
+            raise ValueError(f"obs_dim = {obs_dim} must be >= 1")
+        self.obs_dim = int(obs_dim)
+        self.config = config
+        self.seed = int(seed)
+        if config.torch_threads > 0:
+            # Process-wide; small MLPs on many threads are slower and fight the simulator.
+            torch.set_num_threads(config.torch_threads)
+
+        # One child stream per consumer, so e.g. more noise draws never shift the minibatches.
+        init_seq, replay_seq, noise_seq = np.random.SeedSequence(self.seed).spawn(3)
+        gen = torch.Generator().manual_seed(int(init_seq.generate_state(1, np.uint64)[0]))
+        self.actor = Actor(obs_dim, config.action, config.hidden, generator=gen)
+        self.critic = Critic(obs_dim, self.actor.critic_dim, config.hidden, generator=gen)
+        self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
+        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=config.actor_lr)
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=config.critic_lr)
+
+        self.replay = ReplayBuffer(
+            config.memory_size, obs_dim, self.actor.critic_dim, np.random.default_rng(replay_seq)
+        )
+        self._noise_rng = np.random.default_rng(noise_seq)
+        self._noise: Noise | None = None  # built at the first exploring act(), one row per slot
+        self._schedule = LinearSchedule(config.sigma, config.sigma_final, config.sigma_decay_steps)
+        self.updates = 0
+        self.env_steps = 0
+
+    # -- shapes
+
+    @property
+    def raw_dim(self) -> int:
+        """Width of the actor's raw output: 1 for "angle", 2 for "direction"."""
+        return self.actor.raw_dim
+
+    @property
+    def critic_dim(self) -> int:
+        """Width of the critic-input action stored in the replay memory."""
+        return self.actor.critic_dim
+
+    # -- acting
+
+    def _obs_tensor(self, obs: ArrayLike) -> torch.Tensor:
+        arr = np.asarray(obs, dtype=np.float32)
+        if arr.ndim != 2 or arr.shape[1] != self.obs_dim:
+            raise ValueError(f"obs has shape {arr.shape}; expected (B, {self.obs_dim})")
+        return torch.from_numpy(arr)
+
+    def _make_noise(self, n_slots: int) -> Noise:
+        c = self.config
+        if c.noise == "ou":
+            return OUNoise((n_slots, 1), c.ou_theta, c.ou_sigma, c.ou_dt, self._noise_rng)
+        return GaussianAngleNoise(c.angle_sigma, self._noise_rng, (n_slots, 1))
+
+    def noise_scale(self) -> float:
+        """Current multiplier of the noise sigma from the linear decay (1 without decay)."""
+        base = self.config.sigma
+        return self._schedule(self.env_steps) / base if base > 0 else 1.0
+
+    def reset_noise(self, slots: ArrayLike | None = None, n_slots: int | None = None) -> None:
+        """Restart the exploration noise of environment slots ``slots`` (all for None).
+
+        Call it when the episode of a slot restarts (OU noise is a process in time; the
+        Gaussian noise has nothing to reset). ``n_slots`` rebuilds the noise for that many
+        slots, all at rest, e.g. when the number of rows given to :meth:`act` changes.
+        """
+        if n_slots is not None:
+            self._noise = self._make_noise(n_slots)
+        elif self._noise is not None:
+            self._noise.reset(slots)
+
+    @torch.no_grad()
+    def act(
+        self, obs: ArrayLike, explore: bool, noise_state: Noise | None = None
+    ) -> tuple[NDArray[np.float32], NDArray[np.float64]]:
+        """Actions for B slots: (raw (B, raw_dim) float32, unit directions (B, 2) float64).
+
+        Row b of ``obs`` (B, obs_dim) is environment slot b. With ``explore`` the actor's output
+        is perturbed by the slot's noise: angle + OU adds the OU value to a and clips to
+        [-1, 1] (as in the paper); angle + gaussian_angle turns psi by the drawn angle (a wraps
+        around [-1, 1)); direction rotates u by the drawn angle (pi times the OU value for OU
+        noise). The returned raw action is the perturbed one: pass it to :meth:`store`.
+        ``noise_state`` is an optional noise object of shape (B, 1) used instead of the agent's
+        own per-slot noise (its scale is then left to its owner); each exploring call without
+        it advances ``env_steps`` by one.
+        """
+        obs_t = self._obs_tensor(obs)
+        raw = self.actor(obs_t).numpy().astype(np.float32)
+        if explore:
+            noise = noise_state
+            if noise is None:
+                if self._noise is None:
+                    self._noise = self._make_noise(raw.shape[0])
+                elif self._noise.shape[0] != raw.shape[0]:
+                    raise ValueError(
+                        f"act got {raw.shape[0]} rows but the noise has "
+                        f"{self._noise.shape[0]} slots; call reset_noise(n_slots=...)"
+                    )
+                noise = self._noise
+                noise.scale = self.noise_scale()
+                self.env_steps += 1
+            draw = noise.sample().reshape(raw.shape[0])
+            if self.config.action == "angle":
+                if self.config.noise == "ou":
+                    raw[:, 0] = np.clip(raw[:, 0] + draw, -1.0, 1.0)
+                else:
+                    raw[:, 0] = np.mod(raw[:, 0] + draw / math.pi + 1.0, 2.0) - 1.0
+            else:
+                angle = math.pi * draw if self.config.noise == "ou" else draw
+                raw = _rotate(raw, angle)
+        directions = self.actor.to_direction(torch.from_numpy(raw)).numpy().astype(np.float64)
+        return raw, directions
+
+    @torch.no_grad()
+    def policy_directions(self, obs: ArrayLike, target: bool = False) -> NDArray[np.float64]:
+        """Deterministic unit force directions (B, 2) of mu(s) for obs (B, obs_dim).
+
+        ``target`` uses the target actor, a Polyak average of the actor (eq. 14) that does not
+        swing from one update to the next.
+        """
+        actor = self.actor_target if target else self.actor
+        raw = actor(self._obs_tensor(obs))
+        return actor.to_direction(raw).numpy().astype(np.float64)
+
+    @torch.no_grad()
+    def critic_input(self, raw: ArrayLike) -> NDArray[np.float32]:
+        """Critic-input actions (B, critic_dim) for raw actions (B, raw_dim): what is stored."""
+        arr = np.asarray(raw, dtype=np.float32).reshape(-1, self.raw_dim)
+        return self.actor.to_critic_input(torch.from_numpy(arr)).numpy().astype(np.float32)
+
+    def discount(self, steps: ArrayLike, terminated: ArrayLike) -> NDArray[np.float32]:
+        """:func:`discount_for` with this agent's gamma."""
+        return discount_for(self.config.gamma, steps, terminated)
+
+    # -- learning
+
+    def store(
+        self,
+        obs: ArrayLike,
+        raw: ArrayLike,
+        reward: ArrayLike,
+        next_obs: ArrayLike,
+        discount: ArrayLike,
+    ) -> None:
+        """Add B transitions to the replay memory; rewards are multiplied by reward_scale."""
+        r = np.asarray(reward, dtype=np.float32) * np.float32(self.config.reward_scale)
+        self.replay.add(obs, self.critic_input(raw), r, next_obs, discount)
+
+    @property
+    def ready(self) -> bool:
+        """Whether the memory holds enough transitions for :meth:`train_step` to update."""
+        need = max(self.config.learning_starts, self.config.batch_size)
+        return len(self.replay) >= need
+
+    def train_step(self) -> dict[str, float]:
+        """``updates_per_step`` updates on fresh minibatches; mean logs, or {} if not ready."""
+        if not self.ready or self.config.updates_per_step == 0:
+            return {}
+        logs = [
+            self.update(self.replay.sample(self.config.batch_size))
+            for _ in range(self.config.updates_per_step)
+        ]
+        return _mean_logs(logs)
+
+    def _clip(self, module: nn.Module) -> None:
+        if self.config.grad_clip > 0:
+            nn.utils.clip_grad_norm_(module.parameters(), self.config.grad_clip)
+
+    def update(self, sample: ReplaySample) -> dict[str, float]:
+        """One DDPG update on a minibatch (paper Fig. 3).
+
+        1. critic: minimise mean (y - Q(s, a))^2 over the replayed (s, a), with
+           y = r + discount Q'(s', mu'(s')) from the target networks (no gradient);
+        2. actor: minimise -mean Q(s, mu(s)) (the deterministic policy gradient), plus
+           direction_norm_penalty mean (|u| - 1)^2 for action "direction";
+        3. soft target updates with rate phi = target_rate (eq. 14).
+
+        Returns losses/critic, losses/actor, values/q_mean (mean Q(s, a) before the step) and
+        values/target_mean (mean y).
+        """
+        obs, act, reward, next_obs, discount = sample
+        with torch.no_grad():
+            next_a = self.actor_target.to_critic_input(self.actor_target(next_obs))
+            y = td_target(reward, discount, self.critic_target(next_obs, next_a))
+
+        q = self.critic(obs, act)
+        critic_loss = torch.nn.functional.mse_loss(q, y)
+        self.critic_opt.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        self._clip(self.critic)
+        self.critic_opt.step()
+
+        # The critic is only a fixed function here: freezing it skips its weight gradients.
+        self.critic.requires_grad_(False)
+        try:
+            raw = self.actor(obs)
+            actor_loss = -self.critic(obs, self.actor.to_critic_input(raw)).mean()
+            if self.config.action == "direction" and self.config.direction_norm_penalty > 0:
+                norm = torch.linalg.vector_norm(raw, dim=-1)
+                actor_loss = (
+                    actor_loss + self.config.direction_norm_penalty * ((norm - 1.0) ** 2).mean()
+                )
+            self.actor_opt.zero_grad(set_to_none=True)
+            actor_loss.backward()
+            self._clip(self.actor)
+            self.actor_opt.step()
+        finally:
+            self.critic.requires_grad_(True)
+
+        soft_update(self.critic_target, self.critic, self.config.target_rate)
+        soft_update(self.actor_target, self.actor, self.config.target_rate)
+        self.updates += 1
+        return {
+            "losses/critic": float(critic_loss.item()),
+            "losses/actor": float(actor_loss.item()),
+            "values/q_mean": float(q.detach().mean().item()),
+            "values/target_mean": float(y.mean().item()),
+        }
+
+    def set_learning_rates(self, actor_lr: float, critic_lr: float) -> None:
+        """Change both Adam learning rates (e.g. for a fine-tuning phase); keeps their moments."""
+        for group in self.actor_opt.param_groups:
+            group["lr"] = float(actor_lr)
+        for group in self.critic_opt.param_groups:
+            group["lr"] = float(critic_lr)
+
+    # -- state
+
+    def state_dict(self, include_replay: bool = True) -> dict[str, Any]:
+        """Everything needed to resume exactly: networks, targets, optimisers, noise, counters.
+
+        The tensors are copies (an optimiser's load_state_dict would otherwise share them with
+        this agent). ``include_replay=False`` leaves out the replay memory (small checkpoints
+        for evaluation).
+        """
+        state: dict[str, Any] = {
+            "format": _FORMAT,
+            "obs_dim": self.obs_dim,
+            "seed": self.seed,
+            "config": dataclasses.asdict(self.config),
+            "actor": self.actor.state_dict(),
+            "critic": self.critic.state_dict(),
+            "actor_target": self.actor_target.state_dict(),
+            "critic_target": self.critic_target.state_dict(),
+            "actor_opt": self.actor_opt.state_dict(),
+            "critic_opt": self.critic_opt.state_dict(),
+            "noise_rng": self._noise_rng.bit_generator.state,
+            "noise": None,
+            "updates": self.updates,
+            "env_steps": self.env_steps,
+        }
+        if self._noise is not None:
+            state["noise"] = {"n_slots": self._noise.shape[0], **self._noise.state_dict()}
+        state = copy.deepcopy(state)
+        state["replay"] = self.replay.state_dict() if include_replay else None
+        return state
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`state_dict` output into this agent.
+
+        The network shapes (obs_dim, action, hidden) must match. Other settings come from this
+        agent's config, including the learning rates, which replace the saved ones. The replay
+        memory is restored when the state holds one.
+        """
+        if state.get("format") != _FORMAT:
+            raise ValueError(f"unknown DDPG state format {state.get('format')!r}")
+        saved = state["config"]
+        mine = (self.obs_dim, self.config.action, tuple(self.config.hidden))
+        theirs = (int(state["obs_dim"]), saved["action"], tuple(saved["hidden"]))
+        if mine != theirs:
+            raise ValueError(
+                f"checkpoint networks (obs_dim, action, hidden) = {theirs} do not match this "
+                f"agent's {mine}"
+            )
+        self.actor.load_state_dict(state["actor"])
+        self.critic.load_state_dict(state["critic"])
+        self.actor_target.load_state_dict(state["actor_target"])
+        self.critic_target.load_state_dict(state["critic_target"])
+        self.actor_opt.load_state_dict(copy.deepcopy(state["actor_opt"]))
+        self.critic_opt.load_state_dict(copy.deepcopy(state["critic_opt"]))
+        self.set_learning_rates(self.config.actor_lr, self.config.critic_lr)
+        self._noise_rng.bit_generator.state = state["noise_rng"]
+        noise = state["noise"]
+        if noise is None:
+            self._noise = None
+        else:
+            self._noise = self._make_noise(int(noise["n_slots"]))
+            self._noise.load_state_dict(noise)
+            # The noise object shares the agent's generator; its saved state is the same one.
+            self._noise_rng.bit_generator.state = state["noise_rng"]
+        if state.get("replay") is not None:
+            self.replay.load_state_dict(state["replay"])
+        self.updates = int(state["updates"])
+        self.env_steps = int(state["env_steps"])
+
+    def save(self, path: str | os.PathLike[str], include_replay: bool = True) -> None:
+        """Write :meth:`state_dict` atomically: torch.save to a temp file, then os.replace."""
+        target = Path(path)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        state = _to_torch_tree(self.state_dict(include_replay=include_replay))
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                torch.save(state, fh)
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, target)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+
+    def load(self, path: str | os.PathLike[str]) -> None:
+        """Restore a checkpoint written by :meth:`save` (loaded with weights_only=True)."""
+        self.load_state_dict(_read_checkpoint(path))
+
+    @classmethod
+    def from_checkpoint(cls, path: str | os.PathLike[str]) -> DDPG:
+        """A new agent built from the config, obs_dim and seed saved in ``path``, then loaded."""
+        state = _read_checkpoint(path)
+        saved = dict(state["config"])
+        saved["hidden"] = tuple(saved["hidden"])
+        agent = cls(int(state["obs_dim"]), DDPGConfig(**saved), int(state["seed"]))
+        agent.load_state_dict(state)
+        return agent
+
+
+def _read_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
+    state = torch.load(path, map_location="cpu", weights_only=True)
+    if not isinstance(state, dict):
+        raise ValueError(f"{os.fspath(path)!r} is not a DDPG checkpoint")
+    return state

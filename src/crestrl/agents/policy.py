@@ -1,0 +1,68 @@
+"""Learned policies behind the same :class:`~crestrl.policies.Policy` protocol as the rules.
+
+A :class:`LearnedPolicy` turns the world's sensing into each cell type's observation (the env
+task functions, so it sees exactly what the agent saw in training) and asks that type's actor
+for a deterministic direction. Cell types without a learner follow the agent-based rule.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+from numpy.typing import NDArray
+
+from crestrl.agents.ddpg import DDPG
+from crestrl.config import Config
+from crestrl.envs import task
+from crestrl.fields.gradient import unit
+from crestrl.world import Sensing
+
+__all__ = ["LearnedPolicy"]
+
+
+class LearnedPolicy:
+    """Deterministic directions mu(s) of one shared actor per cell type (paper 3.2, 3.3).
+
+    Args:
+        config: the scenario the policy acts in (its observation features).
+        agents: ``{"leader": DDPG, "follower": DDPG}``; a missing type follows the rule
+            unit((1 - w) g_sdf1 + w g_c3a).
+        target: act with the target actor (the Polyak average) instead of the online one.
+    """
+
+    name = "learned"
+
+    def __init__(self, config: Config, agents: Mapping[str, DDPG], *, target: bool = False):
+        self.config = config
+        self.groups = task.feature_groups(config)
+        self.agents = dict(agents)
+        self.target = target
+        w = np.where(
+            np.arange(config.n_cells) < config.leaders.count,
+            config.leaders.w_local,
+            config.followers.w_local,
+        )
+        self.w_local = w.astype(np.float64)
+
+    def reset(self, world: int, rng: np.random.Generator) -> None:
+        del world, rng  # deterministic
+
+    def directions_for(self, group: str, obs: NDArray[np.float32]) -> NDArray[np.float64]:
+        """Directions (M, 2) of ``group``'s actor for observations (M, D)."""
+        agent = self.agents[group]
+        if self.target:
+            return agent.policy_directions(obs, target=True)
+        return agent.policy_directions(obs)
+
+    def act(self, observations: Sensing) -> NDArray[np.float64]:
+        s = observations
+        w = self.w_local[:, None]
+        out = unit((1.0 - w) * s.sdf1 + w * s.c3a)
+        obs = task.observe_groups(s, self.groups, self.config.box.size)
+        for g in self.groups:
+            if g.name in self.agents:
+                o = obs[g.name]
+                b, n, d = o.shape
+                out[:, g.cells] = self.directions_for(g.name, o.reshape(b * n, d)).reshape(b, n, 2)
+        return out

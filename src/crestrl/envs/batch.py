@@ -1,0 +1,183 @@
+"""The native batched view of the task: B worlds, every NC cell an agent, arrays in and out.
+
+This is what training and large evaluations use: one :class:`~crestrl.world.World` of B boxes
+stepped by the compiled kernels, observations grouped per cell type, rewards from
+:mod:`crestrl.envs.task`. The Gymnasium vector env is a thin layer over it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from crestrl.config import Config
+from crestrl.envs import task
+from crestrl.envs._common import EpisodeSeeds, advance, make_config
+from crestrl.world import Sensing, World
+
+__all__ = ["BatchEnv", "FinishedEpisode"]
+
+Obs = dict[str, NDArray[np.float32]]
+
+
+@dataclass(frozen=True)
+class FinishedEpisode:
+    """One ended episode: its index under the env's root seed, the arrival step of every NC
+    cell (None = did not arrive), its length and whether it terminated (every required cell
+    arrived) rather than being truncated at ``episode.max_steps``."""
+
+    episode: int
+    arrival_steps: tuple[int | None, ...]
+    steps: int
+    terminated: bool
+
+
+class BatchEnv:
+    """B independent boxes of one scenario with same-step auto-reset.
+
+    Observations are a dict ``{group: (B, n_g, D_g) float32}``, one entry per cell type
+    present (``'leader'``, ``'follower'``; see :func:`crestrl.envs.task.feature_groups` and
+    :attr:`groups`, whose ``cells`` slice locates a group's cells among the N). Actions are one
+    array (B, N, A) over all NC cells, leaders first; A = 1 (``env.action = 'angle'``) or 2.
+
+    **Auto-reset (same step).** A world whose episode ends in a step is reset inside that
+    step: the returned observation is the first one of its next episode, and
+    ``info['final_obs']`` holds the last observation of the ended one (for every world; it
+    equals the returned observation where ``info['ended']`` is False). No step is ever
+    wasted on a finished world, and there is no "reset step" without an action.
+
+    **Seeding.** Episode k of root seed S starts from ``episode_generators(S, k)[0]``
+    (:mod:`crestrl.seeding`), exactly as ``crestrl simulate --seed S``. Indices are handed out
+    in order of resets: the first :meth:`reset` gives worlds 0..B-1 episodes 0..B-1, and
+    worlds that end in the same step take the next indices in increasing world order. An
+    episode's outcome under a deterministic policy depends only on its index, never on B.
+
+    Args:
+        config: a :class:`~crestrl.config.Config`, a TOML path or a scenario name.
+        n_worlds: B.
+        seed: root seed; None = ``config.seed``.
+        overrides: ``section.key=value`` strings applied to ``config``.
+        keep_finished: record every ended episode for :meth:`pop_finished` (switch off in
+            long runs that read ``info`` instead and never pop).
+        shortcuts: ``max_steps``, ``observation``, ``action`` (as the Gymnasium env).
+    """
+
+    def __init__(
+        self,
+        config: Config | str | Path,
+        n_worlds: int,
+        seed: int | None = None,
+        overrides: tuple[str, ...] | list[str] = (),
+        *,
+        keep_finished: bool = True,
+        **shortcuts: Any,
+    ) -> None:
+        self.config = cfg = make_config(config, overrides, **shortcuts)
+        self.n_worlds = n_worlds
+        self.world = World(cfg, n_worlds)
+        self.groups = task.feature_groups(cfg)
+        self.action_dim = task.action_dim(cfg.env.action)
+        self.seeds = EpisodeSeeds(cfg.seed if seed is None else seed)
+        self.episode_index = np.full(n_worlds, -1, dtype=np.int64)
+        self.episodes_finished = 0
+        self.keep_finished = keep_finished
+        self._finished: list[FinishedEpisode] = []
+        self._sensing: Sensing | None = None
+
+    @property
+    def n_cells(self) -> int:
+        return self.world.n_cells
+
+    @property
+    def sensing(self) -> Sensing:
+        """The sensing behind the last returned observation."""
+        if self._sensing is None:
+            raise RuntimeError("call reset() before step()")
+        return self._sensing
+
+    def observe(self, sensing: Sensing) -> Obs:
+        return task.observe_groups(sensing, self.groups, self.config.box.size)
+
+    def resense(self) -> Obs:
+        """Sense again and return the observation, after the world's arrays were set from
+        outside (restoring a checkpoint); the episode bookkeeping is left as it is."""
+        self._sensing = self.world.sense()
+        return self.observe(self._sensing)
+
+    def reset(self, seed: int | None = None) -> Obs:
+        """Start new episodes in every world; ``seed`` restarts the episode count at 0."""
+        if seed is not None:
+            self.seeds.seed(seed)
+        self._sensing = self._start(np.arange(self.n_worlds))
+        return self.observe(self._sensing)
+
+    def _start(self, worlds: NDArray[np.int64]) -> Sensing:
+        rngs = []
+        for b in worlds:
+            k, rng = self.seeds.take()  # the root is set by the constructor
+            self.episode_index[b] = k
+            rngs.append(rng)
+        return self.world.reset(rngs, worlds=worlds)
+
+    def step(
+        self, actions: NDArray[np.floating]
+    ) -> tuple[Obs, NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
+        """Apply ``actions`` (B, N, A) to every world.
+
+        Returns:
+            obs: ``{group: (B, n_g, D_g)}``; for worlds that ended, the next episode's first.
+            rewards: (B, N) per cell (:func:`crestrl.envs.task.rewards`); 0 for cells that had
+                arrived before the step.
+            cell_terminated: (B, N) the cell arrived in this step.
+            truncated: (B,) the episode reached ``episode.max_steps`` (never together with
+                ``info['terminated']``).
+            info: ``terminated`` (B,) every required cell has arrived; ``ended`` (B,);
+                ``final_obs`` the observation before any reset; ``episode`` (B,) index of the
+                episode that was stepped; ``arrival_step`` (B, N) its arrival steps (-1 =
+                not arrived) and ``steps`` (B,) its length, both taken before the reset.
+        """
+        tr = advance(self.world, self.sensing, actions)
+        res = tr.result
+        ended = res.terminated | res.truncated
+        final_obs = self.observe(tr.sensing)
+        info: dict[str, Any] = {
+            "terminated": res.terminated,
+            "ended": ended,
+            "final_obs": final_obs,
+            "episode": self.episode_index.copy(),
+            "arrival_step": self.world.arrival_step.copy(),
+            "steps": self.world.step_count.copy(),
+        }
+        if ended.any():
+            idx = np.flatnonzero(ended)
+            for b in idx.tolist():
+                self._record(b, bool(res.terminated[b]))
+            self._sensing = self._start(idx)
+            obs = self.observe(self._sensing)
+        else:
+            self._sensing = tr.sensing
+            obs = {k: v.copy() for k, v in final_obs.items()}
+        return obs, tr.rewards, res.arrived, res.truncated, info
+
+    def _record(self, b: int, terminated: bool) -> None:
+        self.episodes_finished += 1
+        if not self.keep_finished:
+            return
+        steps = self.world.arrival_step[b]
+        self._finished.append(
+            FinishedEpisode(
+                episode=int(self.episode_index[b]),
+                arrival_steps=tuple(int(s) if s >= 0 else None for s in steps),
+                steps=int(self.world.step_count[b]),
+                terminated=terminated,
+            )
+        )
+
+    def pop_finished(self) -> list[FinishedEpisode]:
+        """The episodes that ended since the last call, in order of ending."""
+        out, self._finished = self._finished, []
+        return out

@@ -1,0 +1,212 @@
+"""PettingZoo ``ParallelEnv`` of the multi-cell scenarios (paper sections 3.2 and 3.3)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from numpy.typing import NDArray
+from pettingzoo import ParallelEnv
+
+from crestrl.config import Config
+from crestrl.envs import task
+from crestrl.envs._common import EpisodeSeeds, advance, make_config
+from crestrl.envs.render import Renderer
+from crestrl.world import Sensing, World
+
+__all__ = ["CellsParallelEnv", "parallel_env"]
+
+ObsType = NDArray[np.float32]
+ActType = NDArray[np.floating]
+
+
+class CellsParallelEnv(ParallelEnv[str, ObsType, ActType]):
+    """Every NC cell of one box is an agent: ``leader_0..`` then ``follower_0..``.
+
+    ## Agents
+
+    ``possible_agents`` is fixed by the scenario; ``agents`` holds the cells still acting. A
+    cell that arrives gets ``terminations[agent] = True`` on its arrival step (with its final
+    observation and reward) and leaves ``agents``; what its body does afterwards is the
+    world's arrival rule (MODEL_NOTES 3.8): under ``'remove'`` it has left the box, under
+    ``'stay'`` and ``'chain'`` it remains where it touched, as an obstacle (and, for
+    ``'chain'``, a target) for the others, but acts no more. When ``episode.max_steps`` is
+    reached every remaining agent gets ``truncations[agent] = True``. When the episode
+    terminates early because every *required* cell arrived (``arrival.required = 'leaders'``),
+    the cells still moving are truncated: their own task was cut off, not completed. An agent
+    is never both terminated and truncated.
+
+    ## Observations, actions, rewards
+
+    Per agent, from :mod:`crestrl.envs.task`: the features of its type
+    (:func:`~crestrl.envs.task.features_for`; default leaders (x, y, Sdf1) plus C3a with CoA,
+    followers (x, y, C3a)) as a float32 ``Box``; the action ``Box(-1, 1, (A,))`` of
+    ``env.action`` ('angle': psi = pi (a + 1), 'direction': a 2-D vector); the reward
+    R = w_l R_local + (1 - w_l) R_step with the cell type's w_l (leaders 0 without CoA, 0.3 with,
+    followers 1). Every live agent must be given an action each step.
+
+    ``infos[agent]``: ``episode``, ``step``, ``arrival_step`` (-1 until arrived).
+
+    ## Seeding
+
+    As :class:`~crestrl.envs.SingleLeaderEnv`: ``reset(seed=S)`` starts episode 0 of root seed
+    S, later ``reset()`` calls the next indices; episode k starts from
+    ``episode_generators(S, k)[0]``, as in ``crestrl simulate --seed S``.
+    ``options={'episode': k}`` jumps to index k; other keys are ignored.
+
+    ## Arguments
+
+    As :func:`parallel_env`: ``config`` (a Config, TOML path or scenario name), ``overrides``
+    (``section.key=value``), ``render_mode`` (None or ``"rgb_array"``) and the shortcuts
+    ``max_steps``, ``observation``, ``action``.
+    """
+
+    metadata: dict[str, Any] = {  # noqa: RUF012
+        "name": "crestrl_cells_v0",
+        "render_modes": ["rgb_array"],
+        "render_fps": 10,
+        "is_parallelizable": True,
+    }
+
+    def __init__(
+        self,
+        config: Config | str | Path = "leaders_coa",
+        overrides: tuple[str, ...] | list[str] = (),
+        render_mode: str | None = None,
+        **shortcuts: Any,
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode {render_mode!r} is not supported; use 'rgb_array'")
+        self.config = cfg = make_config(config, overrides, **shortcuts)
+        self.render_mode = render_mode
+        self.world = World(cfg, 1)
+        self.groups = task.feature_groups(cfg)
+        dim = task.action_dim(cfg.env.action)
+        self.possible_agents = [f"{g.name}_{i}" for g in self.groups for i in range(g.count)]
+        self.agents: list[str] = []
+        self._index = {a: i for i, a in enumerate(self.possible_agents)}
+        self._group_of: dict[str, task.FeatureGroup] = {}
+        for g in self.groups:
+            for i in range(g.count):
+                self._group_of[f"{g.name}_{i}"] = g
+        # One space object per agent, built once: PettingZoo requires the same object on every
+        # call (space seeding relies on it). A dict does that without lru_cache on a method,
+        # which would keep every env alive in the cache.
+        self._obs_spaces: dict[str, spaces.Box] = {}
+        self._act_spaces: dict[str, spaces.Box] = {}
+        for a, g in self._group_of.items():
+            low, high = task.feature_bounds(g.features)
+            self._obs_spaces[a] = spaces.Box(low, high, dtype=np.float32)
+            self._act_spaces[a] = spaces.Box(-1.0, 1.0, (dim,), dtype=np.float32)
+        self._dim = dim
+        self.seeds = EpisodeSeeds()
+        self.episode = -1
+        self._np_random: np.random.Generator | None = None
+        self._sensing: Sensing | None = None
+        self._renderer: Renderer | None = None
+
+    def observation_space(self, agent: str) -> spaces.Box:
+        return self._obs_spaces[agent]
+
+    def action_space(self, agent: str) -> spaces.Box:
+        return self._act_spaces[agent]
+
+    def _observations(self, sensing: Sensing, agents: list[str]) -> dict[str, ObsType]:
+        obs = task.observe_groups(sensing, self.groups, self.config.box.size)
+        out = {}
+        for a in agents:
+            g = self._group_of[a]
+            out[a] = obs[g.name][0, self._index[a] - g.start]
+        return out
+
+    def _infos(self, agents: list[str]) -> dict[str, dict[str, Any]]:
+        w = self.world
+        step = int(w.step_count[0])
+        return {
+            a: {
+                "episode": self.episode,
+                "step": step,
+                "arrival_step": int(w.arrival_step[0, self._index[a]]),
+            }
+            for a in agents
+        }
+
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, ObsType], dict[str, dict[str, Any]]]:
+        if seed is not None:
+            self._np_random, _ = seeding.np_random(seed)
+            self.seeds.seed(seed)
+        elif self._np_random is None:
+            self._np_random, _ = seeding.np_random()
+        if options and "episode" in options:
+            self.seeds.jump(options["episode"])
+        self.episode, rng = self.seeds.take(self._np_random)
+        self._sensing = self.world.reset([rng])
+        self.agents = list(self.possible_agents)
+        return self._observations(self._sensing, self.agents), self._infos(self.agents)
+
+    def step(
+        self, actions: dict[str, ActType]
+    ) -> tuple[
+        dict[str, ObsType],
+        dict[str, float],
+        dict[str, bool],
+        dict[str, bool],
+        dict[str, dict[str, Any]],
+    ]:
+        if self._sensing is None or not self.agents:
+            raise RuntimeError("no live agents: call reset()")
+        live_set = set(self.agents)
+        missing = [a for a in self.agents if a not in actions]
+        extra = [a for a in actions if a not in live_set]
+        if missing or extra:
+            raise ValueError(
+                f"actions must be given for exactly the live agents; missing {missing}, "
+                f"not live {extra}"
+            )
+        a = np.zeros((1, self.world.n_cells, self._dim))
+        for name, act in actions.items():
+            a[0, self._index[name]] = np.asarray(act, dtype=np.float64).reshape(self._dim)
+        live = self.agents
+        tr = advance(self.world, self._sensing, a)
+        self._sensing = tr.sensing
+        res = tr.result
+        episode_over = bool(res.terminated[0] or res.truncated[0])
+        terminations = {n: bool(res.arrived[0, self._index[n]]) for n in live}
+        truncations = {n: episode_over and not terminations[n] for n in live}
+        rewards = {n: float(tr.rewards[0, self._index[n]]) for n in live}
+        obs = self._observations(tr.sensing, live)
+        infos = self._infos(live)
+        self.agents = [n for n in live if not (terminations[n] or truncations[n])]
+        return obs, rewards, terminations, truncations, infos
+
+    def render(self) -> NDArray[np.uint8] | None:
+        if self.render_mode is None:
+            return None
+        if self._renderer is None:
+            self._renderer = Renderer()
+        return self._renderer.draw(self.world, 0)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+def parallel_env(
+    scenario_or_config: Config | str | Path = "leaders_coa",
+    overrides: tuple[str, ...] | list[str] = (),
+    render_mode: str | None = None,
+    **shortcuts: Any,
+) -> CellsParallelEnv:
+    """The PettingZoo env of a scenario (``leaders_cil``, ``leaders_coa``,
+    ``leaders_followers`` or any config/TOML path).
+
+    ``overrides`` are ``section.key=value`` strings; ``shortcuts`` are ``max_steps``,
+    ``observation`` and ``action`` (see :class:`CellsParallelEnv`).
+    """
+    return CellsParallelEnv(scenario_or_config, overrides, render_mode, **shortcuts)
