@@ -105,16 +105,72 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sim.add_argument("--quiet", action="store_true", help="no progress bar")
 
+    tr = sub.add_parser(
+        "train",
+        help="train DDPG agents on a scenario (checkpoints, CSV and TensorBoard logs)",
+        description="Train one DDPG learner per cell type. RUN receives config.toml, run.json, "
+        "progress.csv, episodes.csv, tb/ (TensorBoard), checkpoint/ (every "
+        "train.checkpoint_every episodes, enough to continue exactly) and final/. "
+        "`crestrl train --resume RUN` continues a killed run from its last checkpoint.",
+    )
+    tr.add_argument(
+        "config",
+        metavar="CONFIG",
+        nargs="?",
+        help="a scenario TOML file or a bundled name (e.g. single_leader); omit with --resume",
+    )
+    tr.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        help="override one config value, e.g. --set train.total_env_steps=200000; repeatable",
+    )
+    tr.add_argument("--out", type=Path, help="run directory to create")
+    tr.add_argument("--resume", type=Path, metavar="RUN", help="continue RUN from its checkpoint")
+    tr.add_argument(
+        "--seed", type=_nonneg_int, default=None, help="root seed (default: the config's seed)"
+    )
+    tr.add_argument("--force", action="store_true", help="replace an existing run directory")
+    tr.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    ev = sub.add_parser(
+        "evaluate",
+        help="evaluate a trained run against the agent-based model (Fig. 4 and S1)",
+        description="Evaluate RUN's final networks: direction error against the Sdf1 gradient "
+        "on a 20 x 20 grid, and arrival steps of the learned policy and of the agent-based "
+        "model from the same starts (two-sided Mann-Whitney U). Writes OUT/summary.json, "
+        "OUT/arrivals.csv, OUT/directions.csv and the figures (default OUT: RUN/eval).",
+    )
+    ev.add_argument("run", metavar="RUN", type=Path, help="a run directory made by crestrl train")
+    ev.add_argument("--episodes", type=_positive_int, default=10000, help="episodes (10000)")
+    ev.add_argument("--seed", type=_nonneg_int, default=2020, help="seed of the starts (2020)")
+    ev.add_argument("--out", type=Path, default=None, help="output directory (RUN/eval)")
+    ev.add_argument("--force", action="store_true", help="replace an existing OUT")
+    ev.add_argument("--quiet", action="store_true", help="no progress bar")
+
     demo = sub.add_parser(
         "demo",
-        help="the main job of `make demo`: a baseline simulation with a figure",
-        description="Simulate the agent-based model on single_leader and leaders_coa and draw "
-        "a figure of trajectories and arrival steps into OUT.",
+        help="the main job of `make demo`: baseline, DDPG training and evaluation",
+        description="Simulate the agent-based model (single_leader, and leaders_cil / "
+        "leaders_coa from one start) with a figure, then train DDPG on single_leader for "
+        "--train-steps env steps and evaluate it against the agent-based model (Fig. 4, S1).",
     )
     demo.add_argument("--out", type=Path, default=Path("runs/demo"), help="output directory")
     demo.add_argument("--episodes", type=_positive_int, default=200, help="episodes (default 200)")
     demo.add_argument("--seed", type=_nonneg_int, default=0, help="root seed (default 0)")
     demo.add_argument("--force", action="store_true", help="replace OUT if it exists")
+    demo.add_argument(
+        "--train-steps",
+        type=_positive_int,
+        default=3_000_000,
+        help="DDPG training budget in env steps (default 3,000,000: a few minutes)",
+    )
+    demo.add_argument(
+        "--eval-episodes", type=_positive_int, default=2000, help="evaluation episodes (2000)"
+    )
+    demo.add_argument("--quiet", action="store_true", help="no progress bars")
 
     scen = sub.add_parser("scenarios", help="list the bundled scenarios")
     scen.add_argument("--show", metavar="NAME", help="print one scenario's resolved config")
@@ -154,12 +210,63 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_train(args: argparse.Namespace) -> int:
+    from crestrl.experiments.runs import train_command
+
+    if args.resume is not None:
+        if args.config or args.out or args.overrides or args.seed is not None or args.force:
+            raise CrestrlError(
+                "--resume RUN takes no CONFIG, --out, --set, --seed or --force: the run's own "
+                "config.toml is used"
+            )
+        return train_command(None, args.resume, resume=True, progress=not args.quiet)
+    if not args.config or args.out is None:
+        raise CrestrlError("train needs CONFIG and --out RUN (or --resume RUN)")
+    from crestrl.config import load_config
+    from crestrl.io.rundir import check_can_write
+
+    overrides = list(args.overrides)
+    if args.seed is not None:
+        overrides.append(f"seed={args.seed}")
+    config = load_config(args.config, overrides)
+    check_can_write(args.out, args.force)
+    return train_command(
+        config, args.out, force=args.force, progress=not args.quiet, command=_command_line()
+    )
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from crestrl.experiments.runs import evaluate_command
+    from crestrl.io.rundir import check_can_write
+
+    out = args.out if args.out is not None else args.run / "eval"
+    if not (args.run / "config.toml").is_file():
+        raise CrestrlError(f"{args.run} is not a run directory (no config.toml)")
+    check_can_write(out, args.force)
+    return evaluate_command(
+        args.run,
+        out,
+        episodes=args.episodes,
+        seed=args.seed,
+        force=args.force,
+        progress=not args.quiet,
+    )
+
+
 def _cmd_demo(args: argparse.Namespace) -> int:
     from crestrl.experiments.demo import run_demo
     from crestrl.io.rundir import check_can_write
 
     check_can_write(args.out, args.force)
-    run_demo(args.out, episodes=args.episodes, seed=args.seed, force=args.force)
+    run_demo(
+        args.out,
+        episodes=args.episodes,
+        seed=args.seed,
+        force=args.force,
+        train_steps=args.train_steps,
+        eval_episodes=args.eval_episodes,
+        progress=not args.quiet,
+    )
     return 0
 
 
@@ -181,6 +288,8 @@ def _command_line() -> list[str]:
 
 COMMANDS: dict[str, Any] = {
     "simulate": _cmd_simulate,
+    "train": _cmd_train,
+    "evaluate": _cmd_evaluate,
     "demo": _cmd_demo,
     "scenarios": _cmd_scenarios,
 }

@@ -154,3 +154,86 @@ def test_trajectory_matches_summary(tmp_path):
     traj = load_npz(out / "trajectories" / "episode_0000.npz")
     assert traj.positions.shape[0] == summary["arrival_steps"][0][0] + 1
     assert np.all(traj.positions[0, 1] == [5.0, 5.0])
+
+
+TINY_TRAIN = [
+    "--set",
+    "train.total_env_steps=20000",
+    "--set",
+    "train.n_worlds=8",
+    "--set",
+    "train.action_repeat=5",
+    "--set",
+    "train.episode_max_steps=200",
+    "--set",
+    "leader_agent.action=direction",
+    "--set",
+    "leader_agent.memory_size=20000",
+    "--set",
+    "leader_agent.learning_starts=500",
+    "--set",
+    "train.log_every=5000",
+    "--set",
+    "train.checkpoint_every=20",
+]
+
+
+def test_train_and_evaluate_end_to_end(tmp_path):
+    run = tmp_path / "run"
+    assert main(["train", "single_leader", "--out", str(run), "--quiet", *TINY_TRAIN]) == 0
+    for name in ("config.toml", "run.json", "progress.csv", "episodes.csv"):
+        assert (run / name).is_file(), name
+    assert (run / "final" / "leader.pt").is_file()
+    assert (run / "checkpoint" / "state.json").is_file()
+    assert any((run / "tb").iterdir())
+    header = (run / "progress.csv").read_text().splitlines()[0].split(",")
+    for key in (
+        "charts/episodic_return",
+        "losses/critic",
+        "values/q_mean",
+        "charts/steps_per_second",
+    ):
+        assert key in header
+    code = main(["evaluate", str(run), "--episodes", "12", "--seed", "5", "--quiet"])
+    assert code == 0
+    summary = json.loads((run / "eval" / "summary.json").read_text())
+    for key in (
+        "direction_error_deg",
+        "arrival_steps",
+        "baseline_arrival_steps",
+        "mean_arrival_steps",
+        "baseline_mean_arrival_steps",
+        "mannwhitney_p",
+        "arrived_fraction",
+    ):
+        assert key in summary, key
+    assert len(summary["arrival_steps"]) == 12
+    assert 0.0 <= summary["direction_error_deg"] <= 180.0
+    assert (run / "eval" / "fig4_directions.png").stat().st_size > 1000
+    assert (run / "eval" / "figS1_arrival_steps.png").stat().st_size > 1000
+    # the baseline is the agent-based model on the same starts as `crestrl simulate`
+    sim = tmp_path / "sim"
+    main(
+        [
+            "simulate",
+            "single_leader",
+            "--episodes",
+            "12",
+            "--seed",
+            "5",
+            "--out",
+            str(sim),
+            "--quiet",
+        ]
+    )
+    ref = json.loads((sim / "summary.json").read_text())
+    assert summary["baseline_arrival_steps"] == [e[0] for e in ref["arrival_steps"]]
+
+
+def test_train_usage_errors(tmp_path):
+    proc = _run("train", "--resume", str(tmp_path / "nothing"))
+    assert proc.returncode == 2 and "not a run directory" in proc.stderr
+    proc = _run("train", "single_leader")
+    assert proc.returncode == 2 and "--out" in proc.stderr
+    proc = _run("evaluate", str(tmp_path))
+    assert proc.returncode == 2 and "not a run directory" in proc.stderr

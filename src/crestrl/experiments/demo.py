@@ -8,7 +8,7 @@ import numpy as np
 
 from crestrl.config import load_config
 from crestrl.experiments import figures
-from crestrl.experiments.runs import write_run_metadata
+from crestrl.experiments.runs import evaluate_command, train_command, write_run_metadata
 from crestrl.experiments.simulate import simulate
 from crestrl.fields.gradient import gradient_at, unit
 from crestrl.io import atomic
@@ -18,17 +18,27 @@ from crestrl.policies import GradientPolicy
 from crestrl.world import World
 
 
-def run_demo(out: Path, *, episodes: int = 200, seed: int = 0, force: bool = False) -> None:
-    """Single leader (3.1) arrival statistics and one 3.2 episode without and with CoA."""
+def run_demo(
+    out: Path,
+    *,
+    episodes: int = 200,
+    seed: int = 0,
+    force: bool = False,
+    train_steps: int = 3_000_000,
+    eval_episodes: int = 2000,
+    progress: bool = True,
+) -> None:
+    """The agent-based baseline (3.1, one 3.2 episode without and with CoA), then DDPG on
+    ``single_leader`` for ``train_steps`` env steps, evaluated on ``eval_episodes`` starts."""
     single = load_config("single_leader", [f"seed={seed}"])
-    print(f"[1/3] agent-based model, single_leader, {episodes} episodes")
+    print(f"[1/5] agent-based model, single_leader, {episodes} episodes")
     res = simulate(single, lambda w: GradientPolicy(w.w_local), episodes, seed)
     summary = {"single_leader": res.summary()}
     steps = [s for e in res.arrival_steps for s in e if s is not None]
 
     trajs = {}
     for k, name in enumerate(("leaders_cil", "leaders_coa")):
-        print(f"[{k + 2}/3] agent-based model, {name}, one episode with trajectory")
+        print(f"[{k + 2}/5] agent-based model, {name}, one episode with trajectory")
         cfg = load_config(name, [f"seed={seed}"])
         # episode 0 of the same seed: the same initial configuration for both cases
         one = simulate(cfg, lambda w: GradientPolicy(w.w_local), 1, seed, save_trajectories=1)
@@ -56,6 +66,16 @@ def run_demo(out: Path, *, episodes: int = 200, seed: int = 0, force: bool = Fal
     with staged_run_dir(out, force=force) as stage:
         write_run_metadata(stage, single, command=["crestrl", "demo"], episodes=episodes)
         atomic.write_json(stage / "summary.json", summary)
+        run = stage / "single_leader"
+        run.mkdir()
+        cfg = load_config("single_leader", [f"seed={seed}", f"train.total_env_steps={train_steps}"])
+        write_run_metadata(run, cfg, command=["crestrl", "demo"], kind="train")
+        print(f"[4/5] DDPG on single_leader, {train_steps} env steps")
+        train_command(cfg, run, progress=progress, existing=True)
+        print(f"[5/5] evaluation on {eval_episodes} starts against the agent-based model")
+        evaluate_command(
+            run, run / "eval", episodes=eval_episodes, seed=seed + 1, progress=progress
+        )
         with atomic.atomic_path(stage / "demo.png") as tmp:
             fig.savefig(tmp, dpi=110, format="png")
         for name, traj in trajs.items():
@@ -63,5 +83,10 @@ def run_demo(out: Path, *, episodes: int = 200, seed: int = 0, force: bool = Fal
             save_npz(traj, stage / f"{name}.npz")
             write_extxyz(traj, stage / f"{name}.extxyz")
     mean = float(np.mean(steps)) if steps else float("nan")
-    print(f"single_leader mean arrival {mean:.2f} steps over {len(steps)} arrivals")
-    print(f"figure: {out / 'demo.png'}; summary: {out / 'summary.json'}")
+    print(f"agent-based single_leader mean arrival {mean:.2f} steps over {len(steps)} arrivals")
+    print(f"baseline figure: {out / 'demo.png'}; summary: {out / 'summary.json'}")
+    ev = out / "single_leader" / "eval"
+    print(
+        f"DDPG: {ev / 'summary.json'}, {ev / 'fig4_directions.png'}, "
+        f"{ev / 'figS1_arrival_steps.png'}"
+    )

@@ -1,0 +1,579 @@
+"""Training DDPG agents on the batched environment (paper Fig. 3, with the MODEL_NOTES 5 changes).
+
+One :class:`Trainer` owns a :class:`~crestrl.envs.batch.BatchEnv` of ``train.n_worlds`` worlds
+and one DDPG learner per cell type (all cells of a type share its actor, critic and memory).
+Each world holds a decision for ``train.action_repeat`` env steps: the decision's reward is the
+discounted sum over its steps and its bootstrap factor gamma^k, 0 when the cell arrived
+(termination), gamma^k when the episode was cut at the training cap (truncation bootstraps).
+After every decision round each learner does ``updates_per_step`` updates.
+
+A run directory holds ``config.toml`` (resolved, with the seed), ``run.json``, ``progress.csv``
+(scalars every ``train.log_every`` env steps), ``episodes.csv`` (one row per finished training
+episode), ``tb/`` (TensorBoard, same keys), ``checkpoint/`` (everything needed to continue:
+networks, optimisers, replay memories, noise and generator states, the worlds mid-episode and
+the loop's counters; written atomically every ``train.checkpoint_every`` episodes) and
+``final/`` (the networks at the end). ``crestrl train --resume RUN`` continues from
+``checkpoint/`` and, the run being deterministic, ends exactly where the uninterrupted run would.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import os
+import shutil
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from crestrl.agents.ddpg import DDPG
+from crestrl.config import Config, DDPGConfig, load_config
+from crestrl.envs.batch import BatchEnv
+from crestrl.envs.task import FeatureGroup
+from crestrl.errors import CrestrlError
+from crestrl.io import atomic
+from crestrl.seeding import TRAIN
+
+__all__ = ["Trainer", "agent_config", "load_agents", "train_run"]
+
+PROGRESS_KEYS = (
+    "env_steps",
+    "episodes",
+    "updates",
+    "wall_seconds",
+    "charts/steps_per_second",
+    "charts/episodic_return",
+    "charts/episodic_length",
+    "charts/arrival_steps",
+    "charts/arrived_fraction",
+    "charts/noise_sigma",
+    "charts/learning_rate_scale",
+    "losses/critic",
+    "losses/actor",
+    "values/q_mean",
+    "values/target_mean",
+    "eval/direction_error_deg",
+    "eval/mean_arrival_steps",
+)
+EPISODE_KEYS = ("episode", "env_steps", "steps", "terminated", "return", "mean_arrival_step")
+
+
+def agent_config(config: Config, group: str) -> DDPGConfig:
+    """The learner settings of a cell type: ``[leader_agent]`` or ``[follower_agent]``."""
+    return config.leader_agent if group == "leader" else config.follower_agent
+
+
+def _derived_seed(seed: int, *key: int) -> int:
+    seq = np.random.SeedSequence(seed, spawn_key=(TRAIN, *key))
+    return int(seq.generate_state(1, np.uint64)[0] % (2**62))
+
+
+def train_config_for_env(config: Config) -> Config:
+    """The scenario as the training env runs it: direction actions, the training step cap.
+
+    The learners always hand the env unit directions (each learner's own parameterisation,
+    angle or 2-D, is mapped to a direction by its actor), so the env takes directions.
+    """
+    cap = config.train.episode_max_steps or config.episode.max_steps
+    return config.replace(
+        env=dataclasses.replace(config.env, action="direction"),
+        episode=dataclasses.replace(config.episode, max_steps=cap),
+    )
+
+
+@dataclass
+class _Open:
+    """Decisions in flight of one cell type, per (world, cell)."""
+
+    obs: NDArray[np.float32]
+    raw: NDArray[np.float32]
+    reward: NDArray[np.float64]
+    steps: NDArray[np.int64]
+    live: NDArray[np.bool_]
+
+
+@dataclass
+class _Counters:
+    env_steps: int = 0
+    episodes: int = 0
+    rounds: int = 0
+    wall_seconds: float = 0.0
+    next_log: int = 0
+    next_eval: int = 0
+    next_checkpoint: int = 0
+    progress_rows: int = 0
+    episode_rows: int = 0
+    recent_return: deque[float] = field(default_factory=lambda: deque(maxlen=100))
+    recent_length: deque[float] = field(default_factory=lambda: deque(maxlen=100))
+    recent_arrival: deque[float] = field(default_factory=lambda: deque(maxlen=100))
+    recent_arrived: deque[float] = field(default_factory=lambda: deque(maxlen=100))
+    losses: dict[str, list[float]] = field(default_factory=dict)
+
+
+class Trainer:
+    """The training loop of one run (see the module docstring).
+
+    Args:
+        config: the validated scenario, with its [train] and [*_agent] sections.
+        run_dir: the run directory (must exist).
+        evaluate: optional callback ``(trainer) -> dict`` for periodic quick evaluations.
+    """
+
+    def __init__(
+        self,
+        config: Config,
+        run_dir: Path,
+        *,
+        evaluate: Callable[[Trainer], dict[str, float]] | None = None,
+    ) -> None:
+        self.config = config
+        self.run_dir = run_dir
+        self.evaluate_cb = evaluate
+        tc = config.train
+        self.k = tc.action_repeat
+        if tc.sim_threads:
+            # Parallel regions of the simulator stall behind torch and other processes on a
+            # shared 2-core machine (measured: a 32-world step went from 0.06 to 6 ms).
+            numba.set_num_threads(min(tc.sim_threads, numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
+        self.env = BatchEnv(
+            train_config_for_env(config),
+            tc.n_worlds,
+            seed=_derived_seed(config.seed, 99),
+            keep_finished=False,
+        )
+        self.groups: tuple[FeatureGroup, ...] = self.env.groups
+        self.agents: dict[str, DDPG] = {}
+        for gi, g in enumerate(self.groups):
+            self.agents[g.name] = DDPG(
+                g.dim, agent_config(config, g.name), seed=_derived_seed(config.seed, gi)
+            )
+        if tc.init_from:
+            src = load_agents(Path(tc.init_from))
+            for name, agent in self.agents.items():
+                if name in src:
+                    state = src[name].state_dict(include_replay=False)
+                    nets = ("actor", "critic", "actor_target", "critic_target")
+                    keep = {k: state[k] for k in nets}
+                    agent_state = agent.state_dict(include_replay=True)
+                    agent_state.update(keep)
+                    agent.load_state_dict(agent_state)
+        nb = tc.n_worlds
+        self.left = np.zeros(nb, dtype=np.int64)
+        self.directions = np.zeros((nb, self.env.n_cells, 2))
+        self.ep_return = np.zeros(nb)
+        self.open: dict[str, _Open] = {}
+        for g in self.groups:
+            a = self.agents[g.name]
+            self.open[g.name] = _Open(
+                obs=np.zeros((nb, g.count, g.dim), np.float32),
+                raw=np.zeros((nb, g.count, a.raw_dim), np.float32),
+                reward=np.zeros((nb, g.count)),
+                steps=np.zeros((nb, g.count), np.int64),
+                live=np.zeros((nb, g.count), bool),
+            )
+        self.c = _Counters(next_eval=tc.eval_every)
+        self.obs = self.env.reset()
+        for g in self.groups:
+            self.agents[g.name].reset_noise(n_slots=nb * g.count)
+        self._lr_scale = 1.0
+        self._writer: Any = None
+        self._last_logs: dict[str, float] = {}
+
+    # ----------------------------------------------------------------- loop
+
+    def _decide(self, need: NDArray[np.bool_]) -> None:
+        """New exploring decisions for the worlds in ``need``."""
+        moving = self.env.sensing.moving
+        for g in self.groups:
+            agent = self.agents[g.name]
+            agent.env_steps = self.c.env_steps  # the noise decays over env steps
+            o = self.obs[g.name]
+            nb, n, d = o.shape
+            raw, dirs = agent.act(o.reshape(nb * n, d), explore=True)
+            raw3 = raw.reshape(nb, n, -1)
+            op = self.open[g.name]
+            op.obs[need] = o[need]
+            op.raw[need] = raw3[need]
+            op.reward[need] = 0.0
+            op.steps[need] = 0
+            op.live[need] = moving[need][:, g.cells]
+            sel = self.directions[:, g.cells]
+            sel[need] = dirs.reshape(nb, n, 2)[need]
+            self.directions[:, g.cells] = sel
+        self.left[need] = self.k
+
+    def step(self) -> None:
+        """One env step of every world, closing and storing the decisions that end in it."""
+        need = self.left <= 0
+        if need.any():
+            self._decide(need)
+        # Truncation needs no case of its own: only arrival (termination) zeroes the bootstrap.
+        obs, rewards, arrived, _truncated, info = self.env.step(self.directions)
+        self.left -= 1
+        ended = info["ended"]
+        round_end = self.left <= 0
+        self.c.env_steps += self.env.n_worlds
+        self.ep_return += rewards.mean(axis=1)
+        for g in self.groups:
+            agent = self.agents[g.name]
+            gamma = agent.config.gamma
+            op = self.open[g.name]
+            r = rewards[:, g.cells]
+            op.reward += np.where(op.live, (gamma**op.steps) * r, 0.0)
+            op.steps += op.live
+            term = arrived[:, g.cells]
+            close = op.live & (term | ended[:, None] | round_end[:, None])
+            if close.any():
+                nxt = info["final_obs"][g.name]
+                disc = agent.discount(op.steps[close], term[close])
+                agent.store(op.obs[close], op.raw[close], op.reward[close], nxt[close], disc)
+                op.live &= ~close
+        for b in np.flatnonzero(ended).tolist():
+            self._episode_done(b, info)
+            self.left[b] = 0  # the new episode decides at once
+            for g in self.groups:
+                n = g.count
+                self.agents[g.name].reset_noise(slots=np.arange(b * n, (b + 1) * n))
+        self.obs = obs
+        # One learning round per k env steps of the loop (decisions of worlds that reset
+        # mid-round are out of phase, so the round is counted on the loop, not on them).
+        if (self.c.env_steps // self.env.n_worlds) % self.k == 0:
+            self._learn()
+
+    def _learn(self) -> None:
+        self.c.rounds += 1
+        for name, agent in self.agents.items():
+            logs = agent.train_step()
+            for k, v in logs.items():
+                self.c.losses.setdefault(f"{name}/{k}", []).append(v)
+
+    def _episode_done(self, b: int, info: dict[str, Any]) -> None:
+        self.c.episodes += 1
+        steps = int(info["steps"][b])
+        arr = info["arrival_step"][b]
+        arrived = arr[arr >= 0]
+        mean_arr = float(arrived.mean()) if arrived.size else float("nan")
+        ret = float(self.ep_return[b])
+        self.ep_return[b] = 0.0
+        self.c.recent_return.append(ret)
+        self.c.recent_length.append(steps)
+        self.c.recent_arrived.append(float(arrived.size) / arr.size)
+        if arrived.size:
+            self.c.recent_arrival.append(mean_arr)
+        self._append_csv(
+            "episodes.csv",
+            EPISODE_KEYS,
+            [
+                int(info["episode"][b]),
+                self.c.env_steps,
+                steps,
+                int(bool(info["terminated"][b])),
+                ret,
+                mean_arr,
+            ],
+        )
+        self.c.episode_rows += 1
+
+    # ----------------------------------------------------------------- schedule
+
+    def _apply_finetune(self) -> None:
+        tc = self.config.train
+        if tc.finetune_fraction <= 0:
+            return
+        start = (1.0 - tc.finetune_fraction) * tc.total_env_steps
+        scale = tc.finetune_lr_factor if self.c.env_steps >= start else 1.0
+        if scale != self._lr_scale:
+            self._lr_scale = scale
+            for name, agent in self.agents.items():
+                a = agent_config(self.config, name)
+                agent.set_learning_rates(a.actor_lr * scale, a.critic_lr * scale)
+
+    def done(self, started: float) -> bool:
+        tc = self.config.train
+        if self.c.env_steps >= tc.total_env_steps:
+            return True
+        if tc.max_episodes and self.c.episodes >= tc.max_episodes:
+            return True
+        elapsed = self.c.wall_seconds + time.perf_counter() - started
+        return bool(tc.max_minutes and elapsed >= 60 * tc.max_minutes)
+
+    def run(self, progress: Callable[[Trainer], None] | None = None) -> None:
+        """Train until the budget is spent; checkpoint, log and evaluate on schedule."""
+        tc = self.config.train
+        started = time.perf_counter()
+        window_t, window_steps = started, self.c.env_steps
+        try:
+            while not self.done(started):
+                self._apply_finetune()
+                self.step()
+                if self.c.env_steps >= self.c.next_log:
+                    now = time.perf_counter()
+                    sps = (self.c.env_steps - window_steps) / max(now - window_t, 1e-9)
+                    window_t, window_steps = now, self.c.env_steps
+                    self.c.next_log += tc.log_every
+                    extra = {}
+                    if tc.eval_every and self.c.env_steps >= self.c.next_eval:
+                        self.c.next_eval += tc.eval_every
+                        if self.evaluate_cb is not None:
+                            extra = self.evaluate_cb(self)
+                    self._log(sps, started, extra)
+                    if progress is not None:
+                        progress(self)
+                if self.c.episodes >= self.c.next_checkpoint:
+                    self.c.next_checkpoint += tc.checkpoint_every
+                    self.checkpoint(started)
+        finally:
+            self.c.wall_seconds += time.perf_counter() - started
+            if self._writer is not None:
+                self._writer.flush()
+        self.checkpoint(None)
+        self.save_final()
+
+    # ----------------------------------------------------------------- logs
+
+    def _writer_or_none(self) -> Any:
+        if self._writer is None:
+            try:
+                from torch.utils.tensorboard import SummaryWriter
+            except ImportError:  # tensorboard is an optional part of the train extra
+                return None
+            # purge_step drops events a killed run wrote after its last checkpoint
+            self._writer = SummaryWriter(
+                str(self.run_dir / "tb"), purge_step=self.c.env_steps or None
+            )
+        return self._writer
+
+    def _append_csv(self, name: str, header: tuple[str, ...], row: list[Any]) -> None:
+        path = self.run_dir / name
+        new = not path.exists()
+        with path.open("a", newline="") as fh:
+            w = csv.writer(fh)
+            if new:
+                w.writerow(header)
+            w.writerow(["" if isinstance(v, float) and np.isnan(v) else v for v in row])
+
+    def _log(self, sps: float, started: float, extra: dict[str, float]) -> None:
+        c = self.c
+        row: dict[str, float] = {
+            "env_steps": c.env_steps,
+            "episodes": c.episodes,
+            "updates": sum(a.updates for a in self.agents.values()),
+            "wall_seconds": c.wall_seconds + time.perf_counter() - started,
+            "charts/steps_per_second": sps,
+            "charts/episodic_return": _mean(c.recent_return),
+            "charts/episodic_length": _mean(c.recent_length),
+            "charts/arrival_steps": _mean(c.recent_arrival),
+            "charts/arrived_fraction": _mean(c.recent_arrived),
+            "charts/noise_sigma": self._noise_sigma(),
+            "charts/learning_rate_scale": self._lr_scale,
+        }
+        first = self.groups[0].name
+        for key in ("losses/critic", "losses/actor", "values/q_mean", "values/target_mean"):
+            vals = c.losses.get(f"{first}/{key}", [])
+            row[key] = float(np.mean(vals)) if vals else float("nan")
+        c.losses.clear()
+        row.update(extra)
+        self._last_logs = row
+        self._append_csv(
+            "progress.csv", PROGRESS_KEYS, [row.get(k, float("nan")) for k in PROGRESS_KEYS]
+        )
+        c.progress_rows += 1
+        writer = self._writer_or_none()
+        if writer is not None:
+            for k, v in row.items():
+                if "/" in k and np.isfinite(v):
+                    writer.add_scalar(k, v, c.env_steps)
+
+    def _noise_sigma(self) -> float:
+        agent = self.agents[self.groups[0].name]
+        return agent.noise_scale() * agent.config.sigma
+
+    @property
+    def last_logs(self) -> dict[str, float]:
+        return self._last_logs
+
+    # ----------------------------------------------------------------- checkpoints
+
+    def _state_arrays(self) -> dict[str, NDArray[Any]]:
+        w = self.env.world
+        arrays: dict[str, NDArray[Any]] = {
+            "world.positions": w.positions,
+            "world.velocities": w.velocities,
+            "world.states": w.states,
+            "world.arrival_step": w.arrival_step,
+            "world.step_count": w.step_count,
+            "world.ended": w.ended,
+            "world.accel_contact": w._accel_contact,
+            "env.episode_index": self.env.episode_index,
+            "loop.left": self.left,
+            "loop.directions": self.directions,
+            "loop.ep_return": self.ep_return,
+        }
+        if w.c3a is not None:
+            arrays["world.c3a"] = w.c3a
+        if w.c3a_others is not None:
+            arrays["world.c3a_others"] = w.c3a_others
+        for name, op in self.open.items():
+            for attr in ("obs", "raw", "reward", "steps", "live"):
+                arrays[f"open.{name}.{attr}"] = getattr(op, attr)
+        return arrays
+
+    def checkpoint(self, started: float | None) -> None:
+        """Write ``checkpoint/`` atomically (a fresh directory renamed over the old one)."""
+        tmp = self.run_dir / ".checkpoint.tmp"
+        if tmp.exists():
+            shutil.rmtree(tmp)
+        tmp.mkdir()
+        for name, agent in self.agents.items():
+            agent.save(tmp / f"{name}.pt", include_replay=True)
+        atomic.save_npz(tmp / "state.npz", **self._state_arrays())
+        c = self.c
+        wall = c.wall_seconds + (time.perf_counter() - started if started is not None else 0.0)
+        meta = {
+            "env_steps": c.env_steps,
+            "episodes": c.episodes,
+            "rounds": c.rounds,
+            "wall_seconds": wall,
+            "next_log": c.next_log,
+            "next_eval": c.next_eval,
+            "next_checkpoint": c.next_checkpoint,
+            "progress_rows": c.progress_rows,
+            "episode_rows": c.episode_rows,
+            "recent_return": list(c.recent_return),
+            "recent_length": list(c.recent_length),
+            "recent_arrival": list(c.recent_arrival),
+            "recent_arrived": list(c.recent_arrived),
+            "env_seed_root": self.env.seeds.root,
+            "env_next_episode": self.env.seeds.next_episode,
+            "env_episodes_finished": self.env.episodes_finished,
+            "lr_scale": self._lr_scale,
+        }
+        atomic.write_json(tmp / "state.json", meta)
+        final = self.run_dir / "checkpoint"
+        old = self.run_dir / ".checkpoint.old"
+        if final.exists():
+            os.replace(final, old)
+        os.replace(tmp, final)
+        if old.exists():
+            shutil.rmtree(old)
+
+    def restore(self) -> None:
+        """Continue from ``checkpoint/``: state, counters, and logs cut back to match it."""
+        ck = self.run_dir / "checkpoint"
+        if not (ck / "state.json").exists():
+            raise CrestrlError(f"{self.run_dir} has no checkpoint to resume from")
+        for name, agent in self.agents.items():
+            agent.load(ck / f"{name}.pt")
+        meta = json.loads((ck / "state.json").read_text())
+        with np.load(ck / "state.npz") as z:
+            arrays = {k: z[k] for k in z.files}
+        w = self.env.world
+        w.positions[...] = arrays["world.positions"]
+        w.velocities[...] = arrays["world.velocities"]
+        w.states[...] = arrays["world.states"]
+        w.arrival_step[...] = arrays["world.arrival_step"]
+        w.step_count[...] = arrays["world.step_count"]
+        w.ended[...] = arrays["world.ended"]
+        w._accel_contact[...] = arrays["world.accel_contact"]
+        if w.c3a is not None:
+            w.c3a[...] = arrays["world.c3a"]
+        if w.c3a_others is not None:
+            w.c3a_others[...] = arrays["world.c3a_others"]
+        self.env.episode_index[...] = arrays["env.episode_index"]
+        self.env.seeds.root = meta["env_seed_root"]
+        self.env.seeds.next_episode = meta["env_next_episode"]
+        self.env.episodes_finished = meta["env_episodes_finished"]
+        self.left[...] = arrays["loop.left"]
+        self.directions[...] = arrays["loop.directions"]
+        self.ep_return[...] = arrays["loop.ep_return"]
+        for name, op in self.open.items():
+            for attr in ("obs", "raw", "reward", "steps", "live"):
+                getattr(op, attr)[...] = arrays[f"open.{name}.{attr}"]
+        self.obs = self.env.resense()
+        c = self.c
+        for key in (
+            "env_steps",
+            "episodes",
+            "rounds",
+            "wall_seconds",
+            "next_log",
+            "next_eval",
+            "next_checkpoint",
+            "progress_rows",
+            "episode_rows",
+        ):
+            setattr(c, key, meta[key])
+        c.recent_return.extend(meta["recent_return"])
+        c.recent_length.extend(meta["recent_length"])
+        c.recent_arrival.extend(meta["recent_arrival"])
+        c.recent_arrived.extend(meta["recent_arrived"])
+        self._lr_scale = 1.0
+        self._apply_finetune()
+        _truncate_csv(self.run_dir / "progress.csv", c.progress_rows)
+        _truncate_csv(self.run_dir / "episodes.csv", c.episode_rows)
+
+    def save_final(self) -> None:
+        """Write ``final/`` (networks only) and ``final/summary.json`` of the training run."""
+        out = self.run_dir / "final"
+        out.mkdir(exist_ok=True)
+        for name, agent in self.agents.items():
+            agent.save(out / f"{name}.pt", include_replay=False)
+        atomic.write_json(
+            out / "training.json",
+            {
+                "env_steps": self.c.env_steps,
+                "episodes": self.c.episodes,
+                "updates": {n: a.updates for n, a in self.agents.items()},
+                "wall_seconds": self.c.wall_seconds,
+                "last_logs": {k: v for k, v in self._last_logs.items() if np.isfinite(v)},
+            },
+        )
+
+
+def _mean(values: deque[float]) -> float:
+    return float(np.mean(values)) if values else float("nan")
+
+
+def _truncate_csv(path: Path, rows: int) -> None:
+    """Keep the header and the first ``rows`` data rows (drop what a killed run wrote later)."""
+    if not path.exists():
+        return
+    lines = path.read_text().splitlines(keepends=True)
+    if len(lines) > rows + 1:
+        atomic.write_text(path, "".join(lines[: rows + 1]))
+
+
+def load_agents(run: Path) -> dict[str, DDPG]:
+    """The final (or, if training did not finish, the last checkpoint's) learners of a run."""
+    for sub in ("final", "checkpoint"):
+        d = run / sub
+        found = {p.stem: DDPG.from_checkpoint(p) for p in sorted(d.glob("*.pt"))}
+        if found:
+            return found
+    raise CrestrlError(f"{run} holds no trained networks (no final/ or checkpoint/ *.pt files)")
+
+
+def train_run(
+    config: Config,
+    run_dir: Path,
+    *,
+    resume: bool = False,
+    progress: Callable[[Trainer], None] | None = None,
+    evaluate: Callable[[Trainer], dict[str, float]] | None = None,
+) -> Trainer:
+    """Train into ``run_dir`` (created by the caller), or continue it with ``resume``."""
+    if resume:
+        config = load_config(run_dir / "config.toml")
+    trainer = Trainer(config, run_dir, evaluate=evaluate)
+    if resume:
+        trainer.restore()
+    trainer.run(progress)
+    return trainer

@@ -1,0 +1,162 @@
+"""The training loop: transitions, determinism, resume after a kill, and learning."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from crestrl.config import load_config
+from crestrl.experiments.evaluate import direction_errors
+from crestrl.experiments.train import Trainer
+
+FAST = [
+    "leader_agent.action=direction",
+    "leader_agent.gamma=0.99",
+    "leader_agent.critic_lr=1e-3",
+    "leader_agent.target_rate=0.005",
+    "leader_agent.memory_size=200000",
+    "leader_agent.learning_starts=2000",
+    "leader_agent.batch_size=128",
+    "leader_agent.updates_per_step=2",
+    "leader_agent.noise=gaussian_angle",
+    "train.n_worlds=16",
+    "train.action_repeat=10",
+    "train.episode_max_steps=400",
+    "train.log_every=20000",
+]
+
+
+def _trainer(tmp_path, *sets):
+    cfg = load_config("single_leader", [*FAST, *sets])
+    d = tmp_path / "run"
+    d.mkdir(parents=True, exist_ok=True)
+    return Trainer(cfg, d)
+
+
+def _weights(trainer):
+    return [p.detach().clone() for p in trainer.agents["leader"].actor.parameters()]
+
+
+def test_discounts_zero_on_arrival_and_bootstrap_on_truncation(tmp_path):
+    t = _trainer(
+        tmp_path,
+        "train.episode_max_steps=20",
+        "train.action_repeat=3",
+        "leader_agent.gamma=0.9",
+        "train.total_env_steps=16000",
+        "leader_agent.learning_starts=100000",
+        "leader_agent.memory_size=100000",
+        "start.layout=region",
+        "start.region=[4.5, 5.5, 5.3, 6.1]",  # just above the placode: many arrive in 20 steps
+    )
+    t.run()
+    rb = t.agents["leader"].replay
+    disc = np.round(rb.state_dict()["discount"][: len(rb)].astype(float), 6)
+    values = set(disc.tolist())
+    # decisions of 3 steps bootstrap with 0.9^3; the last one, cut at the 20-step cap after 2
+    # steps, with 0.9^2 (truncation bootstraps); a decision that arrives stores 0
+    assert values <= {0.0, 0.729, 0.81}
+    assert {0.729, 0.81} <= values
+    assert 0.0 in values
+    assert t.c.episodes >= 16 * (16000 // 16 // 20)  # every episode ends within the cap
+
+
+def test_same_seed_same_weights(tmp_path):
+    runs = []
+    for k in range(2):
+        t = _trainer(tmp_path / str(k), "train.total_env_steps=40000", "seed=3")
+        t.run()
+        assert t.agents["leader"].updates > 50
+        runs.append(_weights(t))
+    for a, b in zip(*runs, strict=True):
+        assert torch.equal(a, b)
+    other = _trainer(tmp_path / "o", "train.total_env_steps=40000", "seed=4")
+    other.run()
+    assert not all(torch.equal(a, b) for a, b in zip(runs[0], _weights(other), strict=True))
+
+
+def _cli(*args):
+    return [sys.executable, "-m", "crestrl", *args]
+
+
+def test_resume_after_kill_continues_exactly(tmp_path):
+    sets = [
+        *FAST,
+        "train.total_env_steps=400000",
+        "train.checkpoint_every=100",
+        "train.log_every=10000",
+    ]
+    flags = [x for s in sets for x in ("--set", s)]
+    full = tmp_path / "full"
+    subprocess.run(
+        _cli("train", "single_leader", "--out", str(full), "--quiet", *flags),
+        check=True,
+        capture_output=True,
+        timeout=600,
+    )
+    killed = tmp_path / "killed"
+    proc = subprocess.Popen(
+        _cli("train", "single_leader", "--out", str(killed), "--quiet", *flags),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    state = killed / "checkpoint" / "state.json"
+    deadline = time.time() + 300
+    while time.time() < deadline:
+        if state.exists() and json.loads(state.read_text())["episodes"] >= 300:
+            break
+        time.sleep(0.2)
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert not (killed / "final").exists()
+    at_kill = json.loads(state.read_text())
+    assert 0 < at_kill["env_steps"] < 400000
+    out = subprocess.run(
+        _cli("train", "--resume", str(killed), "--quiet"),
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert out.returncode == 0, out.stderr
+    assert "resuming" in out.stdout
+    a = json.loads((full / "final" / "training.json").read_text())
+    b = json.loads((killed / "final" / "training.json").read_text())
+    assert a["env_steps"] == b["env_steps"] == 400000
+    assert a["episodes"] == b["episodes"]
+    assert a["updates"] == b["updates"]
+    # no lost or duplicated episodes: the episode log is identical row for row
+    assert (full / "episodes.csv").read_text() == (killed / "episodes.csv").read_text()
+    wa = torch.load(full / "final" / "leader.pt", weights_only=True)["actor"]
+    wb = torch.load(killed / "final" / "leader.pt", weights_only=True)["actor"]
+    for k in wa:
+        assert torch.equal(wa[k], wb[k]), k
+
+
+def test_refuses_existing_run_without_resume_or_force(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "keep.txt").write_text("x")
+    out = subprocess.run(
+        _cli("train", "single_leader", "--out", str(run)), capture_output=True, text=True
+    )
+    assert out.returncode == 2 and "--force" in out.stderr
+    assert (run / "keep.txt").exists()
+
+
+@pytest.mark.skipif(os.environ.get("CRESTRL_SKIP_LEARNING") == "1", reason="opt-out")
+def test_learns_the_single_leader_task_on_a_small_budget(tmp_path):
+    t = _trainer(tmp_path, "train.total_env_steps=1200000", "seed=1")
+    before = direction_errors(t.config, t.agents["leader"])["direction_error_deg"]
+    t.run()
+    after = direction_errors(t.config, t.agents["leader"])
+    assert before > 45.0
+    assert after["direction_error_deg"] < 20.0, after["direction_error_deg"]
+    assert after["direction_error_interior_deg"] < 20.0
