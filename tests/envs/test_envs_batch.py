@@ -18,7 +18,8 @@ def test_grouped_observations_and_shapes():
     assert obs["leader"].dtype == np.float32
     obs, rew, cell_term, trunc, info = env.step(np.zeros((3, 17, 1)))
     assert rew.shape == cell_term.shape == (3, 17) and trunc.shape == (3,)
-    assert set(info) >= {"terminated", "ended", "final_obs", "episode", "arrival_step", "steps"}
+    keys = {"terminated", "ended", "final_obs", "episode_index", "arrival_step", "steps"}
+    assert set(info) >= keys
     with pytest.raises(ValueError, match="shape"):
         env.step(np.zeros((3, 17, 2)))
 
@@ -53,7 +54,7 @@ def test_same_step_auto_reset_and_episode_order():
     for _ in range(4):
         obs, _, cell_term, trunc, info = env.step(np.zeros((3, 1, 2)))
     assert trunc.all() and not info["terminated"].any() and not cell_term.any()
-    np.testing.assert_array_equal(info["episode"], [0, 1, 2])
+    np.testing.assert_array_equal(info["episode_index"], [0, 1, 2])
     np.testing.assert_array_equal(env.episode_index, [3, 4, 5])
     np.testing.assert_allclose(info["final_obs"]["leader"], first["leader"])  # never moved
     again = BatchEnv("single_leader", 6, seed=1).reset()["leader"]

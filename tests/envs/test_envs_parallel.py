@@ -9,12 +9,12 @@ from pettingzoo.test import parallel_api_test, parallel_seed_test
 from crestrl.envs import SingleLeaderEnv, parallel_env
 from crestrl.world import ARRIVED, REMOVED
 
-# Small enough to keep the checkers at a few seconds in total (C3a costs one field per cell):
-# random actions never reach the placode in time, so every episode ends by truncation.
+# The bundled scenarios with their full cell counts; only the step cap is lowered so the 1,000
+# checker cycles span several episodes (random actions rarely reach the placode in time).
 CHECKED = {
     "leaders_cil": ["episode.max_steps=300"],
-    "leaders_coa": ["episode.max_steps=200", "leaders.count=4"],
-    "leaders_followers": ["episode.max_steps=200", "leaders.count=2", "followers.count=4"],
+    "leaders_coa": ["episode.max_steps=200"],
+    "leaders_followers": ["episode.max_steps=200"],
 }
 
 

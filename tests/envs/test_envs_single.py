@@ -57,7 +57,7 @@ def _run_gradient(env, seed, episodes, mode):
     steps = []
     for k in range(episodes):
         obs, info = env.reset(seed=seed) if k == 0 else env.reset()
-        assert info["episode"] == k
+        assert info["episode_index"] == k
         while True:
             obs, _, terminated, truncated, info = env.step(
                 direction_to_action(obs[2:4], mode).astype(np.float32)
@@ -103,7 +103,7 @@ def test_truncation_at_max_steps_is_not_termination():
         flags.append((terminated, truncated))
         assert r == -0.1
     assert flags[-1] == (False, True) and all(f == (False, False) for f in flags[:-1])
-    assert info == {"episode": 0, "step": 25, "arrival_step": -1}
+    assert info == {"episode_index": 0, "step": 25, "arrival_step": -1}
     with pytest.raises(RuntimeError, match="reset"):
         env.step(np.zeros(2, dtype=np.float32))
 
@@ -112,9 +112,9 @@ def test_seeding_episode_indices_and_unseeded_reproducibility():
     env = SingleLeaderEnv()
     a, _ = env.reset(seed=11)
     b, info = env.reset()
-    assert info["episode"] == 1 and not np.array_equal(a, b)
+    assert info["episode_index"] == 1 and not np.array_equal(a, b)
     c, info = env.reset(options={"episode": 1})
-    assert info["episode"] == 1 and np.array_equal(b, c)
+    assert info["episode_index"] == 1 and np.array_equal(b, c)
     d, _ = env.reset(seed=11)
     assert np.array_equal(a, d)
     # Without a seed the root comes from np_random: two unseeded envs differ.

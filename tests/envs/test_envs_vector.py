@@ -29,7 +29,7 @@ def test_make_vec_builds_the_batched_env_with_single_spaces():
     assert envs.observation_space.shape == (64, 4) and envs.action_space.shape == (64, 1)
     obs, info = envs.reset(seed=0)
     assert obs in envs.observation_space
-    np.testing.assert_array_equal(info["episode"], np.arange(64))
+    np.testing.assert_array_equal(info["episode_index"], np.arange(64))
     obs, rew, term, trunc, info = envs.step(envs.action_space.sample())
     assert obs.shape == (64, 4) and obs.dtype == np.float32
     assert rew.shape == (64,) and term.dtype == np.bool_ and trunc.dtype == np.bool_
@@ -53,7 +53,7 @@ def test_gradient_policy_through_vector_env_replays_simulate(mode):
             assert info["_final_obs"][b] and info["final_obs"][b].shape == (4,)
             last = {k: v[b] for k, v in info["final_info"].items() if not k.startswith("_")}
             assert rew[b] == (0.0 if term[b] else -0.1)  # 0 on the arriving step
-            got[int(last["episode"])] = int(last["arrival_step"])
+            got[int(last["episode_index"])] = int(last["arrival_step"])
         # As in Gymnasium's own vector envs, the keys appear only in steps where a box ended.
         np.testing.assert_array_equal(info.get("_final_obs", False), term | trunc)
     assert {k: got[k] for k in range(k_episodes)} == expected
@@ -65,7 +65,7 @@ def test_same_step_reset_returns_the_next_episode():
     for _ in range(3):
         obs, _, term, trunc, info = envs.step(np.zeros((2, 2)))
     assert trunc.all() and not term.any()
-    np.testing.assert_array_equal(info["episode"], [2, 3])
+    np.testing.assert_array_equal(info["episode_index"], [2, 3])
     # The cells never moved, so the final observations are the starts of episodes 0 and 1.
     np.testing.assert_allclose(np.stack(info["final_obs"]), obs0)
     assert not np.allclose(obs, obs0)

@@ -1,14 +1,12 @@
 """The training loop: transitions, determinism, resume after a kill, and learning."""
 
 import json
-import os
 import signal
 import subprocess
 import sys
 import time
 
 import numpy as np
-import pytest
 import torch
 
 from crestrl.config import load_config
@@ -150,12 +148,18 @@ def test_refuses_existing_run_without_resume_or_force(tmp_path):
     assert (run / "keep.txt").exists()
 
 
-@pytest.mark.skipif(os.environ.get("CRESTRL_SKIP_LEARNING") == "1", reason="opt-out")
 def test_learns_the_single_leader_task_on_a_small_budget(tmp_path):
-    t = _trainer(tmp_path, "train.total_env_steps=1200000", "seed=1")
-    before = direction_errors(t.config, t.agents["leader"])["direction_error_deg"]
+    """The bundled settings, 2 M env steps (a sixth of the full budget): the learned directions
+    must already be close to the gradient (full runs: ~5 degrees at 2 M, 4-5 at 12 M)."""
+    cfg = load_config(
+        "single_leader", ["seed=11", "train.total_env_steps=2000000", "train.eval_every=0"]
+    )
+    run = tmp_path / "run"
+    run.mkdir()
+    t = Trainer(cfg, run)
+    before = direction_errors(cfg, t.agents["leader"], target=True)["direction_error_deg"]
     t.run()
-    after = direction_errors(t.config, t.agents["leader"])
+    after = direction_errors(cfg, t.agents["leader"], target=True)
     assert before > 45.0
-    assert after["direction_error_deg"] < 20.0, after["direction_error_deg"]
-    assert after["direction_error_interior_deg"] < 20.0
+    assert after["direction_error_deg"] < 15.0, after
+    assert after["direction_error_interior_deg"] < 10.0, after

@@ -189,3 +189,20 @@ def test_batched_worlds_equal_single_worlds():
         np.testing.assert_array_equal(one.positions[0], batch.positions[b])
         assert one.c3a_others is not None and batch.c3a_others is not None
         np.testing.assert_array_equal(one.c3a_others[0], batch.c3a_others[b])
+
+
+def test_ring_sensing_self_bias_of_a_lone_moving_cell_is_as_documented():
+    """docs/model.md 2.4: the ring reads the cell's own trail, pointing backwards."""
+    w = _world(
+        "leaders_coa",
+        "leaders.count=1",
+        "c3a.sensing=ring",
+        "c3a.ring_radius=0.5",
+        "placodes.positions=[[9.5, 9.5]]",
+    )
+    w.reset(positions=np.array([[2.0, 5.0]]))
+    for _ in range(60):
+        w.step(np.array([[[1.0, 0.0]]]))
+    s = w.sense()
+    assert 0.04 < s.c3a_norm[0, 0] < 0.08  # measured 0.057
+    assert s.c3a[0, 0, 0] < -0.99  # backwards, along its own trail

@@ -79,6 +79,12 @@ def _paired_tensors(target: nn.Module, source: nn.Module) -> Iterator[tuple[Any,
         yield t, s
 
 
+def _float_tensors(target: nn.Module, source: nn.Module) -> tuple[list[Any], list[Any]]:
+    """The floating-point parameters and buffers of ``target`` and ``source``, paired."""
+    pairs = [(t, s) for t, s in _paired_tensors(target, source) if t.is_floating_point()]
+    return [t for t, _ in pairs], [s for _, s in pairs]
+
+
 @torch.no_grad()
 def soft_update(target: nn.Module, source: nn.Module, rate: float) -> None:
     """theta' <- theta' + rate (theta - theta') for every parameter and buffer, in place.
@@ -150,8 +156,15 @@ class DDPG:
         self.critic = Critic(obs_dim, self.actor.critic_dim, config.hidden, generator=gen)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
-        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=config.actor_lr)
-        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=config.critic_lr)
+        # fused: one kernel per optimiser step instead of a dozen small ops per tensor.
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=config.actor_lr, fused=True)
+        self.critic_opt = torch.optim.Adam(
+            self.critic.parameters(), lr=config.critic_lr, fused=True
+        )
+        self._soft_pairs = [
+            _float_tensors(self.critic_target, self.critic),
+            _float_tensors(self.actor_target, self.actor),
+        ]
 
         self.replay = ReplayBuffer(
             config.memory_size, obs_dim, self.actor.critic_dim, np.random.default_rng(replay_seq)
@@ -343,8 +356,9 @@ class DDPG:
         finally:
             self.critic.requires_grad_(True)
 
-        soft_update(self.critic_target, self.critic, self.config.target_rate)
-        soft_update(self.actor_target, self.actor, self.config.target_rate)
+        with torch.no_grad():
+            for targets, sources in self._soft_pairs:  # eq. 14 as one foreach op per network
+                torch._foreach_lerp_(targets, sources, self.config.target_rate)
         self.updates += 1
         return {
             "losses/critic": float(critic_loss.item()),

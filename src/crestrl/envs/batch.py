@@ -136,7 +136,7 @@ class BatchEnv:
             truncated: (B,) the episode reached ``episode.max_steps`` (never together with
                 ``info['terminated']``).
             info: ``terminated`` (B,) every required cell has arrived; ``ended`` (B,);
-                ``final_obs`` the observation before any reset; ``episode`` (B,) index of the
+                ``final_obs`` the observation before any reset; ``episode_index`` (B,) index of
                 episode that was stepped; ``arrival_step`` (B, N) its arrival steps (-1 =
                 not arrived) and ``steps`` (B,) its length, both taken before the reset.
         """
@@ -148,7 +148,7 @@ class BatchEnv:
             "terminated": res.terminated,
             "ended": ended,
             "final_obs": final_obs,
-            "episode": self.episode_index.copy(),
+            "episode_index": self.episode_index.copy(),
             "arrival_step": self.world.arrival_step.copy(),
             "steps": self.world.step_count.copy(),
         }

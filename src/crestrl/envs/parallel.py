@@ -127,7 +127,7 @@ class CellsParallelEnv(ParallelEnv[str, ObsType, ActType]):
         step = int(w.step_count[0])
         return {
             a: {
-                "episode": self.episode,
+                "episode_index": self.episode,
                 "step": step,
                 "arrival_step": int(w.arrival_step[0, self._index[a]]),
             }

@@ -128,7 +128,7 @@ class SingleLeaderEnv(gymnasium.Env[ObsType, ActType]):
 
     def _info(self) -> dict[str, Any]:
         return {
-            "episode": self.episode,
+            "episode_index": self.episode,
             "step": int(self.world.step_count[0]),
             "arrival_step": int(self.world.arrival_step[0, 0]),
         }

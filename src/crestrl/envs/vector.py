@@ -46,7 +46,7 @@ class SingleLeaderVectorEnv(gymnasium.vector.VectorEnv[ObsType, ActType, NDArray
     box takes the next index (boxes ending in the same step in increasing box order). Episode k
     starts from ``episode_generators(S, k)[0]`` like ``crestrl simulate --seed S``, so the
     episodes a policy plays are the same whatever ``num_envs`` is; only the order in which
-    they finish changes. ``infos['episode']`` gives each box's current episode index.
+    they finish changes. ``infos['episode_index']`` gives each box's current episode index.
     ``reset()`` without a seed continues the count (new episodes in every box); with no seed
     ever given, the root is drawn once from ``self.np_random``.
 
@@ -105,7 +105,10 @@ class SingleLeaderVectorEnv(gymnasium.vector.VectorEnv[ObsType, ActType, NDArray
         return obs[self.group.name][:, 0], self._infos()
 
     def _infos(self) -> dict[str, Any]:
-        return {"episode": self.batch.episode_index.copy(), "_episode": self._all()}
+        return {
+            "episode_index": self.batch.episode_index.copy(),
+            "_episode_index": self._all(),
+        }
 
     def _all(self) -> NDArray[np.bool_]:
         return np.ones(self.num_envs, dtype=bool)
@@ -124,7 +127,7 @@ class SingleLeaderVectorEnv(gymnasium.vector.VectorEnv[ObsType, ActType, NDArray
             final_obs = info["final_obs"][self.group.name][:, 0]
             for b in ended.tolist():
                 last = {
-                    "episode": int(info["episode"][b]),
+                    "episode_index": int(info["episode_index"][b]),
                     "step": int(info["steps"][b]),
                     "arrival_step": int(info["arrival_step"][b, 0]),
                 }
