@@ -237,3 +237,28 @@ def test_train_usage_errors(tmp_path):
     assert proc.returncode == 2 and "--out" in proc.stderr
     proc = _run("evaluate", str(tmp_path))
     assert proc.returncode == 2 and "not a run directory" in proc.stderr
+
+
+def test_demo_end_to_end_on_a_tiny_budget(tmp_path):
+    out = tmp_path / "demo"
+    code = main(
+        [
+            "demo",
+            "--out",
+            str(out),
+            "--episodes",
+            "5",
+            "--train-steps",
+            "20000",
+            "--eval-episodes",
+            "4",
+            "--quiet",
+        ]
+    )
+    assert code == 0
+    assert (out / "demo.png").stat().st_size > 1000
+    assert (out / "single_leader" / "final" / "leader.pt").is_file()
+    summary = json.loads((out / "single_leader" / "eval" / "summary.json").read_text())
+    assert len(summary["arrival_steps"]) == 4
+    assert (out / "single_leader" / "eval" / "figS1_arrival_steps.png").is_file()
+    assert not list(tmp_path.glob(".demo.staging*"))

@@ -74,7 +74,12 @@ def run_demo(
         train_command(cfg, run, progress=progress, existing=True)
         print(f"[5/5] evaluation on {eval_episodes} starts against the agent-based model")
         evaluate_command(
-            run, run / "eval", episodes=eval_episodes, seed=seed + 1, progress=progress
+            run,
+            run / "eval",
+            episodes=eval_episodes,
+            seed=seed + 1,
+            progress=progress,
+            shown_as=out / "single_leader" / "eval",
         )
         with atomic.atomic_path(stage / "demo.png") as tmp:
             fig.savefig(tmp, dpi=110, format="png")

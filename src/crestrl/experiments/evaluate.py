@@ -171,7 +171,8 @@ def write_evaluation_figures(result: dict[str, Any], out: Path) -> list[Path]:
     b = [s for s in result["baseline_arrival_steps"] if s is not None]
     figures.arrival_histogram(axes[0], [("DDPG", a), ("agent-based model", b)])
     p = result["mannwhitney_p"]
-    axes[0].set_title(f"{result['episodes']} episodes, Mann-Whitney p = {p:.3g}")
+    p_text = "n/a (no arrivals)" if p is None else f"{p:.3g}"
+    axes[0].set_title(f"{result['episodes']} episodes, Mann-Whitney p = {p_text}")
     fig.tight_layout()
     path = out / "figS1_arrival_steps.png"
     with atomic.atomic_path(path) as tmp:

@@ -192,8 +192,12 @@ def evaluate_command(
     seed: int,
     force: bool = False,
     progress: bool = True,
+    shown_as: Path | None = None,
 ) -> int:
-    """``crestrl evaluate``: compare a run's learned policy with the agent-based model."""
+    """``crestrl evaluate``: compare a run's learned policy with the agent-based model.
+
+    ``shown_as``: the path to print for ``out`` (when ``out`` is inside a staging directory).
+    """
     from crestrl.config import load_config
     from crestrl.experiments.evaluate import evaluate_agents, write_evaluation_figures
     from crestrl.experiments.train import load_agents
@@ -241,5 +245,6 @@ def evaluate_command(
     if "direction_error_deg" in summary:
         line = f"direction error {summary['direction_error_deg']:.2f} deg; " + line
     print(line)
-    print(f"summary: {out / 'summary.json'}; figures: {out}")
+    where = shown_as if shown_as is not None else out
+    print(f"summary: {where / 'summary.json'}; figures: {where}")
     return 0
