@@ -21,6 +21,7 @@ import numpy.typing as npt
 
 from crestrl.io.atomic import atomic_path
 from crestrl.io.atomic import save_npz as _save_arrays
+from crestrl.kinds import ARRIVED, FOLLOWER, LEADER, MOVING, PLACODE, REMOVED
 
 __all__ = [
     "ARRIVED",
@@ -37,16 +38,6 @@ __all__ = [
 ]
 
 StrPath = str | os.PathLike[str]
-
-# Particle kinds.
-LEADER: Final = 0
-FOLLOWER: Final = 1
-PLACODE: Final = 2
-
-# Cell states (placodes, which never move, carry whatever state the simulation gives them).
-MOVING: Final = 0
-ARRIVED: Final = 1
-REMOVED: Final = 2
 
 #: Chemical symbol written as the extended XYZ ``species`` of each kind. The symbols carry no
 #: chemistry: readers such as ASE only accept real element symbols, and OVITO turns them into

@@ -27,6 +27,7 @@ from crestrl.errors import ConfigError
 from crestrl.fields import kernels as fk
 from crestrl.fields.gradient import ring_gradient, unit
 from crestrl.fields.grid import Grid
+from crestrl.kinds import ARRIVED, FOLLOWER, LEADER, MOVING, PLACODE, REMOVED
 from crestrl.physics.forces import contact_acceleration_reference
 from crestrl.physics.integrate import final_kick, half_kick_drift
 from crestrl.physics.kernels import contact_acceleration_cell_list, leapfrog_batch
@@ -44,8 +45,6 @@ __all__ = [
     "sdf1_field",
 ]
 
-LEADER, FOLLOWER, PLACODE = 0, 1, 2
-MOVING, ARRIVED, REMOVED = 0, 1, 2
 
 Array = NDArray[np.float64]
 
