@@ -45,21 +45,25 @@ _positive_int = _int_at_least(1)
 _nonneg_int = _int_at_least(0)
 
 
-def _add_config_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "config",
-        metavar="CONFIG",
-        help="a scenario TOML file or a bundled scenario name (see `crestrl scenarios`)",
-    )
+def _add_set_arg(p: argparse.ArgumentParser, example: str) -> None:
     p.add_argument(
         "--set",
         dest="overrides",
         action="append",
         default=[],
         metavar="SECTION.KEY=VALUE",
-        help="override one config value (TOML syntax, bare words allowed); repeatable, "
-        "e.g. --set c3a.enabled=true --set leaders.count=5",
+        help=f"override one config value (TOML syntax, bare words allowed); repeatable, e.g. "
+        f"{example}",
     )
+
+
+def _add_config_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "config",
+        metavar="CONFIG",
+        help="a scenario TOML file or a bundled scenario name (see `crestrl scenarios`)",
+    )
+    _add_set_arg(p, "--set c3a.enabled=true --set leaders.count=5")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -120,14 +124,7 @@ def build_parser() -> argparse.ArgumentParser:
         nargs="?",
         help="a scenario TOML file or a bundled name (e.g. single_leader); omit with --resume",
     )
-    tr.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="SECTION.KEY=VALUE",
-        help="override one config value, e.g. --set train.total_env_steps=200000; repeatable",
-    )
+    _add_set_arg(tr, "--set train.total_env_steps=200000")
     tr.add_argument("--out", type=Path, help="run directory to create")
     tr.add_argument("--resume", type=Path, metavar="RUN", help="continue RUN from its checkpoint")
     tr.add_argument(

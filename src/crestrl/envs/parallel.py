@@ -14,7 +14,7 @@ from pettingzoo import ParallelEnv
 from crestrl.config import Config
 from crestrl.envs import task
 from crestrl.envs._common import EpisodeSeeds, advance, make_config
-from crestrl.envs.render import Renderer
+from crestrl.envs.render import LazyRenderer
 from crestrl.world import Sensing, World
 
 __all__ = ["CellsParallelEnv", "parallel_env"]
@@ -106,7 +106,7 @@ class CellsParallelEnv(ParallelEnv[str, ObsType, ActType]):
         self.episode = -1
         self._np_random: np.random.Generator | None = None
         self._sensing: Sensing | None = None
-        self._renderer: Renderer | None = None
+        self._renderer = LazyRenderer()
 
     def observation_space(self, agent: str) -> spaces.Box:
         return self._obs_spaces[agent]
@@ -187,14 +187,10 @@ class CellsParallelEnv(ParallelEnv[str, ObsType, ActType]):
     def render(self) -> NDArray[np.uint8] | None:
         if self.render_mode is None:
             return None
-        if self._renderer is None:
-            self._renderer = Renderer()
         return self._renderer.draw(self.world, 0)
 
     def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        self._renderer.close()
 
 
 def parallel_env(

@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 
 from crestrl.world import ARRIVED, FOLLOWER, LEADER, REMOVED, World
 
-__all__ = ["Renderer"]
+__all__ = ["LazyRenderer", "Renderer"]
 
 COLORS = {LEADER: "#d62728", FOLLOWER: "#1f77b4"}
 PLACODE_COLOR = "#2ca02c"
@@ -105,6 +105,24 @@ class Renderer:
         self.fig.clear()
         self._image = None
         self._collections = []
+
+
+class LazyRenderer:
+    """A :class:`Renderer` built on the first frame, so an env that never renders never
+    imports matplotlib; ``close`` drops it."""
+
+    def __init__(self) -> None:
+        self._renderer: Renderer | None = None
+
+    def draw(self, world: World, b: int = 0) -> NDArray[np.uint8]:
+        if self._renderer is None:
+            self._renderer = Renderer()
+        return self._renderer.draw(world, b)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
 
 
 def _rgba(color: str, alpha: float) -> tuple[float, float, float, float]:

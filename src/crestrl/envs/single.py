@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 from crestrl.config import Config
 from crestrl.envs import task
 from crestrl.envs._common import EpisodeSeeds, advance, make_config
-from crestrl.envs.render import Renderer
+from crestrl.envs.render import LazyRenderer
 from crestrl.errors import ConfigError
 from crestrl.world import Sensing, World
 
@@ -121,7 +121,7 @@ class SingleLeaderEnv(gymnasium.Env[ObsType, ActType]):
         self.seeds = EpisodeSeeds()
         self.episode = -1
         self._sensing: Sensing | None = None
-        self._renderer: Renderer | None = None
+        self._renderer = LazyRenderer()
 
     def _obs(self, sensing: Sensing) -> ObsType:
         return task.observe(sensing, self.group.features, self.config.box.size)[0, 0]
@@ -169,11 +169,7 @@ class SingleLeaderEnv(gymnasium.Env[ObsType, ActType]):
                 "render() without a render_mode; create the env with render_mode='rgb_array'"
             )
             return None
-        if self._renderer is None:
-            self._renderer = Renderer()
         return self._renderer.draw(self.world, 0)
 
     def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        self._renderer.close()
