@@ -97,6 +97,14 @@ class StartConfig:
         (0.0, 10.0, 0.0, 10.0),
         "[xmin, xmax, ymin, ymax] of the area holding the cells (layout 'region').",
     )
+    leader_region: tuple[float, ...] = _flist(
+        (),
+        "[xmin, xmax, ymin, ymax] for the leaders only (layout 'region'); empty = `region`.",
+    )
+    follower_region: tuple[float, ...] = _flist(
+        (),
+        "[xmin, xmax, ymin, ymax] for the followers only (layout 'region'); empty = `region`.",
+    )
     positions: tuple[tuple[float, ...], ...] = _flist((), "Explicit [x, y] of every NC cell.")
     placode_clearance: float = _f(
         0.0, "Extra distance kept from placode contact when drawing random starts.", min=0.0
@@ -177,6 +185,19 @@ class C3aConfig:
         "field on a ring around the cell (cheap, biased by the cell's own trail).",
     )
     ring_radius: float = _f(0.5, "Radius of the sensing ring for sensing = 'ring'.", gt=0.0)
+    leader_sources: Literal["all", "leaders"] = _f(
+        "all",
+        "Whose C3a a leader senses (docs/model.md 2.8): 'all' other NC cells (paper 2.4: "
+        "follower C3a attracts 'the other followers and the leaders') or the other 'leaders' "
+        "only (paper 3.3: leaders are driven by Sdf1 'and the C3a secreted by other leader "
+        "cells').",
+    )
+    follower_sources: Literal["all", "leaders"] = _f(
+        "all",
+        "Whose C3a a follower senses (docs/model.md 2.8): 'all' other NC cells (the paper's "
+        "rule), or 'leaders' only (one leader-made field per world; an option outside the "
+        "paper for studying why followers do or do not follow).",
+    )
 
 
 @dataclass(frozen=True)
@@ -397,6 +418,12 @@ class TrainConfig:
     eval_episodes: int = _f(500, "Episodes of each quick evaluation.", min=1)
     init_from: str = _f(
         "", "A previous run directory whose final networks initialise this run (paper 3.2)."
+    )
+    learn: tuple[Literal["leader", "follower"], ...] = _flist(
+        (),
+        "Cell types that learn (empty = every type present). The others act without noise "
+        "and store nothing: with the networks of init_from when it holds that type, else by "
+        "the agent-based rule; this is how 3.3 trains leaders and followers separately.",
     )
     sim_threads: int = _f(
         1,
@@ -667,6 +694,11 @@ def _validate(cfg: Config) -> None:
     check_stability(
         cfg.sdf1.diffusivity, cfg.sdf1.dt, cfg.grid.spacing, cfg.sdf1.decay, name="sdf1"
     )
+    if cfg.c3a.leader_sources == "leaders" and cfg.c3a.sensing == "ring":
+        raise ConfigError(
+            "c3a.leader_sources = 'leaders' needs c3a.sensing = 'others' (the ring reads the "
+            "shared field of every cell)"
+        )
     if cfg.c3a.enabled:
         check_stability(
             cfg.c3a.diffusivity, cfg.c3a.dt, cfg.grid.spacing, cfg.c3a.decay, name="c3a"
@@ -685,16 +717,19 @@ def _validate(cfg: Config) -> None:
         raise ConfigError("placodes.positions must list at least one placode")
     for i, centre in enumerate(placodes):
         _check_point(centre, f"placodes.positions[{i}]", size, cfg.placodes.diameter)
-    region = cfg.start.region
-    if len(region) != 4 or not (region[0] < region[1] and region[2] < region[3]):
-        raise ConfigError(
-            f"start.region = {list(region)} must be [xmin, xmax, ymin, ymax] with xmin < xmax "
-            "and ymin < ymax"
-        )
-    if cfg.start.layout == "region" and (
-        region[0] < 0 or region[2] < 0 or region[1] > size or region[3] > size
-    ):
-        raise ConfigError(f"start.region = {list(region)} must lie inside the box [0, {size}]")
+    for key in ("region", "leader_region", "follower_region"):
+        region = getattr(cfg.start, key)
+        if key != "region" and not region:
+            continue
+        if len(region) != 4 or not (region[0] < region[1] and region[2] < region[3]):
+            raise ConfigError(
+                f"start.{key} = {list(region)} must be [xmin, xmax, ymin, ymax] with "
+                "xmin < xmax and ymin < ymax"
+            )
+        if cfg.start.layout == "region" and (
+            region[0] < 0 or region[2] < 0 or region[1] > size or region[3] > size
+        ):
+            raise ConfigError(f"start.{key} = {list(region)} must lie inside the box [0, {size}]")
     if cfg.start.layout == "explicit":
         pos: Sequence[Sequence[float]] = cfg.start.positions
         if len(pos) != cfg.n_cells:

@@ -36,9 +36,11 @@ from numpy.typing import NDArray
 
 from crestrl.agents.ddpg import DDPG
 from crestrl.config import Config, DDPGConfig, load_config
+from crestrl.envs import task
 from crestrl.envs.batch import BatchEnv
 from crestrl.envs.task import FeatureGroup
 from crestrl.errors import CrestrlError
+from crestrl.fields.gradient import unit
 from crestrl.io import atomic
 from crestrl.seeding import TRAIN
 
@@ -158,16 +160,16 @@ class Trainer:
             self.agents[g.name] = DDPG(
                 g.dim, agent_config(config, g.name), seed=_derived_seed(config.seed, gi)
             )
+        self.initialised: set[str] = set()
         if tc.init_from:
-            src = load_agents(Path(tc.init_from))
-            for name, agent in self.agents.items():
-                if name in src:
-                    state = src[name].state_dict(include_replay=False)
-                    nets = ("actor", "critic", "actor_target", "critic_target")
-                    keep = {k: state[k] for k in nets}
-                    agent_state = agent.state_dict(include_replay=True)
-                    agent_state.update(keep)
-                    agent.load_state_dict(agent_state)
+            self.initialised = self._init_from(Path(tc.init_from))
+        present = [g.name for g in self.groups]
+        self.learning = {n for n in present if not tc.learn or n in tc.learn}
+        if not self.learning:
+            raise CrestrlError(
+                f"train.learn = {list(tc.learn)} names no cell type of this scenario "
+                f"(present: {present})"
+            )
         nb = tc.n_worlds
         self.left = np.zeros(nb, dtype=np.int64)
         self.directions = np.zeros((nb, self.env.n_cells, 2))
@@ -190,12 +192,46 @@ class Trainer:
         self._writer: Any = None
         self._last_logs: dict[str, float] = {}
 
+    def _init_from(self, run: Path) -> set[str]:
+        """Copy the networks of a previous run into the learners of the same cell types.
+
+        Observations may have gained features since (a 3.1 leader sees (x, y, Sdf1), a CoA
+        leader also C3a): the new input columns start at zero weight, so the transferred
+        network first acts exactly as before and learns to use the new cue.
+        """
+        src = load_agents(run)
+        src_cfg_path = run / "config.toml"
+        src_groups = (
+            {g.name: g for g in task.feature_groups(load_config(src_cfg_path))}
+            if src_cfg_path.exists()
+            else {}
+        )
+        done: set[str] = set()
+        for g in self.groups:
+            if g.name not in src:
+                continue
+            agent = self.agents[g.name]
+            state = src[g.name].state_dict(include_replay=False)
+            old = src_groups.get(g.name)
+            old_features = old.features if old is not None else g.features
+            nets = ("actor", "critic", "actor_target", "critic_target")
+            keep = {
+                k: widen_inputs(state[k], old_features, g.features, agent.obs_dim) for k in nets
+            }
+            agent_state = agent.state_dict(include_replay=True)
+            agent_state.update(keep)
+            agent.load_state_dict(agent_state)
+            done.add(g.name)
+        return done
+
     # ----------------------------------------------------------------- loop
 
     def _decide(self, need: NDArray[np.bool_]) -> None:
         """New exploring decisions for the worlds in ``need``."""
         moving = self.env.sensing.moving
         for g in self.groups:
+            if g.name not in self.learning:
+                continue
             agent = self.agents[g.name]
             agent.env_steps = self.c.env_steps  # the noise decays over env steps
             o = self.obs[g.name]
@@ -218,6 +254,7 @@ class Trainer:
         need = self.left <= 0
         if need.any():
             self._decide(need)
+        self._act_frozen()
         # Truncation needs no case of its own: only arrival (termination) zeroes the bootstrap.
         obs, rewards, arrived, _truncated, info = self.env.step(self.directions)
         self.left -= 1
@@ -226,6 +263,8 @@ class Trainer:
         self.c.env_steps += self.env.n_worlds
         self.ep_return += rewards.mean(axis=1)
         for g in self.groups:
+            if g.name not in self.learning:
+                continue
             agent = self.agents[g.name]
             gamma = agent.config.gamma
             op = self.open[g.name]
@@ -251,9 +290,31 @@ class Trainer:
         if (self.c.env_steps // self.env.n_worlds) % self.k == 0:
             self._learn()
 
+    def _act_frozen(self) -> None:
+        """Directions of the types that do not learn, decided every step without noise."""
+        frozen = [g for g in self.groups if g.name not in self.learning]
+        if not frozen:
+            return
+        s = self.env.sensing
+        for g in frozen:
+            if g.name in self.initialised:
+                o = self.obs[g.name]
+                nb, n, d = o.shape
+                dirs = self.agents[g.name].policy_directions(
+                    o.reshape(nb * n, d), target=self.config.train.use_target_actor
+                )
+                self.directions[:, g.cells] = dirs.reshape(nb, n, 2)
+            else:
+                w = self.env.world.w_local[g.cells][None, :, None]
+                self.directions[:, g.cells] = unit(
+                    (1.0 - w) * s.sdf1[:, g.cells] + w * s.c3a[:, g.cells]
+                )
+
     def _learn(self) -> None:
         self.c.rounds += 1
         for name, agent in self.agents.items():
+            if name not in self.learning:
+                continue
             logs = agent.train_step()
             for k, v in logs.items():
                 self.c.losses.setdefault(f"{name}/{k}", []).append(v)
@@ -424,6 +485,8 @@ class Trainer:
             arrays["world.c3a"] = w.c3a
         if w.c3a_others is not None:
             arrays["world.c3a_others"] = w.c3a_others
+        if w.c3a_leaders is not None:
+            arrays["world.c3a_leaders"] = w.c3a_leaders
         for name, op in self.open.items():
             for attr in ("obs", "raw", "reward", "steps", "live"):
                 arrays[f"open.{name}.{attr}"] = getattr(op, attr)
@@ -490,6 +553,8 @@ class Trainer:
             w.c3a[...] = arrays["world.c3a"]
         if w.c3a_others is not None:
             w.c3a_others[...] = arrays["world.c3a_others"]
+        if w.c3a_leaders is not None:
+            w.c3a_leaders[...] = arrays["world.c3a_leaders"]
         self.env.episode_index[...] = arrays["env.episode_index"]
         self.env.seeds.root = meta["env_seed_root"]
         self.env.seeds.next_episode = meta["env_next_episode"]
@@ -528,7 +593,9 @@ class Trainer:
         out = self.run_dir / "final"
         out.mkdir(exist_ok=True)
         for name, agent in self.agents.items():
-            agent.save(out / f"{name}.pt", include_replay=False)
+            # A type driven by the rule has no trained network to export.
+            if name in self.learning or name in self.initialised:
+                agent.save(out / f"{name}.pt", include_replay=False)
         atomic.write_json(
             out / "training.json",
             {
@@ -539,6 +606,44 @@ class Trainer:
                 "last_logs": {k: v for k, v in self._last_logs.items() if np.isfinite(v)},
             },
         )
+
+
+def _input_columns(features: tuple[str, ...]) -> list[str]:
+    return [f"{f}.{i}" for f in features for i in range(task.FEATURE_DIMS[f])]
+
+
+def widen_inputs(
+    net: dict[str, Any], old: tuple[str, ...], new: tuple[str, ...], obs_dim: int
+) -> dict[str, Any]:
+    """A network state dict whose first layer takes observation features ``new``.
+
+    Columns of features present in ``old`` are copied, columns of added features are zero;
+    inputs after the observation (the critic's action) keep their order. Dropping a feature
+    is refused: the old network's behaviour would change silently.
+    """
+    if tuple(old) == tuple(new):
+        return net
+    missing = [f for f in old if f not in new]
+    if missing:
+        raise CrestrlError(
+            f"train.init_from: the new observation {list(new)} lacks {missing} that the "
+            f"initialising networks were trained on ({list(old)})"
+        )
+    cols_old, cols_new = _input_columns(old), _input_columns(new)
+    if len(cols_new) != obs_dim:
+        raise CrestrlError(f"train.init_from: features {list(new)} do not give {obs_dim} inputs")
+    first = next(k for k in net if k.endswith(".weight"))  # layer order: "net.0.weight"
+    w_old = net[first]
+    extra = w_old.shape[1] - len(cols_old)  # critic: the action inputs after the observation
+    w_new = w_old.new_zeros((w_old.shape[0], len(cols_new) + extra))
+    for j, col in enumerate(cols_new):
+        if col in cols_old:
+            w_new[:, j] = w_old[:, cols_old.index(col)]
+    if extra:
+        w_new[:, len(cols_new) :] = w_old[:, len(cols_old) :]
+    out = dict(net)
+    out[first] = w_new
+    return out
 
 
 def _mean(values: deque[float]) -> float:

@@ -158,12 +158,28 @@ class World:
         self._accel_contact = np.zeros((b, m, 2))
         self.c3a: Array | None = None
         self.c3a_others: Array | None = None
+        self.c3a_leaders: Array | None = None
+        # Cells that read C3a from a field of their own (made by every other cell): all of
+        # them under the paper's rule, only the leaders when followers sense leader C3a.
+        nl = cfg.leaders.count
+        leader_sourced = cfg.c3a.follower_sources == "leaders" and cfg.followers.count > 0
+        self.n_own_c3a = nl if leader_sourced else nc
+        # Own fields come in groups of cells sharing one set of sources (None = all NC cells).
+        is_leader = np.arange(nc) < nl
+        self._own_groups: list[tuple[slice, NDArray[np.bool_] | None]] = []
+        if nl:
+            lead_src = is_leader if cfg.c3a.leader_sources == "leaders" else None
+            self._own_groups.append((slice(0, nl), lead_src))
+        if self.n_own_c3a > nl:
+            self._own_groups.append((slice(nl, nc), None))
         if cfg.c3a.enabled:
             self.c3a = np.zeros((b, *self.grid.shape))
             self._work = np.empty(self.grid.shape)
-            if cfg.c3a.sensing == "others":
-                self.c3a_others = np.zeros((b, nc, *self.grid.shape))
-                self._work_many = np.empty((nc, *self.grid.shape))
+            if cfg.c3a.sensing == "others" and self.n_own_c3a:
+                self.c3a_others = np.zeros((b, self.n_own_c3a, *self.grid.shape))
+                self._work_many = np.empty((self.n_own_c3a, *self.grid.shape))
+            if leader_sourced:
+                self.c3a_leaders = np.zeros((b, *self.grid.shape))
 
     # ------------------------------------------------------------------ set-up
 
@@ -210,6 +226,8 @@ class World:
             self.c3a[idx] = 0.0
         if self.c3a_others is not None:
             self.c3a_others[idx] = 0.0
+        if self.c3a_leaders is not None:
+            self.c3a_leaders[idx] = 0.0
         return self.sense()
 
     def _draw_start(self, rng: np.random.Generator) -> Array:
@@ -217,18 +235,28 @@ class World:
         cfg = self.config
         d = cfg.cells.diameter
         r = d / 2
-        if cfg.start.layout == "uniform":
-            lo, hi = np.array([r, r]), np.array([cfg.box.size - r] * 2)
+        st = cfg.start
+        nl = cfg.leaders.count
+        lo = np.empty((self.n_cells, 2))
+        hi = np.empty((self.n_cells, 2))
+        if st.layout == "uniform":
+            lo[:], hi[:] = r, cfg.box.size - r
         else:
-            x0, x1, y0, y1 = cfg.start.region
-            lo, hi = np.array([x0 + r, y0 + r]), np.array([x1 - r, y1 - r])
-        if np.any(hi <= lo):
-            raise ConfigError(f"start.region = {list(cfg.start.region)} cannot hold one cell")
-        contact = (d + cfg.placodes.diameter) / 2 + cfg.start.placode_clearance
+            for key, cells in (
+                ("leader_region", slice(0, nl)),
+                ("follower_region", slice(nl, self.n_cells)),
+            ):
+                region = getattr(st, key) or st.region
+                x0, x1, y0, y1 = region
+                lo[cells], hi[cells] = (x0 + r, y0 + r), (x1 - r, y1 - r)
+                if cells.stop > cells.start and np.any(hi[cells] <= lo[cells]):
+                    name = key if getattr(st, key) else "region"
+                    raise ConfigError(f"start.{name} = {list(region)} cannot hold one cell")
+        contact = (d + cfg.placodes.diameter) / 2 + st.placode_clearance
         placed = np.empty((self.n_cells, 2))
         count = 0
-        for _ in range(cfg.start.max_tries):
-            p = lo + (hi - lo) * rng.random(2)
+        for _ in range(st.max_tries):
+            p = lo[count] + (hi[count] - lo[count]) * rng.random(2)
             if np.any(np.hypot(*(self.placode_positions - p).T) <= contact):
                 continue
             if count and np.any(np.hypot(*(placed[:count] - p).T) < d):
@@ -239,8 +267,7 @@ class World:
                 return placed
         raise ConfigError(
             f"could not place {self.n_cells} non-overlapping cells (start.layout = "
-            f"{cfg.start.layout!r}, region {list(cfg.start.region)}) within start.max_tries = "
-            f"{cfg.start.max_tries}"
+            f"{st.layout!r}, region {list(st.region)}) within start.max_tries = {st.max_tries}"
         )
 
     # ------------------------------------------------------------------ dynamics
@@ -380,7 +407,9 @@ class World:
         absorbing = cfg.boundary == "absorbing"
         decay_dt = cfg.decay * cfg.dt
         radius = self.config.cells.diameter / 2
-        exclude = np.arange(nc, dtype=np.int64)
+        substeps = self.config.c3a_substeps
+        nl = self.config.leaders.count
+        n_own = self.n_own_c3a
         for b in idx:
             table = self.grid.source_table(self.positions[b, :nc], radius)
             table[self.states[b, :nc] == REMOVED] = -1
@@ -392,21 +421,46 @@ class World:
                 self._c3a_r,
                 decay_dt,
                 absorbing,
-                self.config.c3a_substeps,
+                substeps,
                 self._work,
             )
-            if self.c3a_others is not None:
-                fk.diffuse_others(
-                    self.c3a_others[b],
-                    table,
-                    exclude,
+            if self.c3a_leaders is not None:
+                lead = table[:nl]
+                fk.diffuse(
+                    self.c3a_leaders[b],
+                    lead[lead >= 0].astype(np.int64),
                     cfg.source_value,
                     self._c3a_r,
                     decay_dt,
                     absorbing,
-                    self.config.c3a_substeps,
-                    self._work_many,
+                    substeps,
+                    self._work,
                 )
+            if self.c3a_others is None:
+                continue
+            # Only moving cells sense, so the fields of arrived cells are no longer advanced
+            # (they stay as they were on arrival); removal and chain arrival shrink the work.
+            moving = self.states[b, :n_own] == MOVING
+            for cells, sources in self._own_groups:
+                own = cells.start + np.flatnonzero(moving[cells])
+                if not own.size:
+                    continue
+                tab = table if sources is None else np.where(sources[:, None], table, -1)
+                whole = own.size == cells.stop - cells.start
+                sub = self.c3a_others[b, cells] if whole else self.c3a_others[b, own]
+                fk.diffuse_others(
+                    sub,
+                    tab,
+                    own,
+                    cfg.source_value,
+                    self._c3a_r,
+                    decay_dt,
+                    absorbing,
+                    substeps,
+                    self._work_many[: own.size],
+                )
+                if not whole:
+                    self.c3a_others[b, own] = sub
 
     # ------------------------------------------------------------------ sensing
 
@@ -441,31 +495,44 @@ class World:
         nb, nc = self.n_worlds, self.n_cells
         pos = np.ascontiguousarray(self.positions[:, :nc]).reshape(nb * nc, 2)
         g_s = self.sdf1_gradient(pos)
-        if self.c3a is None:
-            g_c = np.zeros_like(pos)
-        elif self.c3a_others is not None:
-            g_c = fk.gradient_at_each_nb(
-                self.c3a_others.reshape(nb * nc, *self.grid.shape),
-                pos,
-                cfg.grid.spacing,
-                cfg.c3a.boundary == "absorbing",
-            )
-        else:
-            g_c = np.concatenate(
-                [
-                    ring_gradient(
-                        self.c3a[b],
-                        pos[b * nc : (b + 1) * nc],
-                        cfg.c3a.ring_radius,
-                        16,
-                        cfg.grid.spacing,
-                        cfg.c3a.boundary,
-                    )
-                    for b in range(nb)
-                ]
-            )
+        g_c3 = np.zeros((nb, nc, 2))
+        absorbing = cfg.c3a.boundary == "absorbing"
+        n_own = self.n_own_c3a
+        pos3 = pos.reshape(nb, nc, 2)
+        if self.c3a is not None and n_own:
+            own_pos = np.ascontiguousarray(pos3[:, :n_own]).reshape(nb * n_own, 2)
+            if self.c3a_others is not None:
+                g = fk.gradient_at_each_nb(
+                    self.c3a_others.reshape(nb * n_own, *self.grid.shape),
+                    own_pos,
+                    cfg.grid.spacing,
+                    absorbing,
+                )
+            else:
+                g = np.concatenate(
+                    [
+                        ring_gradient(
+                            self.c3a[b],
+                            own_pos[b * n_own : (b + 1) * n_own],
+                            cfg.c3a.ring_radius,
+                            16,
+                            cfg.grid.spacing,
+                            cfg.c3a.boundary,
+                        )
+                        for b in range(nb)
+                    ]
+                )
+            g_c3[:, :n_own] = g.reshape(nb, n_own, 2)
+        if self.c3a_leaders is not None:
+            # A follower is not a source of the leader field, so it reads it directly.
+            for b in range(nb):
+                g_c3[b, n_own:] = fk.gradient_at_nb(
+                    self.c3a_leaders[b],
+                    np.ascontiguousarray(pos3[b, n_own:]),
+                    cfg.grid.spacing,
+                    absorbing,
+                )
         g_s3 = g_s.reshape(nb, nc, 2)
-        g_c3 = g_c.reshape(nb, nc, 2)
         return Sensing(
             positions=pos.reshape(nb, nc, 2),
             sdf1=unit(g_s3),
