@@ -142,3 +142,70 @@ def test_extxyz_every_must_be_positive_int(tmp_path: Path, every: object) -> Non
     with pytest.raises(ValueError, match="every"):
         write_extxyz(_traj(), tmp_path / "t.extxyz", every=every)  # type: ignore[arg-type]
     assert list(tmp_path.iterdir()) == []
+
+
+# ------------------------------------------------------------------ field frames
+
+
+def _with_fields(traj: Trajectory, n: int = 6) -> Trajectory:
+    rng = np.random.default_rng(1)
+    fields = {name: getattr(traj, name) for name in traj.__dataclass_fields__}
+    fields.update(
+        c3a=rng.random((3, n, n)),  # float64 in: stored as float32
+        c3a_frames=np.array([0, 2, 4]),
+        sdf1=rng.random((n, n)).astype(np.float32),
+        field_spacing=2.0,  # 6 nodes over [0, 10]
+    )
+    return Trajectory(**fields)
+
+
+def test_npz_round_trip_with_field_frames(tmp_path: Path) -> None:
+    traj = _with_fields(_traj())
+    assert traj.c3a is not None and traj.c3a.dtype == np.float32
+    assert traj.field_shape == (6, 6)
+    path = tmp_path / "traj.npz"
+    save_trajectory(traj, path)
+    back = load_trajectory(path)
+    for name in ("c3a", "c3a_frames", "sdf1"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(traj, name), strict=True)
+    assert back.field_spacing == 2.0
+    np.testing.assert_array_equal(back.positions, traj.positions, strict=True)
+
+
+def test_npz_without_field_frames_loads_as_none(tmp_path: Path) -> None:
+    path = tmp_path / "traj.npz"
+    save_trajectory(_traj(), path)
+    with np.load(path) as data:
+        assert "c3a" not in data.files and "sdf1" not in data.files
+    back = load_trajectory(path)
+    assert back.c3a is None and back.c3a_frames is None and back.sdf1 is None
+    assert back.field_spacing is None and back.field_shape is None
+    assert back.c3a_at(0) is None
+
+
+def test_c3a_at_holds_the_latest_stored_frame() -> None:
+    traj = _with_fields(_traj())
+    assert traj.c3a is not None
+    for frame, stored in [(0, 0), (1, 0), (2, 1), (3, 1), (4, 2)]:
+        np.testing.assert_array_equal(traj.c3a_at(frame), traj.c3a[stored])
+
+
+@pytest.mark.parametrize(
+    ("changes", "match"),
+    [
+        ({"c3a_frames": None}, "together"),
+        ({"c3a_frames": np.array([0, 2])}, "c3a_frames has shape"),
+        ({"c3a_frames": np.array([0, 2, 2])}, "increase strictly"),
+        ({"c3a_frames": np.array([0, 2, 5])}, "increase strictly"),
+        ({"sdf1": np.zeros((5, 5))}, "sdf1 has"),
+        ({"field_spacing": None}, "field_spacing is required"),
+        ({"field_spacing": 2.5}, "does not fit"),
+        ({"c3a": np.zeros((3, 6)), "sdf1": None}, "3 dimensions"),
+    ],
+)
+def test_field_validation(changes: dict[str, object], match: str) -> None:
+    good = _with_fields(_traj())
+    fields = {name: getattr(good, name) for name in good.__dataclass_fields__}
+    fields.update(changes)
+    with pytest.raises(ValueError, match=match):
+        Trajectory(**fields)

@@ -4,6 +4,11 @@ A trajectory holds ``T`` frames of ``N`` particles. ``N`` counts every particle:
 crest (NC) cells first (leaders and followers), then the fixed placode cells. Positions are in
 the simulation box ``[0, box] x [0, box]``.
 
+It may also hold chemical fields, for plots and videos: C3a at some frames (the field changes
+every step; storing a subset keeps files small) and the stationary Sdf1 field once. Field
+arrays are ``C[iy, ix]`` at nodes ``x = ix * field_spacing``, ``y = iy * field_spacing``, the
+layout of :mod:`crestrl.fields.grid`, possibly every k-th node of the simulation grid.
+
 Particle kinds (:data:`LEADER`, :data:`FOLLOWER`, :data:`PLACODE`) and cell states
 (:data:`MOVING`, :data:`ARRIVED`, :data:`REMOVED`) are small integers stored as ``int8``.
 """
@@ -49,7 +54,8 @@ KIND_SYMBOLS: Final[Mapping[int, str]] = MappingProxyType(
 _KINDS = (LEADER, FOLLOWER, PLACODE)
 _STATES = (MOVING, ARRIVED, REMOVED)
 
-# Bumped whenever the .npz layout changes incompatibly; load_npz refuses other versions.
+# Bumped whenever the .npz layout changes incompatibly; load_npz refuses other versions. The
+# optional field arrays were added without a bump: files without them still read the same.
 _NPZ_FORMAT: Final = "crestrl.trajectory"
 _NPZ_VERSION: Final = 1
 
@@ -76,6 +82,11 @@ class Trajectory:
         steps: ``(T,)`` int64, the particle-dynamics step of each frame.
         dt: particle time step; frame ``t`` is at time ``steps[t] * dt``.
         box: side length of the square simulation box.
+        c3a: ``(K, ny, nx)`` float32 or ``None``, the shared C3a field at ``K`` of the frames.
+        c3a_frames: ``(K,)`` int64 or ``None``, the frame index (not the step) of each ``c3a``
+            entry, strictly increasing in ``[0, T)``; given exactly when ``c3a`` is.
+        sdf1: ``(ny, nx)`` float32 or ``None``, the stationary Sdf1 field.
+        field_spacing: node distance of ``c3a`` and ``sdf1``; required when either is given.
 
     Inputs are converted to these dtypes (only where no truncation can happen, e.g. int64 to
     int8 but not float to int) and their shapes are checked; a mismatch raises ``ValueError``
@@ -92,6 +103,10 @@ class Trajectory:
     steps: npt.NDArray[np.int64]
     dt: float
     box: float
+    c3a: npt.NDArray[np.float32] | None = None
+    c3a_frames: npt.NDArray[np.int64] | None = None
+    sdf1: npt.NDArray[np.float32] | None = None
+    field_spacing: float | None = None
 
     def __post_init__(self) -> None:
         dtypes: dict[str, type[np.generic]] = {
@@ -136,6 +151,55 @@ class Trajectory:
             raise ValueError(f"dt must be positive and finite, got {self.dt}")
         if not (np.isfinite(self.box) and self.box > 0):
             raise ValueError(f"box must be positive and finite, got {self.box}")
+        self._check_fields()
+
+    def _check_fields(self) -> None:
+        optional: dict[str, tuple[type[np.generic], int]] = {
+            "c3a": (np.float32, 3),
+            "c3a_frames": (np.int64, 1),
+            "sdf1": (np.float32, 2),
+        }
+        for name, (dtype, ndim) in optional.items():
+            value = getattr(self, name)
+            if value is None:
+                continue
+            arr = _as_array(name, value, dtype)
+            if arr.ndim != ndim:
+                raise ValueError(f"{name} must have {ndim} dimensions, got shape {arr.shape}")
+            object.__setattr__(self, name, arr)
+        if (self.c3a is None) != (self.c3a_frames is None):
+            raise ValueError("c3a and c3a_frames must be given together")
+        if self.c3a is not None and self.c3a_frames is not None:
+            frames = self.c3a_frames
+            if frames.shape != (self.c3a.shape[0],):
+                raise ValueError(
+                    f"c3a_frames has shape {frames.shape}, expected (K,) = ({self.c3a.shape[0]},)"
+                )
+            if frames.size and (
+                frames[0] < 0 or frames[-1] >= self.n_frames or np.any(np.diff(frames) <= 0)
+            ):
+                raise ValueError(
+                    f"c3a_frames must increase strictly within [0, {self.n_frames}), "
+                    f"got {frames.tolist()}"
+                )
+        if self.c3a is not None and self.sdf1 is not None and self.c3a.shape[1:] != self.sdf1.shape:
+            raise ValueError(
+                f"c3a frames have shape {self.c3a.shape[1:]} but sdf1 has {self.sdf1.shape}"
+            )
+        shape = self.field_shape
+        if shape is None:
+            if self.field_spacing is not None:
+                raise ValueError("field_spacing is given but there is no c3a or sdf1 field")
+            return
+        if self.field_spacing is None:
+            raise ValueError("field_spacing is required with c3a or sdf1")
+        h = float(self.field_spacing)
+        object.__setattr__(self, "field_spacing", h)
+        extent = (max(shape) - 1) * h if np.isfinite(h) else np.inf
+        if not (h > 0 and extent <= self.box * (1 + 1e-9)):
+            raise ValueError(
+                f"field_spacing = {h} with {shape} nodes does not fit the box [0, {self.box}]"
+            )
 
     @property
     def n_frames(self) -> int:
@@ -152,13 +216,41 @@ class Trajectory:
         """``(T,)`` float64, the time of each frame, ``steps * dt``."""
         return np.asarray(self.steps * self.dt, dtype=np.float64)
 
+    @property
+    def field_shape(self) -> tuple[int, int] | None:
+        """``(ny, nx)`` of the stored fields, or ``None`` when there are none."""
+        if self.sdf1 is not None:
+            return (int(self.sdf1.shape[0]), int(self.sdf1.shape[1]))
+        if self.c3a is not None:
+            return (int(self.c3a.shape[1]), int(self.c3a.shape[2]))
+        return None
+
+    def c3a_at(self, frame: int) -> npt.NDArray[np.float32] | None:
+        """The C3a field shown at ``frame``: the latest stored one at or before it, ``(ny, nx)``.
+
+        ``None`` without C3a frames, or before the first stored one.
+        """
+        if self.c3a is None or self.c3a_frames is None:
+            return None
+        k = int(np.searchsorted(self.c3a_frames, frame, side="right")) - 1
+        return self.c3a[k] if k >= 0 else None
+
 
 def save_npz(traj: Trajectory, path: StrPath) -> None:
     """Save ``traj`` to a compressed ``.npz`` file at exactly ``path``, atomically.
 
-    Stores every field under its own name (``dt`` and ``box`` as 0-d float64 arrays) plus a
-    format tag and version. :func:`load_npz` restores it bit for bit.
+    Stores every field under its own name (``dt``, ``box`` and ``field_spacing`` as 0-d float64
+    arrays) plus a format tag and version; the optional fields only when present. :func:`load_npz`
+    restores it bit for bit.
     """
+    fields: dict[str, npt.NDArray[np.generic]] = {}
+    if traj.c3a is not None and traj.c3a_frames is not None:
+        fields["c3a"] = traj.c3a
+        fields["c3a_frames"] = traj.c3a_frames
+    if traj.sdf1 is not None:
+        fields["sdf1"] = traj.sdf1
+    if traj.field_spacing is not None:
+        fields["field_spacing"] = np.array(traj.field_spacing, dtype=np.float64)
     _save_arrays(
         path,
         format=np.array(_NPZ_FORMAT),
@@ -171,6 +263,7 @@ def save_npz(traj: Trajectory, path: StrPath) -> None:
         steps=traj.steps,
         dt=np.array(traj.dt, dtype=np.float64),
         box=np.array(traj.box, dtype=np.float64),
+        **fields,
     )
 
 
@@ -178,7 +271,8 @@ def load_npz(path: StrPath) -> Trajectory:
     """Load a trajectory written by :func:`save_npz`.
 
     Raises ``ValueError`` if the file is not a crestrl trajectory of a supported version, or
-    if its arrays are inconsistent.
+    if its arrays are inconsistent. Files without field frames (written before they existed, or
+    without them) load with ``c3a``, ``sdf1`` and ``field_spacing`` set to ``None``.
     """
     # allow_pickle=False: a trajectory holds only numeric and string arrays, and unpickling an
     # untrusted file could run arbitrary code.
@@ -200,6 +294,10 @@ def load_npz(path: StrPath) -> Trajectory:
             steps=data["steps"],
             dt=float(data["dt"]),
             box=float(data["box"]),
+            c3a=data["c3a"] if "c3a" in data.files else None,
+            c3a_frames=data["c3a_frames"] if "c3a_frames" in data.files else None,
+            sdf1=data["sdf1"] if "sdf1" in data.files else None,
+            field_spacing=float(data["field_spacing"]) if "field_spacing" in data.files else None,
         )
 
 
