@@ -106,6 +106,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="save full trajectories of the first K episodes (default 0)",
     )
     sim.add_argument(
+        "--c3a-every",
+        type=_nonneg_int,
+        default=0,
+        metavar="K",
+        help="store the C3a field in the saved trajectories every K frames, for videos "
+        "(0 = none, default; 51 x 51 nodes, about 10 KB a stored frame)",
+    )
+    sim.add_argument(
         "--force", action="store_true", help="replace OUT if it exists (only once the run is done)"
     )
     sim.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -188,6 +196,12 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         raise CrestrlError(
             f"--save-trajectories {args.save_trajectories} exceeds --episodes {args.episodes}"
         )
+    if args.c3a_every and not args.save_trajectories:
+        raise CrestrlError("--c3a-every needs --save-trajectories K (it stores into them)")
+    if args.c3a_every and not config.c3a.enabled:
+        raise CrestrlError(
+            f"--c3a-every: scenario {config.scenario.name!r} has no C3a field (c3a.enabled = false)"
+        )
     check_can_write(args.out, args.force)
     summary = write_simulation(
         config,
@@ -195,6 +209,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         episodes=args.episodes,
         out=args.out,
         save_trajectories=args.save_trajectories,
+        c3a_every=args.c3a_every,
         force=args.force,
         progress=not args.quiet,
         command=_command_line(),

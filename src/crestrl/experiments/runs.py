@@ -56,11 +56,15 @@ def write_simulation(
     episodes: int,
     out: Path,
     save_trajectories: int = 0,
+    c3a_every: int = 0,
     force: bool = False,
     progress: bool = True,
     command: list[str] | None = None,
 ) -> dict[str, Any]:
     """Simulate and write a complete run directory; returns the summary.
+
+    ``c3a_every``: store the C3a field every this many frames in the saved trajectories (see
+    :func:`~crestrl.experiments.simulate.simulate`; 0: none).
 
     Everything is written into a staging directory that replaces ``out`` only at the end, so an
     interrupted run leaves ``out`` as it was.
@@ -83,6 +87,7 @@ def write_simulation(
             episodes,
             config.seed,
             save_trajectories=save_trajectories,
+            c3a_every=c3a_every,
             progress=tick,
         )
     summary: dict[str, Any] = {

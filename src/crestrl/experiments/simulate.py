@@ -3,6 +3,12 @@
 Episodes run ``batch`` at a time in one batched :class:`~crestrl.world.World`; a world that
 finishes is refilled with the next episode. Episode k always starts from
 ``episode_generators(seed, k)``, so results do not depend on the batch size.
+
+Saved trajectories carry the Sdf1 field once and, on request (``c3a_every``), the shared C3a
+field of their world at every ``c3a_every``-th frame, both on every ``field_stride``-th grid
+node. Why subsample: the paper's 101 x 101 grid in float32 is 40 KB a frame, 61 MB for a
+1500-step episode; every 2nd node (51 x 51, spacing 0.2, still 2.5 nodes per cell diameter)
+and every 5th frame make that 3 MB, enough for videos and plots. Metrics never need the fields.
 """
 
 from __future__ import annotations
@@ -14,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from crestrl.config import Config
+from crestrl.errors import CrestrlError
 from crestrl.io.trajectory import Trajectory
 from crestrl.policies import Policy
 from crestrl.seeding import episode_generators
@@ -66,15 +73,34 @@ class SimulationResult:
 
 
 class _Recorder:
-    def __init__(self) -> None:
+    """Frames of world ``b`` of one episode; C3a every ``c3a_every``-th frame (0: never)."""
+
+    def __init__(self, c3a_every: int = 0, field_stride: int = 1) -> None:
         self.frames: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self.c3a_every = c3a_every
+        self.stride = field_stride
+        self.c3a: list[np.ndarray] = []
+        self.c3a_frames: list[int] = []
+
+    def _add_c3a(self, world: World, b: int) -> None:
+        assert world.c3a is not None
+        self.c3a.append(world.c3a[b, :: self.stride, :: self.stride].astype(np.float32))
+        self.c3a_frames.append(len(self.frames) - 1)
 
     def add(self, world: World, b: int) -> None:
         self.frames.append(
             (world.positions[b].copy(), world.velocities[b].copy(), world.states[b].copy())
         )
+        if self.c3a_every and (len(self.frames) - 1) % self.c3a_every == 0:
+            self._add_c3a(world, b)
 
-    def trajectory(self, world: World) -> Trajectory:
+    def trajectory(self, world: World, b: int) -> Trajectory:
+        """The trajectory so far; call before world ``b`` is reset (its C3a is read)."""
+        last = len(self.frames) - 1
+        if self.c3a_every and self.c3a_frames[-1] != last:
+            # The final field is worth keeping whatever the period: it shows where it ended.
+            self._add_c3a(world, b)
+        s = self.stride
         return Trajectory(
             positions=np.stack([f[0] for f in self.frames]),
             velocities=np.stack([f[1] for f in self.frames]),
@@ -84,6 +110,10 @@ class _Recorder:
             steps=np.arange(len(self.frames), dtype=np.int64),
             dt=world.config.physics.dt,
             box=world.config.box.size,
+            c3a=np.stack(self.c3a) if self.c3a else None,
+            c3a_frames=np.array(self.c3a_frames, dtype=np.int64) if self.c3a else None,
+            sdf1=world.sdf1[::s, ::s].astype(np.float32),
+            field_spacing=world.config.grid.spacing * s,
         )
 
 
@@ -94,11 +124,30 @@ def simulate(
     seed: int,
     *,
     save_trajectories: int = 0,
+    c3a_every: int = 0,
+    field_stride: int = 2,
     batch: int = 64,
     first_episode: int = 0,
     progress: Callable[[int, EpisodeResult], None] | None = None,
 ) -> SimulationResult:
-    """Run ``episodes`` episodes (indices ``first_episode ..``) and return them in order."""
+    """Run ``episodes`` episodes (indices ``first_episode ..``) and return them in order.
+
+    Args:
+        save_trajectories: keep the trajectory of the first this many episodes.
+        c3a_every: store the shared C3a field in those trajectories at frames 0, k, 2k, ...
+            and the last frame (``k = c3a_every``; 0: no C3a frames). Needs ``c3a.enabled``.
+        field_stride: store the fields (Sdf1 always, C3a when asked) on every this-many-th
+            grid node (see the module docstring).
+    """
+    if c3a_every < 0 or field_stride < 1:
+        raise ValueError(
+            f"need c3a_every >= 0 and field_stride >= 1, got {c3a_every}, {field_stride}"
+        )
+    if c3a_every and not config.c3a.enabled:
+        raise CrestrlError(
+            f"scenario {config.scenario.name!r} has no C3a field (c3a.enabled = false); "
+            "there are no C3a frames to record"
+        )
     nb = max(1, min(batch, episodes))
     world = World(config, n_worlds=nb)
     policy = policy_factory(world)
@@ -126,7 +175,7 @@ def simulate(
             world.reset(rngs, worlds=use)
             for b in use:
                 if slot_episode[b] < save_trajectories:
-                    recorders[b] = _Recorder()
+                    recorders[b] = _Recorder(c3a_every, field_stride)
                     recorders[b].add(world, b)
 
     start(list(range(nb)))
@@ -145,7 +194,7 @@ def simulate(
                 arrival_steps=[int(s) if s >= 0 else None for s in steps],
                 steps=int(world.step_count[slot]),
                 terminated=bool(out.terminated[slot]),
-                trajectory=done.trajectory(world) if done is not None else None,
+                trajectory=done.trajectory(world, slot) if done is not None else None,
             )
             results[k] = ep
             if progress is not None:
