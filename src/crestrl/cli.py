@@ -45,6 +45,11 @@ _positive_int = _int_at_least(1)
 _nonneg_int = _int_at_least(0)
 
 
+def _episode_arg(text: str) -> int | str:
+    """An argparse type: 'all' or an episode index >= 0."""
+    return "all" if text == "all" else _nonneg_int(text)
+
+
 def _add_set_arg(p: argparse.ArgumentParser, example: str) -> None:
     p.add_argument(
         "--set",
@@ -178,6 +183,53 @@ def build_parser() -> argparse.ArgumentParser:
     )
     demo.add_argument("--quiet", action="store_true", help="no progress bars")
 
+    ren = sub.add_parser(
+        "render",
+        help="render trajectories as an MP4 or GIF video (side by side when several)",
+        description="Render a trajectory .npz, or a run directory written by `crestrl simulate "
+        "--save-trajectories K` (its first saved episode, or --episode K), as a video: the "
+        "C3a field (when stored with `simulate --c3a-every K`) or Sdf1 as a heat map, leaders "
+        "red, followers blue, placodes green, arrived cells pale. Several inputs or episodes "
+        "are put side by side in one video, e.g. leaders_cil and leaders_coa from the same "
+        "seed (paper Videos S1/S2). FILE must end in .mp4 (H.264) or .gif.",
+    )
+    ren.add_argument(
+        "inputs",
+        metavar="RUN_OR_TRAJECTORY",
+        nargs="+",
+        type=Path,
+        help="a trajectory .npz or a run directory; several for a side-by-side video",
+    )
+    ren.add_argument("--out", type=Path, required=True, help="video file: .mp4 or .gif")
+    ren.add_argument(
+        "--episode",
+        dest="episodes",
+        action="append",
+        type=_episode_arg,
+        default=[],
+        metavar="K",
+        help="episode of a run directory to render (repeatable; 'all' for every saved one; "
+        "default: the first saved)",
+    )
+    ren.add_argument("--fps", type=_positive_int, default=30, help="frames per second (30)")
+    ren.add_argument(
+        "--stride", type=_positive_int, default=1, metavar="K", help="draw every K-th frame (1)"
+    )
+    ren.add_argument(
+        "--field",
+        choices=("auto", "c3a", "sdf1", "none"),
+        default="auto",
+        help="heat map under the cells (default auto: C3a when stored, else Sdf1)",
+    )
+    ren.add_argument(
+        "--pixels", type=_int_at_least(64), default=480, help="side of each box in pixels (480)"
+    )
+    ren.add_argument(
+        "--columns", type=_positive_int, default=None, help="panels per row (default: one row)"
+    )
+    ren.add_argument("--force", action="store_true", help="replace FILE if it exists")
+    ren.add_argument("--quiet", action="store_true", help="no progress bar")
+
     scen = sub.add_parser("scenarios", help="list the bundled scenarios")
     scen.add_argument("--show", metavar="NAME", help="print one scenario's resolved config")
     return parser
@@ -283,6 +335,23 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_render(args: argparse.Namespace) -> int:
+    from crestrl.experiments.runs import render_command
+
+    return render_command(
+        list(args.inputs),
+        args.out,
+        episodes=list(args.episodes),
+        fps=args.fps,
+        stride=args.stride,
+        pixels=args.pixels,
+        field=args.field,
+        columns=args.columns,
+        force=args.force,
+        progress=not args.quiet,
+    )
+
+
 def _cmd_scenarios(args: argparse.Namespace) -> int:
     from crestrl.config import bundled_scenarios, load_config
 
@@ -304,6 +373,7 @@ COMMANDS: dict[str, Any] = {
     "train": _cmd_train,
     "evaluate": _cmd_evaluate,
     "demo": _cmd_demo,
+    "render": _cmd_render,
     "scenarios": _cmd_scenarios,
 }
 

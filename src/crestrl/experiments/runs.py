@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import os
 import platform
 import time
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -18,7 +20,17 @@ from crestrl.io.rundir import staged_run_dir
 from crestrl.io.trajectory import save_npz, write_extxyz
 from crestrl.policies import make_policy
 
-__all__ = ["environment_info", "write_run_metadata", "write_simulation"]
+__all__ = [
+    "environment_info",
+    "render_command",
+    "run_trajectory_files",
+    "write_run_metadata",
+    "write_simulation",
+]
+
+#: Where a run keeps its saved trajectories: RUN/trajectories/episode_0000.npz (and .extxyz).
+TRAJECTORY_DIR = "trajectories"
+_EPISODE_STEM = "episode_{:04d}"
 
 
 def environment_info() -> dict[str, str]:
@@ -113,12 +125,139 @@ def write_simulation(
                 rows.append((k, i, kinds[i], s))
         atomic.write_csv(stage / "arrivals.csv", ["episode", "cell", "kind", "arrival_step"], rows)
         if save_trajectories:
-            (stage / "trajectories").mkdir()
+            (stage / TRAJECTORY_DIR).mkdir()
             for k, ep in enumerate(result.episodes[:save_trajectories]):
                 assert ep.trajectory is not None
-                save_npz(ep.trajectory, stage / "trajectories" / f"episode_{k:04d}.npz")
-                write_extxyz(ep.trajectory, stage / "trajectories" / f"episode_{k:04d}.extxyz")
+                stem = stage / TRAJECTORY_DIR / _EPISODE_STEM.format(k)
+                save_npz(ep.trajectory, stem.with_suffix(".npz"))
+                write_extxyz(ep.trajectory, stem.with_suffix(".extxyz"))
     return summary
+
+
+def run_trajectory_files(run: Path) -> dict[int, Path]:
+    """The saved trajectories of a run directory (or of its ``trajectories/`` folder itself),
+    by episode index; empty when there are none."""
+    folder = run / TRAJECTORY_DIR if (run / TRAJECTORY_DIR).is_dir() else run
+    found = {}
+    for path in folder.glob("episode_*.npz"):
+        index = path.stem.removeprefix("episode_")
+        if index.isdigit() and path.is_file():
+            found[int(index)] = path
+    return dict(sorted(found.items()))
+
+
+def _load_trajectory_input(path: Path) -> Any:
+    from crestrl.errors import CrestrlError
+    from crestrl.io.trajectory import load_npz
+
+    if not zipfile.is_zipfile(path):
+        # Checked first: np.load takes any other file for a pickle and says so, which misleads.
+        raise CrestrlError(
+            f"{path} is not a crestrl trajectory file (the .npz files written by `crestrl "
+            "simulate --save-trajectories K`)"
+        )
+    try:
+        return load_npz(path)
+    except (ValueError, OSError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+        # What np.load raises for files that are not .npz (ValueError, OSError), broken zip
+        # archives (BadZipFile, EOFError) and archives without our arrays (KeyError).
+        text = " ".join(str(exc).split())
+        if text.startswith(str(path)):
+            raise CrestrlError(text) from None
+        raise CrestrlError(f"{path} is not a readable crestrl trajectory file ({text})") from None
+
+
+def _run_config(run: Path) -> Any:
+    from crestrl.config import load_config
+
+    cfg = run / "config.toml"
+    return load_config(cfg) if cfg.is_file() else None
+
+
+def render_command(
+    inputs: list[Path],
+    out: Path,
+    *,
+    episodes: list[int | str] | None = None,
+    fps: float = 30.0,
+    stride: int = 1,
+    pixels: int = 480,
+    field: str = "auto",
+    columns: int | None = None,
+    force: bool = False,
+    progress: bool = True,
+) -> int:
+    """``crestrl render``: one video of one or more trajectories (side by side when several).
+
+    Each input is a trajectory ``.npz`` or a run directory written by ``crestrl simulate``
+    (its first saved episode, or those named in ``episodes``; ``"all"`` for every one). Every
+    check happens before anything is written; the video is written atomically.
+    """
+    from crestrl.errors import CrestrlError, OutputExistsError
+    from crestrl.experiments.video import render_many, video_format
+
+    video_format(out)
+    if out.is_dir():
+        raise CrestrlError(f"output {out} is a directory; give a file name ending in .mp4 or .gif")
+    if os.path.lexists(out) and not force:
+        raise OutputExistsError(f"output file {out} already exists; pass --force to replace it")
+    panels: list[tuple[Path, str, Any]] = []  # (trajectory file, title, run config or None)
+    for item in inputs:
+        if not os.path.lexists(item):
+            raise CrestrlError(f"{item} does not exist")
+        if item.is_dir():
+            files = run_trajectory_files(item)
+            if not files:
+                raise CrestrlError(
+                    f"{item} holds no trajectories (trajectories/episode_XXXX.npz); save some "
+                    "with `crestrl simulate ... --save-trajectories K`"
+                )
+            wanted = episodes or [next(iter(files))]
+            chosen = list(files) if "all" in wanted else [int(k) for k in wanted]
+            run = item.parent if item.name == TRAJECTORY_DIR else item
+            config = _run_config(run)
+            for k in chosen:
+                if k not in files:
+                    raise CrestrlError(
+                        f"{item} has no trajectory of episode {k}; saved episodes: "
+                        f"{', '.join(map(str, files))}"
+                    )
+                panels.append((files[k], f"{run.resolve().name}: episode {k}", config))
+        else:
+            if episodes:
+                raise CrestrlError(f"--episode selects from run directories; {item} is a file")
+            # A file inside RUN/trajectories/ can use the run's config for Sdf1.
+            parent = item.parent
+            config = _run_config(parent.parent) if parent.name == TRAJECTORY_DIR else None
+            panels.append((item, item.stem, config))
+    trajs = [_load_trajectory_input(path) for path, _, _ in panels]
+    for (path, _, config), traj in zip(panels, trajs, strict=True):
+        # Checked here too, to name the input that lacks the field.
+        if field == "c3a" and traj.c3a is None:
+            raise CrestrlError(
+                f"{path} holds no C3a frames (save them with `crestrl simulate --c3a-every K`); "
+                "choose --field sdf1 or none"
+            )
+        if field == "sdf1" and traj.sdf1 is None and config is None:
+            raise CrestrlError(f"{path} stores no Sdf1 field and no run config.toml was found")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    info = render_many(
+        trajs,
+        out,
+        titles=[title for _, title, _ in panels],
+        configs=[config for _, _, config in panels],
+        columns=columns,
+        fps=fps,
+        stride=stride,
+        pixels=pixels,
+        field=field,  # type: ignore[arg-type]
+        progress=progress,
+    )
+    print(
+        f"{info.frames} frames ({info.width} x {info.height}) in {info.seconds:.1f} s "
+        f"({info.frames_per_second:.0f} frames/s) -> {out}"
+    )
+    return 0
 
 
 def _fmt(value: float | None, spec: str = ".2f") -> str:
