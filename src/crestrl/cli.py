@@ -7,13 +7,14 @@ detected before anything is written.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
 from crestrl import __version__
-from crestrl.errors import CrestrlError
+from crestrl.errors import ConfigError, CrestrlError
 
 EXIT_USAGE = 2
 
@@ -230,6 +231,46 @@ def build_parser() -> argparse.ArgumentParser:
     ren.add_argument("--force", action="store_true", help="replace FILE if it exists")
     ren.add_argument("--quiet", action="store_true", help="no progress bar")
 
+    rep = sub.add_parser(
+        "reproduce",
+        help="train, evaluate and report the paper's figures and claims (Fig. 4, S1, 5, 6, videos)",
+        description="Train the runs the chosen figures need (3.1 networks -> 3.2; 3.3 leaders, "
+        "then followers), evaluate the learned policies and the agent-based model on the same "
+        "starts, and write DIR/report.md and DIR/report.json (every paper claim with our "
+        "numbers, the test and whether it holds), each figure as PNG with its numbers as "
+        "CSV/JSON beside it, and the videos. --quick uses small budgets (minutes).",
+    )
+    rep.add_argument(
+        "targets",
+        nargs="+",
+        choices=("fig4", "figS1", "fig5", "fig6", "videos", "all"),
+        metavar="TARGET",
+        help="fig4, figS1, fig5, fig6, videos or all",
+    )
+    rep.add_argument("--out", type=Path, required=True, help="output directory")
+    rep.add_argument("--quick", action="store_true", help="small budgets: a smoke run")
+    rep.add_argument(
+        "--runs",
+        action="append",
+        default=[],
+        metavar="STAGE=RUN",
+        help="reuse a finished training run for a stage (repeatable), e.g. "
+        "--runs single_leader=runs/sl_seed0; stages: single_leader, leaders_cil, leaders_coa, "
+        "single_leader_row, leaders_followers_leaders, leaders_followers, "
+        "leaders_followers_leader_c3a",
+    )
+    rep.add_argument("--seed", type=_nonneg_int, default=2024, help="root seed (default 2024)")
+    rep.add_argument(
+        "--rule-only",
+        action="store_true",
+        help="evaluate only the agent-based model (no training; not for fig4/figS1)",
+    )
+    rep.add_argument(
+        "--force",
+        action="store_true",
+        help="write into an existing DIR (finished stages there with the same config are reused)",
+    )
+
     scen = sub.add_parser("scenarios", help="list the bundled scenarios")
     scen.add_argument("--show", metavar="NAME", help="print one scenario's resolved config")
     return parser
@@ -352,15 +393,41 @@ def _cmd_render(args: argparse.Namespace) -> int:
     )
 
 
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from crestrl.experiments.reproduce import parse_runs, reproduce
+
+    runs = parse_runs(args.runs)
+    targets = list(args.targets)
+    if args.rule_only and any(t in ("fig4", "figS1", "all") for t in targets):
+        raise ConfigError("--rule-only has nothing to show for fig4/figS1 (they are learned)")
+    report = reproduce(
+        targets,
+        args.out,
+        quick=args.quick,
+        runs=runs,
+        seed=args.seed,
+        force=args.force,
+        learned=not args.rule_only,
+    )
+    failed = [c for c in report["claims"] if c["holds"] is False]
+    print(
+        f"{len(report['claims'])} claims measured, {len(failed)} do not hold; report: "
+        f"{args.out / 'report.md'}"
+    )
+    return 0
+
+
 def _cmd_scenarios(args: argparse.Namespace) -> int:
     from crestrl.config import bundled_scenarios, load_config
 
     if args.show:
         print(load_config(args.show).to_toml(), end="")
         return 0
-    for name in bundled_scenarios():
+    names = bundled_scenarios()
+    width = max(len(n) for n in names)
+    for name in names:
         cfg = load_config(name)
-        print(f"{name:20s} {cfg.scenario.description}")
+        print(f"{name:{width}s}  {cfg.scenario.description}")
     return 0
 
 
@@ -374,6 +441,7 @@ COMMANDS: dict[str, Any] = {
     "evaluate": _cmd_evaluate,
     "demo": _cmd_demo,
     "render": _cmd_render,
+    "reproduce": _cmd_reproduce,
     "scenarios": _cmd_scenarios,
 }
 
@@ -389,6 +457,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("crestrl: interrupted; nothing was moved into the output directory", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # e.g. `crestrl scenarios | head`: the reader left early
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":  # pragma: no cover

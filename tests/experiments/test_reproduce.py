@@ -1,0 +1,80 @@
+"""`crestrl reproduce all --quick`: every figure, the report and the videos are written."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from crestrl.errors import ConfigError
+from crestrl.experiments.reproduce import STAGES, parse_runs, stages_for
+
+
+def test_stages_come_after_the_stages_they_start_from():
+    order = stages_for(["fig4", "fig5", "fig6", "videos"])
+    assert set(order) == set(STAGES) - set()  # every stage is needed by some figure
+    for i, name in enumerate(order):
+        init = STAGES[name].init
+        assert init is None or order.index(init) < i
+
+
+def test_runs_must_name_a_stage_and_a_finished_run(tmp_path):
+    with pytest.raises(ConfigError, match="NAME=RUN"):
+        parse_runs(["nonsense=somewhere"])
+    with pytest.raises(ConfigError, match="not a finished training run"):
+        parse_runs([f"single_leader={tmp_path}"])
+
+
+@pytest.mark.slow
+def test_reproduce_all_quick_writes_report_figures_and_videos(tmp_path):
+    out = tmp_path / "rep"
+    proc = subprocess.run(
+        [sys.executable, "-m", "crestrl", "reproduce", "all", "--quick", "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    report = json.loads((out / "report.json").read_text())
+    ids = {c["id"] for c in report["claims"]}
+    assert {"3.1-directions", "3.1-arrival", "3.2-slower", "3.2-cluster", "3.2-arrive"} <= ids
+    assert {"3.3-lead", "3.3-group", "3.3-leaders-arrive", "3.3-all-arrive"} <= ids
+    policies = {c["policy"].split(",")[0] for c in report["claims"]}
+    assert {"learned", "rule"} <= policies
+    for c in report["claims"]:
+        assert c["holds"] in (True, False, None) and c["numbers"]
+    md = (out / "report.md").read_text()
+    assert "| claim |" in md
+    for png in (
+        "fig4/fig4_directions.png",
+        "figS1/figS1_arrival_steps.png",
+        "fig5/fig5_snapshots.png",
+        "fig5/fig5_metrics.png",
+        "fig6/fig6_snapshots.png",
+        "fig6/fig6_metrics.png",
+    ):
+        assert (out / png).stat().st_size > 1000, png
+        assert png.split("/")[1] in md
+    for data in (
+        "fig4/directions.csv",
+        "figS1/arrivals.csv",
+        "fig5/episodes.csv",
+        "fig6/episodes.csv",
+        "fig5/claims.json",
+        "fig6/claims.json",
+    ):
+        assert (out / data).exists(), data
+    videos = sorted(p.name for p in (out / "videos").iterdir())
+    for name in ("S1_leaders_cil", "S2_leaders_coa", "S3_leaders_followers"):
+        assert f"{name}.mp4" in videos and f"{name}.gif" in videos
+    assert sum(n.startswith(("S4", "S5", "S6", "S7")) and n.endswith(".mp4") for n in videos) == 4
+    for stage in STAGES:
+        assert (out / "runs" / stage / "config.toml").exists()
+    # a second run into the same directory needs --force, then reuses the trained stages
+    again = subprocess.run(
+        [sys.executable, "-m", "crestrl", "reproduce", "fig4", "--quick", "--out", str(out)],
+        capture_output=True,
+        text=True,
+    )
+    assert again.returncode == 2 and "--force" in again.stderr
+    assert len(again.stderr.strip().splitlines()) == 1
