@@ -2,15 +2,29 @@
 
 Every kernel here has a readable NumPy reference it is tested against:
 :func:`diffuse`, :func:`diffuse_others` and :func:`diffuse_batch` reproduce
-:func:`crestrl.fields.diffusion.diffuse_reference` to 1e-12 in float64 (the arithmetic is the
-same expression in the same order; ``fastmath`` stays off so LLVM may not reassociate it), and
+:func:`crestrl.fields.diffusion.diffuse_reference` to rounding (the tests ask for 1e-12 in
+float64; the difference after hundreds of substeps is about 1e-15), and
 :func:`gradient_at_nb` / :func:`gradient_at_each_nb` reproduce
-:func:`crestrl.fields.gradient.gradient_at` / :func:`~crestrl.fields.gradient.gradient_at_each`.
+:func:`crestrl.fields.gradient.gradient_at` / :func:`~crestrl.fields.gradient.gradient_at_each`
+to the last bit.
 
 Conventions: fields are C-contiguous ``C[iy, ix]`` arrays of shape ``(n, n)`` (float32 or
 float64); held nodes are flat indices ``iy * n + ix`` where ``-1`` entries are padding; the
 boundary is passed as ``absorbing: bool`` (``False`` = zero-flux mirror walls). Arithmetic is
 done in the field's dtype, so float32 fields stay in float32 throughout.
+
+How the diffusion kernels are fast (measured by ``crestrl bench``): the FTCS update is written
+as ``a C + r ((W + E) + (S + N))`` with ``a = 1 - 4 r - k dt``, five floating-point operations
+per node instead of the reference's ten, with fused multiply-add allowed (``fastmath`` is
+limited to ``contract``: no reassociation, no assumptions about NaN or infinity). The field is
+copied once per call into a padded scratch layout: one ghost column on each side of every row,
+one ghost row above and below, rows padded to 32 bytes. Before each substep the ghosts are
+refilled with the mirror images (``C_{-1} = C_1``), so the walls need no special case and one
+branch-free loop over all rows updates every node, which LLVM vectorises (AVX2) with aligned
+rows. The two scratch buffers sit at a distance that keeps stores and loads of the loop apart
+modulo 4 KiB, which otherwise stalls loads on false store dependencies. Indices inside loops
+are a loop variable plus a small constant (views, unsigned held indices), so numba emits no
+negative-index wraparound code there.
 
 The kernels trust their arguments (no shape checks beyond what is needed for memory safety);
 use :func:`crestrl.fields.diffusion.check_stability` to obtain a valid ``r``.
@@ -20,6 +34,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import numba
 import numpy as np
 import numpy.typing as npt
 from numba import njit, prange
@@ -34,139 +49,194 @@ __all__ = [
 
 Array = npt.NDArray[Any]
 
+# FMA contraction only: every other fastmath flag could change results beyond rounding or
+# break NaN handling.
+_FASTMATH = {"contract"}
+# Scratch rows are aligned to this many bytes (one AVX2 register).
+_ALIGN = 32
 
-@njit(cache=True, fastmath=False)
-def _edge(c: Any, west: Any, east: Any, south: Any, north: Any, r: Any, k: Any, two: Any) -> Any:
-    """Eq. 9 at one node, written exactly as the interior loop and the reference write it."""
-    return (c + r * ((east - two * c + west) + (north - two * c + south))) - k * c
 
+@njit(cache=True)
+def _layout(ny: int, nx: int, itemsize: int) -> tuple[int, int, int, int]:
+    """Padded scratch layout of an ``(ny, nx)`` field: ``(p, lo, span, need)``.
 
-@njit(cache=True, fastmath=False)
-def _step(
-    src: Array, dst: Array, s1: Array, d1: Array, r: Any, k: Any, two: Any, absorbing: bool
-) -> None:
-    """One substep of eq. 9 from ``src`` into ``dst`` (both ``(ny, nx)``), walls included.
-
-    ``s1`` and ``d1`` are flat views of ``src`` and ``dst``.
+    ``p`` is the padded row length (a multiple of 32 bytes, at least ``nx + 2``); node
+    ``(iy, ix)`` lives at ``lo + iy * p + ix`` of a buffer (so ghost columns at ``ix = -1`` and
+    ``nx``, ghost rows at ``iy = -1`` and ``ny``); ``span`` is the length of one buffer and the
+    distance from the first buffer to the second; ``need`` is the scratch length for both,
+    including the slack used to align the first one.
     """
-    ny, nx = src.shape
-    # Rows 1..ny-2 as one flat run: one long branch-free loop vectorises far better than ny
-    # short ones (LLVM's alias checks and remainder loops are paid once, not per row). The
-    # wall columns ix = 0 and ix = nx-1 get wrapped, meaningless neighbours here and are
-    # recomputed below; every read stays inside the array.
-    m = (ny - 2) * nx
-    south = s1[0:m]
-    mid = s1[nx - 1 : nx + m + 1]
-    north = s1[2 * nx : 2 * nx + m]
-    out = d1[nx : nx + m]
-    if k == 0:
-        # Without decay "- k * c" subtracts an exact zero; dropping it saves two of the ten
-        # floating-point operations per node and changes no result.
-        for j in range(m):
-            c = mid[j + 1]
-            out[j] = c + r * ((mid[j + 2] - two * c + mid[j]) + (north[j] - two * c + south[j]))
-    else:
-        for j in range(m):
-            c = mid[j + 1]
-            out[j] = (
-                c + r * ((mid[j + 2] - two * c + mid[j]) + (north[j] - two * c + south[j]))
-            ) - k * c
-    e = nx - 1
-    t = ny - 1
-    if absorbing:
-        zero = two - two
-        for ix in range(nx):
-            dst[0, ix] = zero
-            dst[t, ix] = zero
-        for iy in range(1, t):
-            dst[iy, 0] = zero
-            dst[iy, e] = zero
-        return
-    # Zero-flux walls: the ghost of node 0 is node 1, the ghost of node n-1 is node n-2.
-    for iy in range(1, t):
-        dst[iy, 0] = _edge(
-            src[iy, 0], src[iy, 1], src[iy, 1], src[iy - 1, 0], src[iy + 1, 0], r, k, two
-        )
-        dst[iy, e] = _edge(
-            src[iy, e], src[iy, e - 1], src[iy, e - 1], src[iy - 1, e], src[iy + 1, e], r, k, two
-        )
-    for iy, gy in ((0, 1), (t, t - 1)):
-        # Rows 0 and ny-1 read their mirror row gy twice; corners are mirrored both ways.
-        row = src[iy]
-        ghost = src[gy]
-        out = dst[iy]
-        for ix in range(1, e):
-            c = row[ix]
-            out[ix] = (
-                c + r * ((row[ix + 1] - two * c + row[ix - 1]) + (ghost[ix] - two * c + ghost[ix]))
-            ) - k * c
-        out[0] = _edge(row[0], row[1], row[1], ghost[0], ghost[0], r, k, two)
-        out[e] = _edge(row[e], row[e - 1], row[e - 1], ghost[e], ghost[e], r, k, two)
+    lane = _ALIGN // itemsize
+    p = ((nx + 2 + lane - 1) // lane) * lane
+    # A margin of one lane, the ghost row, the ny rows, the ghost row, a margin.
+    size = (ny + 2) * p + 2 * lane
+    lo = lane + p + 1
+    # Choose the distance between the buffers so that the loop's store address and each of
+    # its five load addresses differ by at least 256 bytes modulo 4 KiB (or as much as any
+    # distance allows): loads that match an earlier store in the low 12 address bits wait
+    # for it ("4K aliasing").
+    span = size
+    best = -1
+    for k in range(4096 // _ALIGN):
+        dist = size + k * lane
+        worst = 4096
+        for d in (-p, -1, 0, 1, p):
+            x = ((dist + d) * itemsize) % 4096
+            worst = min(worst, x, 4096 - x)
+        if worst > best:
+            best = worst
+            span = dist
+        if worst >= 256:
+            break
+    return p, lo, span, span + size + lane
 
 
-@njit(cache=True, fastmath=False)
-def _valid_held(held: Array, size: int) -> Array:
-    """The entries ``0 <= h < size`` of ``held``; ``-1`` padding (or garbage) is dropped."""
-    count = 0
+@njit(cache=True)
+def _buffers(scratch: Array, span: int, size: int) -> tuple[Array, Array]:
+    """The two aligned buffers ``A`` and ``B`` of length ``size`` inside ``scratch``."""
+    off = ((-scratch.ctypes.data) % _ALIGN) // scratch.itemsize  # < one lane
+    return scratch[off : off + size], scratch[off + span : off + span + size]
+
+
+@njit(cache=True)
+def _held_nodes(held: Array, ny: int, nx: int, p: int, lo: int, out: Array) -> int:
+    """Write the valid entries of ``held`` as scratch indices into ``out``; return the count.
+
+    Entries outside ``[0, ny * nx)`` (the ``-1`` padding) are dropped. ``out`` is uint64 so
+    that stores through it need no negative-index check.
+    """
+    size = ny * nx
+    m = 0
     for j in range(held.shape[0]):
-        if 0 <= held[j] < size:
-            count += 1
-    out = np.empty(count, dtype=np.int64)
-    count = 0
-    for j in range(held.shape[0]):
-        if 0 <= held[j] < size:
-            out[count] = held[j]
-            count += 1
-    return out
+        h = held[j]
+        if 0 <= h < size:
+            out[m] = lo + (h // nx) * p + h % nx
+            m += 1
+    return m
 
 
-@njit(cache=True, fastmath=False)
-def _hold(flat: Array, nodes: Array, value: Any) -> None:
-    for j in range(nodes.shape[0]):
-        flat[nodes[j]] = value
+@njit(cache=True, inline="always")
+def _hold(buf: Array, nodes: Array, count: int, value: Any) -> None:
+    for j in range(count):
+        buf[nodes[j]] = value
 
 
-@njit(cache=True, fastmath=False)
-def _diffuse_one(
+@njit(cache=True, inline="always")
+def _fill_ghosts(s: Array, ny: int, nx: int, p: int, lo: int) -> None:
+    """Mirror ghosts of buffer ``s``: ``C_{-1} = C_1`` and ``C_n = C_{n-2}`` on every side."""
+    west = s[lo - 1 :]  # west[q] is the west ghost of row q // p, west[q + 2] its node ix = 1
+    east = s[lo + nx - 2 :]  # east[q] is node ix = nx - 2 of a row, east[q + 2] its east ghost
+    for q in range(0, ny * p, p):
+        west[q] = west[q + 2]
+        east[q + 2] = east[q]
+    # Ghost rows, ghost columns included (corners are mirrored both ways).
+    below = s[lo - p - 1 :]  # ghost row -1; row 1 is 2 p further on
+    for c in range(nx + 2):
+        below[c] = below[2 * p + c]
+    above = s[lo + (ny - 2) * p - 1 :]  # row ny - 2; the ghost row ny is 2 p further on
+    for c in range(nx + 2):
+        above[2 * p + c] = above[c]
+
+
+@njit(cache=True, fastmath=_FASTMATH, inline="always")
+def _stencil(src: Array, dst: Array, ny: int, p: int, lo: int, r: Any, a: Any) -> None:
+    """Eq. 9 for rows ``0 .. ny-1`` of ``src`` into ``dst``, as one flat loop.
+
+    The loop starts at the (aligned) west ghost of row 0 and runs over whole padded rows; the
+    ghost and padding columns receive meaningless values that no node reads before the next
+    ghost refill.
+    """
+    m = ny * p
+    south = src[lo - 1 - p :]
+    mid = src[lo - 2 :]
+    north = src[lo - 1 + p :]
+    out = dst[lo - 1 :]
+    for j in range(m):
+        out[j] = a * mid[j + 1] + r * ((mid[j] + mid[j + 2]) + (south[j] + north[j]))
+
+
+@njit(cache=True, inline="always")
+def _absorb(d: Array, ny: int, nx: int, p: int, lo: int, zero: Any) -> None:
+    """Absorbing walls: zero the wall nodes of buffer ``d``."""
+    rows = d[lo:]
+    for ix in range(nx):
+        rows[ix] = zero
+        rows[(ny - 1) * p + ix] = zero
+    east = d[lo + nx - 1 :]
+    for q in range(0, ny * p, p):
+        rows[q] = zero
+        east[q] = zero
+
+
+@njit(cache=True)
+def _run(
     C: Array,
-    held: Array,
+    nodes: Array,
+    count: int,
     value: float,
     r: float,
     decay_dt: float,
     absorbing: bool,
     substeps: int,
-    work: Array,
+    scratch: Array,
 ) -> None:
+    """``substeps`` substeps on ``C`` through the padded scratch (see the module docstring).
+
+    ``nodes[:count]`` are held nodes as scratch indices (from :func:`_held_nodes`);
+    ``scratch`` is a 1-D array of ``C``'s dtype with at least ``_layout(...)[3]`` entries.
+    """
+    ny, nx = C.shape
+    # Scalars in the field's dtype: a float64 r would silently promote float32 arithmetic.
+    coef = np.empty(3, dtype=C.dtype)
+    coef[0] = r
+    coef[1] = 1.0 - 4.0 * r - decay_dt
+    coef[2] = value
+    rr, aa, val = coef[0], coef[1], coef[2]
+    zero = aa - aa
+    p, lo, span, _ = _layout(ny, nx, C.itemsize)
+    size = (ny + 2) * p + 2 * (_ALIGN // C.itemsize)
+    A, B = _buffers(scratch, span, size)
+    # Values that no node depends on still go through the loop: keep them finite and normal.
+    A[:] = zero
+    B[:] = zero
+    flat = C.reshape(ny * nx)
+    a_nodes = A[lo:]
+    for iy in range(ny):
+        row = flat[iy * nx : iy * nx + nx]
+        dst = a_nodes[iy * p : iy * p + nx]
+        for ix in range(nx):
+            dst[ix] = row[ix]
+    _hold(A, nodes, count, val)
+    for it in range(substeps):
+        # Double buffering: even substeps go A -> B, odd ones B -> A.
+        if it % 2 == 0:
+            _fill_ghosts(A, ny, nx, p, lo)
+            _stencil(A, B, ny, p, lo, rr, aa)
+            if absorbing:
+                _absorb(B, ny, nx, p, lo, zero)
+            _hold(B, nodes, count, val)
+        else:
+            _fill_ghosts(B, ny, nx, p, lo)
+            _stencil(B, A, ny, p, lo, rr, aa)
+            if absorbing:
+                _absorb(A, ny, nx, p, lo, zero)
+            _hold(A, nodes, count, val)
+    newest = B[lo:] if substeps % 2 == 1 else A[lo:]
+    for iy in range(ny):
+        row = flat[iy * nx : iy * nx + nx]
+        src = newest[iy * p : iy * p + nx]
+        for ix in range(nx):
+            row[ix] = src[ix]
+
+
+@njit(cache=True)
+def _check_one(C: Array, work: Array) -> None:
     ny, nx = C.shape
     if ny < 2 or nx < 2 or work.shape[0] != ny or work.shape[1] != nx:
         raise ValueError("diffuse: C must be at least 2 x 2 and work must have C's shape")
-    # Scalars in the field's dtype: a float64 r would silently promote float32 arithmetic.
-    coef = np.empty(4, dtype=C.dtype)
-    coef[0] = r
-    coef[1] = decay_dt
-    coef[2] = 2.0
-    coef[3] = value
-    rr, kk, two, val = coef[0], coef[1], coef[2], coef[3]
-    size = ny * nx
-    nodes = _valid_held(held, size)
-    # Flat views need C-contiguous arrays; reshape refuses anything else.
-    c1 = C.reshape(size)
-    w1 = work.reshape(size)
-    _hold(c1, nodes, val)
-    for it in range(substeps):
-        # Double buffering: even substeps go C -> work, odd ones work -> C.
-        if it % 2 == 0:
-            _step(C, work, c1, w1, rr, kk, two, absorbing)
-            _hold(w1, nodes, val)
-        else:
-            _step(work, C, w1, c1, rr, kk, two, absorbing)
-            _hold(c1, nodes, val)
-    if substeps % 2 == 1:
-        # An odd number of substeps leaves the newest state in the scratch buffer.
-        c1[:] = w1
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True)
 def _check_stack(fields: Array, work: Array) -> None:
     """Refuse ``(F, ny, nx)`` stacks that the per-field kernel would refuse."""
     if fields.shape[1] < 2 or fields.shape[2] < 2:
@@ -176,7 +246,7 @@ def _check_stack(fields: Array, work: Array) -> None:
             raise ValueError("work must have the shape of fields")
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True)
 def diffuse(
     C: Array,
     held: Array,
@@ -187,7 +257,7 @@ def diffuse(
     substeps: int,
     work: Array,
 ) -> None:
-    """``substeps`` substeps of eq. 9 on one field, in place (``C`` and ``work`` must differ).
+    """``substeps`` substeps of eq. 9 on one field, in place.
 
     Same semantics as :func:`crestrl.fields.diffusion.diffuse_reference`: held nodes are set
     to ``value`` before the first substep and after every substep (they win over an absorbing
@@ -201,12 +271,55 @@ def diffuse(
         decay_dt: ``k dt`` of the linear decay.
         absorbing: ``True`` for absorbing walls, ``False`` for zero-flux (mirror) walls.
         substeps: number of substeps, >= 0.
-        work: scratch array with the shape and dtype of ``C``; its content is overwritten.
+        work: an array with the shape and dtype of ``C``, checked but no longer used (the
+            kernel keeps its own padded scratch); kept so that callers need not change.
     """
-    _diffuse_one(C, held, value, r, decay_dt, absorbing, substeps, work)
+    _check_one(C, work)
+    ny, nx = C.shape
+    p, lo, _, need = _layout(ny, nx, C.itemsize)
+    nodes = np.empty(held.shape[0], dtype=np.uint64)
+    count = _held_nodes(held, ny, nx, p, lo, nodes)
+    _run(C, nodes, count, value, r, decay_dt, absorbing, substeps, np.empty(need, C.dtype))
 
 
-@njit(cache=True, fastmath=False, parallel=True)
+@njit(cache=True, parallel=True)
+def _diffuse_others_nb(
+    fields: Array,
+    table: Array,
+    exclude: Array,
+    value: float,
+    r: float,
+    decay_dt: float,
+    absorbing: bool,
+    substeps: int,
+    work: Array,
+    chunks: int,
+) -> None:
+    F = fields.shape[0]
+    S, K = table.shape
+    if exclude.shape[0] != F:
+        raise ValueError("diffuse_others: exclude must have one entry per field")
+    # Checked here because an exception raised inside prange does not propagate cleanly.
+    _check_stack(fields, work)
+    ny, nx = fields.shape[1], fields.shape[2]
+    p, lo, _, need = _layout(ny, nx, fields.itemsize)
+    # One scratch per chunk of fields, allocated here rather than per field in the loop.
+    chunks = max(1, min(chunks, F))
+    scratch = np.empty((chunks, need), dtype=fields.dtype)
+    nodes = np.empty((chunks, S * K), dtype=np.uint64)
+    held = np.empty((chunks, S * K), dtype=np.int64)
+    for c in prange(chunks):
+        for f in range(c, F, chunks):
+            m = 0
+            for s in range(S):
+                if s != exclude[f]:
+                    for j in range(K):
+                        held[c, m] = table[s, j]
+                        m += 1
+            count = _held_nodes(held[c, :m], ny, nx, p, lo, nodes[c])
+            _run(fields[f], nodes[c], count, value, r, decay_dt, absorbing, substeps, scratch[c])
+
+
 def diffuse_others(
     fields: Array,
     table: Array,
@@ -221,7 +334,8 @@ def diffuse_others(
     """Diffuse ``F`` fields in parallel; field ``f`` is held at every source except ``exclude[f]``.
 
     This gives each cell its own C3a field, made by all the *other* cells: field ``f`` is the
-    field cell ``exclude[f]`` senses.
+    field cell ``exclude[f]`` senses. The fields are split into one chunk per numba thread
+    (``numba.get_num_threads()``), each with its own scratch.
 
     Args:
         fields: ``(F, n, n)`` C-contiguous fields; updated in place.
@@ -229,26 +343,51 @@ def diffuse_others(
             (``-1`` padded); a row of all ``-1`` is a source that holds nothing this step.
         exclude: ``(F,)`` int64 source index each field ignores; ``-1`` holds all sources.
         value, r, decay_dt, absorbing, substeps: as in :func:`diffuse`.
-        work: ``(F, n, n)`` scratch array with the dtype of ``fields``.
+        work: ``(F, n, n)`` array with the dtype of ``fields``, checked but not used.
     """
+    # The thread count is read here: numba.get_num_threads() inside a compiled function
+    # would stop numba from caching it.
+    _diffuse_others_nb(
+        fields,
+        table,
+        exclude,
+        value,
+        r,
+        decay_dt,
+        absorbing,
+        substeps,
+        work,
+        numba.get_num_threads(),
+    )
+
+
+@njit(cache=True, parallel=True)
+def _diffuse_batch_nb(
+    fields: Array,
+    held_per_field: Array,
+    value: float,
+    r: float,
+    decay_dt: float,
+    absorbing: bool,
+    substeps: int,
+    work: Array,
+    chunks: int,
+) -> None:
     F = fields.shape[0]
-    S, K = table.shape
-    if exclude.shape[0] != F:
-        raise ValueError("diffuse_others: exclude must have one entry per field")
-    # Checked here because an exception raised inside prange does not propagate cleanly.
-    _check_stack(fields, work)
-    for f in prange(F):
-        held = np.full(S * K, -1, dtype=np.int64)
-        m = 0
-        for s in range(S):
-            if s != exclude[f]:
-                for j in range(K):
-                    held[m] = table[s, j]
-                    m += 1
-        _diffuse_one(fields[f], held, value, r, decay_dt, absorbing, substeps, work[f])
+    if held_per_field.shape[0] != F:
+        raise ValueError("diffuse_batch: held_per_field must have one row per field")
+    _check_stack(fields, work)  # here, not inside prange, where exceptions do not propagate
+    ny, nx = fields.shape[1], fields.shape[2]
+    p, lo, _, need = _layout(ny, nx, fields.itemsize)
+    chunks = max(1, min(chunks, F))
+    scratch = np.empty((chunks, need), dtype=fields.dtype)
+    nodes = np.empty((chunks, held_per_field.shape[1]), dtype=np.uint64)
+    for c in prange(chunks):
+        for f in range(c, F, chunks):
+            count = _held_nodes(held_per_field[f], ny, nx, p, lo, nodes[c])
+            _run(fields[f], nodes[c], count, value, r, decay_dt, absorbing, substeps, scratch[c])
 
 
-@njit(cache=True, fastmath=False, parallel=True)
 def diffuse_batch(
     fields: Array,
     held_per_field: Array,
@@ -261,18 +400,25 @@ def diffuse_batch(
 ) -> None:
     """Diffuse ``F`` independent worlds in parallel, one field per world.
 
+    The worlds are split into one chunk per numba thread (``numba.get_num_threads()``).
+
     Args:
         fields: ``(F, n, n)`` C-contiguous fields; updated in place.
         held_per_field: ``(F, K)`` int64 held nodes of each world, ``-1`` padded.
         value, r, decay_dt, absorbing, substeps: as in :func:`diffuse`.
-        work: ``(F, n, n)`` scratch array with the dtype of ``fields``.
+        work: ``(F, n, n)`` array with the dtype of ``fields``, checked but not used.
     """
-    F = fields.shape[0]
-    if held_per_field.shape[0] != F:
-        raise ValueError("diffuse_batch: held_per_field must have one row per field")
-    _check_stack(fields, work)  # here, not inside prange, where exceptions do not propagate
-    for f in prange(F):
-        _diffuse_one(fields[f], held_per_field[f], value, r, decay_dt, absorbing, substeps, work[f])
+    _diffuse_batch_nb(
+        fields,
+        held_per_field,
+        value,
+        r,
+        decay_dt,
+        absorbing,
+        substeps,
+        work,
+        numba.get_num_threads(),
+    )
 
 
 @njit(cache=True, fastmath=False)
