@@ -5,7 +5,7 @@ import pytest
 
 from crestrl.config import load_config
 from crestrl.policies import GradientPolicy
-from crestrl.world import ARRIVED, MOVING, REMOVED, World
+from crestrl.world import ARRIVED, MOVING, PLACODE, REMOVED, World
 
 
 def _world(name="single_leader", *sets):
@@ -109,6 +109,32 @@ def test_chain_arrival_counts_arrived_cells():
     assert w.arrival_step[0, 0] < w.arrival_step[0, 1]
     # the second cell touched the first (frozen) cell, not the placode
     assert np.hypot(*(w.positions[0, 1] - w.placode_positions[0])) > 0.5
+
+
+@pytest.mark.parametrize("rule", ["remove", "stay", "chain"])
+def test_arrival_equals_the_all_pairs_check(rule):
+    # The arrival test measures distances to target particles only; it must find exactly the
+    # cells an all-pairs check finds, world by world, with some cells already frozen.
+    cfg = load_config("leaders_followers", [f"arrival.rule={rule}"])
+    w = World(cfg, n_worlds=6)
+    w.reset([np.random.default_rng(k) for k in range(6)])
+    rng = np.random.default_rng(0)
+    nc = w.n_cells
+    w.positions[:, :nc] = rng.uniform(0.3, 9.7, size=(6, nc, 2))
+    w.positions[:, :nc:4, 1] = 9.3  # some cells next to the placode row
+    frozen = rng.random((6, nc)) < 0.3
+    if rule != "remove":
+        w.states[:, :nc][frozen] = ARRIVED
+    states = w.states.copy()
+    moving = states[:, :nc] == MOVING
+    placodes = np.broadcast_to(w.kinds == PLACODE, states.shape)
+    target = states == ARRIVED if rule == "chain" else placodes
+    dist = np.linalg.norm(w.positions[:, :nc, None] - w.positions[:, None], axis=-1)
+    reach = (w.diameters[:nc, None] + w.diameters[None, :]) / 2
+    expected = moving & ((dist <= reach) & target[:, None, :]).any(axis=2)
+    hit = w._apply_arrival(np.ones(6, dtype=bool))
+    assert expected.any() and not expected.all()
+    np.testing.assert_array_equal(hit, expected)
 
 
 def test_lone_cell_senses_no_c3a_of_its_own():

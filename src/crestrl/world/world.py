@@ -354,12 +354,20 @@ class World:
             return hit
         # Targets: the placodes always; for 'chain' also every cell frozen in an earlier step
         # (a cell touching one that arrives in this step arrives on the next).
-        target = self.states == ARRIVED if cfg.arrival.rule == "chain" else self.kinds == PLACODE
-        target = np.broadcast_to(target, self.states.shape)
+        # Distances are taken to the target particles only (those that are a target in some
+        # world): N x P per world for 'remove' and 'stay', not N x M, which made a step of
+        # hundreds of cells quadratic in N. For 'chain' the arrived cells join the columns.
+        if cfg.arrival.rule == "chain":
+            target = self.states == ARRIVED
+            cols = np.flatnonzero(target.any(axis=0))
+            target = target[:, cols]
+        else:
+            cols = np.flatnonzero(self.kinds == PLACODE)
+            target = np.ones((1, len(cols)), dtype=bool)
         p = self.positions
-        diff = p[:, :nc, None, :] - p[:, None, :, :]
-        dist = np.sqrt((diff**2).sum(-1))  # (B, N, M)
-        reach = (self.diameters[:nc, None] + self.diameters[None, :]) / 2
+        diff = p[:, :nc, None, :] - p[:, None, cols, :]
+        dist = np.sqrt((diff**2).sum(-1))  # (B, N, T)
+        reach = (self.diameters[:nc, None] + self.diameters[None, cols]) / 2
         touch = (dist <= reach) & target[:, None, :]
         hit = moving & touch.any(axis=2)
         if hit.any():
