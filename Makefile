@@ -7,7 +7,7 @@ BIN    := $(VENV)/bin
 PIP    := $(BIN)/python -m pip
 export OMP_NUM_THREADS ?= 1
 
-.PHONY: demo test lint typecheck pytest bench clean
+.PHONY: demo test lint typecheck pytest bench bench-quick clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -36,8 +36,15 @@ pytest: $(VENV)/.installed-dev
 
 test: lint typecheck pytest
 
+# Stable-Baselines3 (the optional 'bench' extra) is installed if it can be; without it the
+# training comparison is recorded as skipped.
 bench: $(VENV)/.installed-dev
-	$(BIN)/python benchmarks/bench_diffusion.py
+	-$(PIP) install -q -c constraints.txt -e '.[bench]'
+	$(BIN)/crestrl bench --out runs/bench --force
+
+bench-quick: $(VENV)/.installed-dev
+	-$(PIP) install -q -c constraints.txt -e '.[bench]'
+	$(BIN)/crestrl bench --quick --out runs/bench-quick --force
 
 clean:
 	rm -rf $(VENV) build dist src/*.egg-info .pytest_cache .mypy_cache .ruff_cache

@@ -170,6 +170,31 @@ def build_parser() -> argparse.ArgumentParser:
     )
     demo.add_argument("--quiet", action="store_true", help="no progress bars")
 
+    bench = sub.add_parser(
+        "bench",
+        help="measure performance side by side (diffusion, envs, training, scaling)",
+        description="Time the C3a diffusion kernel against its NumPy reference, the "
+        "environments, training against Stable-Baselines3 (if installed: the 'bench' extra) "
+        "and the cost against the cell count and grid size. Writes OUT/bench.json and "
+        "OUT/bench.md: every row with median, min and max over repeats, every comparison as "
+        "a ratio of samples measured in alternation, the versions, CPUs and settings.",
+    )
+    bench.add_argument("--out", type=Path, required=True, help="output directory")
+    bench.add_argument(
+        "--quick", action="store_true", help="fewer, shorter samples (about two minutes)"
+    )
+    # Hidden: the smallest settings, for the test suite.
+    bench.add_argument("--smoke", action="store_true", help=argparse.SUPPRESS)
+    bench.add_argument(
+        "--only",
+        action="append",
+        default=[],
+        metavar="SECTION",
+        help="run only this section (diffusion, envs, train, scaling); repeatable",
+    )
+    bench.add_argument("--force", action="store_true", help="replace OUT if it exists")
+    bench.add_argument("--quiet", action="store_true", help="no progress lines")
+
     scen = sub.add_parser("scenarios", help="list the bundled scenarios")
     scen.add_argument("--show", metavar="NAME", help="print one scenario's resolved config")
     return parser
@@ -268,6 +293,41 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from crestrl.experiments.bench import SECTIONS, write_bench
+    from crestrl.io.rundir import check_can_write
+
+    if args.quick and args.smoke:
+        raise CrestrlError("--quick and --smoke exclude each other")
+    for name in args.only:
+        if name not in SECTIONS:
+            raise CrestrlError(f"--only {name!r}: expected one of {', '.join(SECTIONS)}")
+    check_can_write(args.out, args.force)
+    level = "smoke" if args.smoke else "quick" if args.quick else "full"
+    result = write_bench(
+        args.out,
+        level,
+        only=args.only or None,
+        force=args.force,
+        progress=not args.quiet,
+        command=_command_line(),
+    )
+
+    def fmt(key: str, spec: str) -> str:
+        value = result[key]
+        return "n/a" if value is None else format(value, spec)
+
+    print(
+        f"bench ({level}): diffusion speedup {fmt('diffusion_speedup_f64', '.1f')}x (f64), "
+        f"{fmt('diffusion_speedup_f32', '.1f')}x (f32); C3a step {fmt('c3a_step_ms_f64', '.3f')}"
+        f" / {fmt('c3a_step_ms_f32', '.3f')} ms; batched per-world ratio "
+        f"{fmt('batched_per_world_ratio', '.2f')}; train vs SB3 "
+        f"{fmt('train_speedup_vs_sb3', '.2f')}x; scaling exponent "
+        f"{fmt('scaling_exponent_cells', '.2f')} -> {args.out}"
+    )
+    return 0
+
+
 def _cmd_scenarios(args: argparse.Namespace) -> int:
     from crestrl.config import bundled_scenarios, load_config
 
@@ -289,6 +349,7 @@ COMMANDS: dict[str, Any] = {
     "train": _cmd_train,
     "evaluate": _cmd_evaluate,
     "demo": _cmd_demo,
+    "bench": _cmd_bench,
     "scenarios": _cmd_scenarios,
 }
 

@@ -1,4 +1,4 @@
-"""Experiments compose the world, policies and output: simulate, (later) train, evaluate."""
+"""Experiments compose the world, policies and output: simulate, train, evaluate, bench."""
 
 from crestrl.experiments.simulate import EpisodeResult, SimulationResult, simulate
 

@@ -1,0 +1,977 @@
+"""``crestrl bench``: performance measured side by side, written as ``bench.json`` and ``bench.md``.
+
+Sections (each can be selected on its own with ``--only``):
+
+* ``diffusion``: one C3a particle step, 100 FTCS substeps of eq. 9 on 101 x 101 nodes with 10
+  held sources: the NumPy reference against the compiled kernel, float64 and float32, on one
+  thread; and ``diffuse_batch`` over 64 worlds on all numba threads, per world and as a ratio
+  to the single-world cost.
+* ``envs``: env steps per second of ``single_leader``, ``leaders_coa`` and
+  ``leaders_followers`` through the single env (Gymnasium for the one-cell task, PettingZoo
+  otherwise) and through :class:`~crestrl.envs.BatchEnv`; numba on one thread.
+* ``train``: training steps per second of crestrl's DDPG loop against Stable-Baselines3 DDPG
+  (one env step plus one update of batch 64 on 64-128-64 networks, one torch thread); SB3 is
+  the optional ``bench`` extra, and without it the comparison is recorded as skipped.
+* ``scaling``: the cost of a world step (contact forces, no C3a) for 1 to 500 cells with a
+  least-squares fit of log(cost) against log(N) over N >= 10, and the C3a step for grids of
+  51, 101 and 201 nodes a side.
+
+Every row is the median, minimum and maximum over repeated samples. Every comparison is a
+ratio taken pair by pair from samples measured in alternation (A B A B ...), so that the
+drifts of a shared machine hit both sides; its median, minimum and maximum are reported. The
+test suite holds no timed tests: performance claims come from here.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib.metadata
+import math
+import os
+import platform
+import statistics
+import sys
+import tempfile
+import time
+import warnings
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import asdict, dataclass
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import numba
+import numpy as np
+
+from crestrl import __version__
+from crestrl.errors import CrestrlError
+
+__all__ = [
+    "LEVELS",
+    "SECTIONS",
+    "TRAIN_SETTINGS",
+    "BenchSettings",
+    "render_markdown",
+    "run_bench",
+    "write_bench",
+]
+
+SECTIONS = ("diffusion", "envs", "train", "scaling")
+
+# The crestrl side of the training comparison: single_leader with the settings SB3 runs with
+# (same networks from the scenario, batch 64, one update per env step, one world, no held
+# decisions). Extend this list to benchmark another learner configuration.
+TRAIN_SETTINGS = [
+    "leader_agent.action=direction",
+    "leader_agent.batch_size=64",
+    "leader_agent.updates_per_step=1",
+    "leader_agent.memory_size=100000",
+    "leader_agent.learning_starts=1000",
+    "leader_agent.gamma=0.99",
+    "leader_agent.noise=gaussian_angle",
+    "train.n_worlds=1",
+    "train.action_repeat=1",
+    "train.episode_max_steps=400",
+    "train.total_env_steps=100000000",
+    "train.log_every=100000000",
+    "train.checkpoint_every=100000000",
+]
+
+# Stable-Baselines3 DDPG with the same task, networks and update schedule.
+SB3_SETTINGS: dict[str, Any] = {
+    "env": "crestrl/SingleLeader-v0 (action='direction', max_steps=400)",
+    "learning_rate": 1e-4,
+    "buffer_size": 100_000,
+    "learning_starts": 1000,
+    "batch_size": 64,
+    "tau": 0.005,
+    "gamma": 0.99,
+    "train_freq": 1,
+    "gradient_steps": 1,
+    "net_arch": [64, 128, 64],
+    "device": "cpu",
+}
+
+# The scaling section's world: single_leader in a 25 x 25 box (500 cells of diameter 0.5 fill
+# 16 % of it), the placode in a corner, arrived cells frozen in place so the cell count stays
+# fixed, random directions drawn before timing.
+SCALING_OVERRIDES = [
+    "box.size=25",
+    "placodes.positions=[[1.0, 1.0]]",
+    "arrival.rule=stay",
+    "episode.max_steps=100000000",
+]
+
+C3A_SUBSTEPS = 100  # one particle step of dt = 0.1 in substeps of 0.001
+C3A_SOURCES = 10
+C3A_RADIUS = 0.25
+
+
+@dataclass(frozen=True)
+class BenchSettings:
+    """How long each section measures. ``LEVELS`` holds the named sets.
+
+    Attributes:
+        level: the set's name.
+        repeats: timing samples (rounds of alternating measurements) for diffusion and scaling.
+        diffusion_calls: compiled single-world calls averaged in one diffusion sample.
+        batch_worlds: worlds of the batched diffusion rows.
+        env_repeats: timing samples per env row (after one untimed warm-up).
+        env_steps: calls per env sample, per (scenario, interface) as ``"scenario/kind"``.
+        env_worlds: worlds of the BatchEnv rows, per scenario.
+        train_steps: training steps per training sample.
+        train_repeats: training samples (pairs when SB3 is installed).
+        scaling_cells: cell counts of the world-step scaling rows.
+        scaling_fit_from: smallest cell count used in the exponent fit.
+        scaling_steps: world steps per scaling sample.
+        grid_sizes: nodes a side of the C3a grid-size rows.
+    """
+
+    level: str
+    repeats: int
+    diffusion_calls: int
+    batch_worlds: int
+    env_repeats: int
+    env_steps: dict[str, int]
+    env_worlds: dict[str, int]
+    train_steps: int
+    train_repeats: int
+    scaling_cells: tuple[int, ...]
+    scaling_fit_from: int
+    scaling_steps: int
+    grid_sizes: tuple[int, ...]
+
+
+def _env_steps(single_leader: tuple[int, int], coa: tuple[int, int], lf: tuple[int, int]) -> Any:
+    return {
+        "single_leader/single": single_leader[0],
+        "single_leader/batch": single_leader[1],
+        "leaders_coa/single": coa[0],
+        "leaders_coa/batch": coa[1],
+        "leaders_followers/single": lf[0],
+        "leaders_followers/batch": lf[1],
+    }
+
+
+LEVELS: dict[str, BenchSettings] = {
+    "full": BenchSettings(
+        level="full",
+        repeats=40,
+        diffusion_calls=10,
+        batch_worlds=64,
+        env_repeats=7,
+        env_steps=_env_steps((4000, 2000), (200, 8), (100, 4)),
+        env_worlds={"single_leader": 64, "leaders_coa": 64, "leaders_followers": 64},
+        train_steps=2000,
+        train_repeats=5,
+        scaling_cells=(1, 10, 50, 200, 500),
+        scaling_fit_from=10,
+        scaling_steps=400,
+        grid_sizes=(51, 101, 201),
+    ),
+    "quick": BenchSettings(
+        level="quick",
+        repeats=15,
+        diffusion_calls=5,
+        batch_worlds=64,
+        env_repeats=5,
+        env_steps=_env_steps((2000, 1000), (60, 4), (30, 2)),
+        env_worlds={"single_leader": 64, "leaders_coa": 32, "leaders_followers": 32},
+        train_steps=500,
+        train_repeats=5,
+        scaling_cells=(1, 10, 50, 200, 500),
+        scaling_fit_from=10,
+        scaling_steps=200,
+        grid_sizes=(51, 101, 201),
+    ),
+    # Hidden (for the test suite): every code path, a few samples each.
+    "smoke": BenchSettings(
+        level="smoke",
+        repeats=2,
+        diffusion_calls=1,
+        batch_worlds=4,
+        env_repeats=2,
+        env_steps=_env_steps((20, 5), (2, 1), (2, 1)),
+        env_worlds={"single_leader": 4, "leaders_coa": 2, "leaders_followers": 2},
+        train_steps=20,
+        train_repeats=2,
+        scaling_cells=(1, 10, 50, 200, 500),
+        scaling_fit_from=10,
+        scaling_steps=5,
+        grid_sizes=(51, 101, 201),
+    ),
+}
+
+Progress = Callable[[str], None]
+
+
+# ------------------------------------------------------------------------------ statistics
+
+
+def _stats(samples: Sequence[float]) -> dict[str, Any]:
+    return {
+        "median": statistics.median(samples),
+        "min": min(samples),
+        "max": max(samples),
+        "samples": len(samples),
+    }
+
+
+def _row(name: str, unit: str, samples: Sequence[float], **extra: Any) -> dict[str, Any]:
+    return {"name": name, "unit": unit, **_stats(samples), **extra}
+
+
+def _ratio(name: str, numer: Sequence[float], denom: Sequence[float]) -> dict[str, Any]:
+    """Pairwise ratios ``numer[k] / denom[k]`` of samples taken in alternation."""
+    return {"name": name, **_stats([a / b for a, b in zip(numer, denom, strict=True)])}
+
+
+def _skipped(reason: str) -> dict[str, Any]:
+    return {"status": "skipped", "reason": reason}
+
+
+@contextlib.contextmanager
+def _numba_threads(n: int) -> Iterator[None]:
+    before = numba.get_num_threads()
+    numba.set_num_threads(max(1, min(n, numba.config.NUMBA_NUM_THREADS)))  # type: ignore[attr-defined]
+    try:
+        yield
+    finally:
+        numba.set_num_threads(before)
+
+
+def _all_threads() -> int:
+    return int(numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]
+
+
+# ------------------------------------------------------------------------------ diffusion
+
+
+def _c3a_case(n: int, seed: int = 0, worlds: int = 0) -> tuple[Any, float, Any, Any, Any]:
+    """A field of ``n x n`` nodes (spacing 0.1) with 10 held sources; and a batch of worlds."""
+    from crestrl.fields import Grid, check_stability
+
+    grid = Grid(round((n - 1) * 0.1, 9), 0.1)
+    r = check_stability(1.0, 0.001, grid.spacing, name="c3a")
+    rng = np.random.default_rng(seed)
+    size = grid.size
+    held = grid.source_table(rng.uniform(0.1 * size, 0.9 * size, (C3A_SOURCES, 2)), C3A_RADIUS)
+    start = rng.random(grid.shape)
+    rows = [
+        grid.source_table(rng.uniform(0.1 * size, 0.9 * size, (C3A_SOURCES, 2)), C3A_RADIUS)
+        for _ in range(worlds)
+    ]
+    table = np.full((worlds, max([1, *(t.size for t in rows)])), -1, dtype=np.int64)
+    for w, t in enumerate(rows):
+        table[w, : t.size] = t.ravel()
+    return grid, r, held.ravel(), start, table
+
+
+def _time(fn: Callable[[], object], number: int = 1) -> float:
+    """Seconds per call of ``fn``, averaged over ``number`` consecutive calls."""
+    t0 = time.perf_counter()
+    for _ in range(number):
+        fn()
+    return (time.perf_counter() - t0) / number
+
+
+def bench_diffusion(s: BenchSettings, progress: Progress) -> dict[str, Any]:
+    """The C3a step: reference vs compiled, float64 and float32, single and batched."""
+    from crestrl.fields import diffuse, diffuse_batch, diffuse_reference
+
+    _, r, held, start, table = _c3a_case(101, worlds=s.batch_worlds)
+    threads = _all_threads()
+    dtypes = (np.float64, np.float32)
+    fields = {dt: start.astype(dt) for dt in dtypes}
+    works = {dt: np.empty_like(fields[dt]) for dt in dtypes}
+    stacks = {dt: np.repeat(start[None], s.batch_worlds, axis=0).astype(dt) for dt in dtypes}
+    stack_work = {dt: np.empty_like(stacks[dt]) for dt in dtypes}
+
+    def ref(dt: Any) -> None:
+        diffuse_reference(fields[dt], held, 1.0, r, 0.0, "zero_flux", C3A_SUBSTEPS)
+
+    def one(dt: Any) -> None:
+        diffuse(fields[dt], held, 1.0, r, 0.0, False, C3A_SUBSTEPS, works[dt])
+
+    def batch(dt: Any) -> None:
+        diffuse_batch(stacks[dt], table, 1.0, r, 0.0, False, C3A_SUBSTEPS, stack_work[dt])
+
+    for dt in dtypes:  # compile, fill caches
+        ref(dt)
+        with _numba_threads(1):
+            one(dt)
+        with _numba_threads(threads):
+            batch(dt)
+    t: dict[str, list[float]] = {f"{k}{b}": [] for k in ("ref", "one", "batch") for b in (64, 32)}
+    for k in range(s.repeats):
+        progress(f"diffusion: round {k + 1}/{s.repeats}")
+        for dt in dtypes:
+            bits = np.dtype(dt).itemsize * 8
+            # Alternating, within one round: reference, compiled, batched.
+            t[f"ref{bits}"].append(1e3 * _time(partial(ref, dt)))
+            with _numba_threads(1):
+                t[f"one{bits}"].append(1e3 * _time(partial(one, dt), s.diffusion_calls))
+            with _numba_threads(threads):
+                t[f"batch{bits}"].append(1e3 * _time(partial(batch, dt)) / s.batch_worlds)
+    rows = []
+    ratios = []
+    for dt in dtypes:
+        name = np.dtype(dt).name
+        bits = np.dtype(dt).itemsize * 8
+        rows.append(_row(f"NumPy reference, {name}", "ms", t[f"ref{bits}"], threads=1))
+        rows.append(_row(f"compiled, {name}, one thread", "ms", t[f"one{bits}"], threads=1))
+        rows.append(
+            _row(
+                f"compiled, {name}, {s.batch_worlds} worlds batched, per world",
+                "ms",
+                t[f"batch{bits}"],
+                threads=threads,
+            )
+        )
+        ratios.append(
+            _ratio(f"speedup {name} (reference / compiled)", t[f"ref{bits}"], t[f"one{bits}"])
+        )
+        ratios.append(
+            _ratio(
+                f"batched per-world cost / single-world cost, {name} ({threads} threads)",
+                t[f"batch{bits}"],
+                t[f"one{bits}"],
+            )
+        )
+    return {
+        "status": "ok",
+        "case": f"{C3A_SUBSTEPS} FTCS substeps on 101 x 101 nodes, {C3A_SOURCES} held sources "
+        f"of radius {C3A_RADIUS}, zero-flux walls, r = {r:g}",
+        "rows": rows,
+        "ratios": ratios,
+        "summary": {
+            "diffusion_speedup_f64": ratios[0]["median"],
+            "diffusion_speedup_f32": ratios[2]["median"],
+            "c3a_step_ms_f64": rows[1]["median"],
+            "c3a_step_ms_f32": rows[4]["median"],
+            "batched_per_world_ratio": ratios[1]["median"],
+            "batched_per_world_ratio_f32": ratios[3]["median"],
+        },
+    }
+
+
+# ------------------------------------------------------------------------------ envs
+
+Runner = Callable[[int], float]  # run n calls (actions drawn first), return seconds timed
+
+
+def _gym_runner(rng: np.random.Generator) -> tuple[Runner, int]:
+    from gymnasium import spaces
+
+    from crestrl.envs import SingleLeaderEnv
+
+    env = SingleLeaderEnv("single_leader")
+    env.reset(seed=0)
+    space = env.action_space
+    assert isinstance(space, spaces.Box)
+    low = np.asarray(space.low, dtype=np.float64)
+    high = np.asarray(space.high, dtype=np.float64)
+
+    def run(n: int) -> float:
+        actions = rng.uniform(low, high, size=(n, *space.shape)).astype(np.float32)
+        t0 = time.perf_counter()
+        for a in actions:
+            _, _, terminated, truncated, _ = env.step(a)
+            if terminated or truncated:
+                env.reset()
+        return time.perf_counter() - t0
+
+    return run, 1
+
+
+def _parallel_runner(scenario: str, rng: np.random.Generator) -> tuple[Runner, int]:
+    from crestrl.envs import parallel_env
+
+    env = parallel_env(scenario)
+    env.reset(seed=0)
+    names = list(env.possible_agents)
+    shape = env.action_space(names[0]).shape
+
+    def run(n: int) -> float:
+        actions = rng.uniform(-1.0, 1.0, size=(n, len(names), *shape)).astype(np.float32)
+        t0 = time.perf_counter()
+        for a in actions:
+            if not env.agents:
+                env.reset()
+            live = set(env.agents)
+            env.step({name: a[i] for i, name in enumerate(names) if name in live})
+        return time.perf_counter() - t0
+
+    return run, 1
+
+
+def _batch_runner(scenario: str, worlds: int, rng: np.random.Generator) -> tuple[Runner, int]:
+    from crestrl.envs import BatchEnv
+
+    env = BatchEnv(scenario, worlds, seed=0, keep_finished=False)
+    env.reset()
+    shape = (worlds, env.n_cells, env.action_dim)
+
+    def run(n: int) -> float:
+        actions = rng.uniform(-1.0, 1.0, size=(n, *shape))
+        t0 = time.perf_counter()
+        for a in actions:
+            env.step(a)
+        return time.perf_counter() - t0
+
+    return run, worlds
+
+
+ENV_SCENARIOS = ("single_leader", "leaders_coa", "leaders_followers")
+
+
+def bench_envs(s: BenchSettings, progress: Progress) -> dict[str, Any]:
+    """Env steps per second, single env against BatchEnv, in alternation per scenario."""
+    import crestrl.envs  # noqa: F401  (registers the Gymnasium id)
+
+    rows: list[dict[str, Any]] = []
+    ratios: list[dict[str, Any]] = []
+    summary: dict[str, dict[str, float]] = {}
+    rng = np.random.default_rng(0)
+    with _numba_threads(1):
+        for scenario in ENV_SCENARIOS:
+            if scenario == "single_leader":
+                single, w1 = _gym_runner(rng)
+                single_name = "Gymnasium Env"
+            else:
+                single, w1 = _parallel_runner(scenario, rng)
+                single_name = "PettingZoo ParallelEnv"
+            worlds = s.env_worlds[scenario]
+            batch, wb = _batch_runner(scenario, worlds, rng)
+            n1 = s.env_steps[f"{scenario}/single"]
+            nb = s.env_steps[f"{scenario}/batch"]
+            single(max(1, n1 // 4))  # warm-up: numba dispatch, Sdf1 cache, first allocations
+            batch(max(1, nb // 4))
+            a: list[float] = []
+            b: list[float] = []
+            for k in range(s.env_repeats):
+                progress(f"envs: {scenario} {k + 1}/{s.env_repeats}")
+                a.append(n1 * w1 / single(n1))
+                b.append(nb * wb / batch(nb))
+            rows.append(
+                _row(
+                    f"{scenario}, {single_name}, 1 world",
+                    "env steps/s",
+                    a,
+                    scenario=scenario,
+                    interface=single_name,
+                    worlds=1,
+                    calls_per_sample=n1,
+                )
+            )
+            rows.append(
+                _row(
+                    f"{scenario}, BatchEnv, {worlds} worlds",
+                    "env steps/s",
+                    b,
+                    scenario=scenario,
+                    interface="BatchEnv",
+                    worlds=worlds,
+                    calls_per_sample=nb,
+                )
+            )
+            ratios.append(_ratio(f"{scenario}: BatchEnv / {single_name} (env steps/s)", b, a))
+            summary[scenario] = {
+                single_name: statistics.median(a),
+                "BatchEnv": statistics.median(b),
+            }
+    return {
+        "status": "ok",
+        "unit": "env steps per second: one particle step of one world (a batched call over W "
+        "worlds counts W); random actions drawn before timing; ended episodes are reset inside "
+        "the timed loop; numba on one thread",
+        "rows": rows,
+        "ratios": ratios,
+        "summary": {"env_steps_per_second": summary},
+    }
+
+
+# ------------------------------------------------------------------------------ training
+
+
+def _sb3_missing() -> str | None:
+    """Why the SB3 comparison cannot run, or None."""
+    try:
+        import stable_baselines3  # noqa: F401
+    except ImportError:
+        return (
+            "stable-baselines3 is not installed (the optional 'bench' extra: "
+            "pip install -c constraints.txt -e '.[bench]')"
+        )
+    return None
+
+
+def _crestrl_runner(workdir: Path, settings: Sequence[str]) -> Callable[[int], float]:
+    from crestrl.config import load_config
+    from crestrl.experiments.train import Trainer
+
+    cfg = load_config("single_leader", list(settings))
+    trainer = Trainer(cfg, workdir)
+    while not trainer.agents["leader"].ready:  # past learning_starts
+        trainer.step()
+
+    def run(n: int) -> float:
+        t0 = time.perf_counter()
+        for _ in range(n):
+            trainer.step()
+        return time.perf_counter() - t0
+
+    return run
+
+
+def _sb3_runner() -> Callable[[int], float]:
+    import gymnasium as gym
+    from stable_baselines3 import DDPG
+
+    import crestrl.envs  # noqa: F401  (registers the env)
+
+    env = gym.make("crestrl/SingleLeader-v0", action="direction", max_steps=400)
+    kw = {k: v for k, v in SB3_SETTINGS.items() if k not in ("env", "net_arch")}
+    model = DDPG(
+        "MlpPolicy",
+        env,
+        policy_kwargs={"net_arch": list(SB3_SETTINGS["net_arch"])},
+        seed=0,
+        verbose=0,
+        **kw,
+    )
+    model.learn(total_timesteps=int(SB3_SETTINGS["learning_starts"]) + 1)
+
+    def run(n: int) -> float:
+        t0 = time.perf_counter()
+        model.learn(total_timesteps=n, reset_num_timesteps=False)
+        return time.perf_counter() - t0
+
+    return run
+
+
+def bench_train(s: BenchSettings, progress: Progress) -> dict[str, Any]:
+    """Training steps per second, crestrl against SB3 DDPG, in alternation."""
+    try:
+        import torch
+    except ImportError:
+        reason = "torch is not installed (the 'train' extra)"
+        return {**_skipped(reason), "summary": {"train_speedup_vs_sb3": None}}
+    missing = _sb3_missing()
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        with (
+            _numba_threads(1),
+            tempfile.TemporaryDirectory(prefix="crestrl-bench-") as tmp,
+            warnings.catch_warnings(),
+        ):
+            warnings.simplefilter("ignore")  # SB3 / Gymnasium advice about the env
+            progress("train: warming up past learning_starts")
+            ours = _crestrl_runner(Path(tmp), TRAIN_SETTINGS)
+            theirs = None if missing else _sb3_runner()
+            warm = max(1, s.train_steps // 4)
+            ours(warm)
+            if theirs is not None:
+                theirs(warm)
+            a: list[float] = []
+            b: list[float] = []
+            for k in range(s.train_repeats):
+                progress(f"train: sample {k + 1}/{s.train_repeats}")
+                a.append(s.train_steps / ours(s.train_steps))
+                if theirs is not None:
+                    b.append(s.train_steps / theirs(s.train_steps))
+    finally:
+        torch.set_num_threads(threads)
+    rows = [_row("crestrl DDPG", "training steps/s", a)]
+    ratios = []
+    if missing:
+        rows.append({"name": "Stable-Baselines3 DDPG", **_skipped(missing)})
+        speedup = None
+    else:
+        import stable_baselines3
+
+        rows.append(
+            _row(f"Stable-Baselines3 DDPG {stable_baselines3.__version__}", "training steps/s", b)
+        )
+        ratios.append(_ratio("crestrl / Stable-Baselines3 (training steps/s)", a, b))
+        speedup = ratios[0]["median"]
+    return {
+        "status": "ok",
+        "unit": "training steps per second: one env step plus one gradient update (critic and "
+        "actor) of batch 64 on 64-128-64 networks, one torch thread, single_leader",
+        "rows": rows,
+        "ratios": ratios,
+        "summary": {"train_speedup_vs_sb3": speedup},
+    }
+
+
+# ------------------------------------------------------------------------------ scaling
+
+
+def _fit_exponent(ns: Sequence[float], costs: Sequence[float]) -> float:
+    """Least-squares slope of log(cost) against log(n)."""
+    slope = np.polyfit(np.log(np.asarray(ns, float)), np.log(np.asarray(costs, float)), 1)[0]
+    return float(slope)
+
+
+def _world_runner(n: int, steps: int, seed: int) -> Callable[[], float]:
+    from crestrl.config import load_config
+    from crestrl.world import World
+
+    cfg = load_config("single_leader", [f"leaders.count={n}", *SCALING_OVERRIDES])
+    world = World(cfg, 1)
+    sensing = world.reset([np.random.default_rng(seed)])
+    rng = np.random.default_rng(seed + 1)
+
+    def run() -> float:
+        nonlocal sensing
+        psi = rng.uniform(0.0, 2.0 * np.pi, size=(steps, 1, n))
+        dirs = np.stack([np.cos(psi), np.sin(psi)], axis=-1)
+        t0 = time.perf_counter()
+        for d in dirs:
+            world.step(d, sensing)
+            sensing = world.sense()
+            if world.ended[0]:
+                sensing = world.reset([rng])
+        return (time.perf_counter() - t0) / steps
+
+    return run
+
+
+def bench_scaling(s: BenchSettings, progress: Progress) -> dict[str, Any]:
+    """World-step cost against the cell count; C3a step cost against the grid size."""
+    from crestrl.fields import diffuse
+
+    with _numba_threads(1):
+        runners = {n: _world_runner(n, s.scaling_steps, seed=n) for n in s.scaling_cells}
+        for run in runners.values():
+            run()  # warm-up
+        cells: dict[int, list[float]] = {n: [] for n in s.scaling_cells}
+        grids = {n: _c3a_case(n) for n in s.grid_sizes}
+        works = {n: np.empty_like(g[3]) for n, g in grids.items()}
+        fields = {n: g[3].copy() for n, g in grids.items()}
+
+        def c3a(n: int) -> None:
+            _, r, held, _, _ = grids[n]
+            diffuse(fields[n], held, 1.0, r, 0.0, False, C3A_SUBSTEPS, works[n])
+
+        for n in s.grid_sizes:
+            c3a(n)
+        grid_ms: dict[int, list[float]] = {n: [] for n in s.grid_sizes}
+        for k in range(s.repeats):
+            progress(f"scaling: round {k + 1}/{s.repeats}")
+            for n in s.scaling_cells:  # round robin: drifts hit every cell count
+                cells[n].append(1e6 * runners[n]())
+            for n in s.grid_sizes:
+                grid_ms[n].append(1e3 * _time(partial(c3a, n), max(1, s.diffusion_calls)))
+    cell_rows = [
+        _row(f"world step, {n} cell{'s' if n > 1 else ''}", "us", cells[n], cells=n)
+        for n in s.scaling_cells
+    ]
+    for row in cell_rows:
+        row["per_cell_us"] = row["median"] / row["cells"]
+    fit_n = [n for n in s.scaling_cells if n >= s.scaling_fit_from]
+    exponent = _fit_exponent(fit_n, [statistics.median(cells[n]) for n in fit_n])
+    grid_rows = [
+        _row(
+            f"C3a step, {n} x {n} nodes",
+            "ms",
+            grid_ms[n],
+            nodes=n * n,
+            ns_per_node_substep=statistics.median(grid_ms[n]) * 1e6 / (n * n * C3A_SUBSTEPS),
+        )
+        for n in s.grid_sizes
+    ]
+    grid_exp = _fit_exponent(
+        [n * n for n in s.grid_sizes], [statistics.median(grid_ms[n]) for n in s.grid_sizes]
+    )
+    return {
+        "status": "ok",
+        "cells_case": "World.step + World.sense of one world: contact forces by cell list, "
+        "leapfrog, arrival, Sdf1 sensing, no C3a; single_leader with "
+        + ", ".join(SCALING_OVERRIDES)
+        + "; random unit directions drawn before timing; numba on one thread",
+        "fit": f"least squares of log(cost) on log(N) over N >= {s.scaling_fit_from} "
+        f"({', '.join(map(str, fit_n))})",
+        "rows": cell_rows,
+        "grid_case": f"compiled C3a step ({C3A_SUBSTEPS} substeps, float64, one thread, "
+        f"{C3A_SOURCES} sources)",
+        "grid_rows": grid_rows,
+        "summary": {
+            "scaling_exponent_cells": exponent,
+            "c3a_grid_exponent_nodes": grid_exp,
+            "c3a_step_ms_by_grid": {str(n): statistics.median(grid_ms[n]) for n in s.grid_sizes},
+        },
+    }
+
+
+# ------------------------------------------------------------------------------ the run
+
+
+SUMMARY_KEYS: dict[str, tuple[str, ...]] = {
+    "diffusion": (
+        "diffusion_speedup_f64",
+        "diffusion_speedup_f32",
+        "c3a_step_ms_f64",
+        "c3a_step_ms_f32",
+        "batched_per_world_ratio",
+        "batched_per_world_ratio_f32",
+    ),
+    "envs": ("env_steps_per_second",),
+    "train": ("train_speedup_vs_sb3",),
+    "scaling": ("scaling_exponent_cells", "c3a_grid_exponent_nodes", "c3a_step_ms_by_grid"),
+}
+
+_RUNNERS: dict[str, Callable[[BenchSettings, Progress], dict[str, Any]]] = {
+    "diffusion": bench_diffusion,
+    "envs": bench_envs,
+    "train": bench_train,
+    "scaling": bench_scaling,
+}
+
+
+def _version(dist: str) -> str | None:
+    try:
+        return importlib.metadata.version(dist)
+    except importlib.metadata.PackageNotFoundError:
+        return None
+
+
+def _cpu_name() -> str:
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def _load() -> list[float] | None:
+    try:
+        return [round(x, 2) for x in os.getloadavg()]
+    except (AttributeError, OSError):
+        return None
+
+
+def environment() -> dict[str, Any]:
+    """Versions, CPU and thread settings of this run."""
+    try:
+        usable = len(os.sched_getaffinity(0))
+    except AttributeError:
+        usable = os.cpu_count() or 1
+    return {
+        "crestrl": __version__,
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "numba": numba.__version__,
+        "torch": _version("torch"),
+        "gymnasium": _version("gymnasium"),
+        "pettingzoo": _version("pettingzoo"),
+        "stable_baselines3": _version("stable-baselines3"),
+        "platform": platform.platform(),
+        "cpu": _cpu_name(),
+        "cpu_count": os.cpu_count(),
+        "cpus_usable": usable,
+        "numba_threads_max": _all_threads(),
+        "numba_threading_layer": str(numba.config.THREADING_LAYER),  # type: ignore[attr-defined]
+    }
+
+
+def _progress_printer(enabled: bool) -> Progress:
+    start = time.perf_counter()
+
+    def say(message: str) -> None:
+        if enabled:
+            elapsed = time.perf_counter() - start
+            print(f"[bench {elapsed:6.1f}s] {message}", file=sys.stderr, flush=True)
+
+    return say
+
+
+def run_bench(
+    level: str = "full",
+    *,
+    only: Sequence[str] | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Run the selected sections at ``level`` (a key of :data:`LEVELS`); return bench.json's dict.
+
+    Raises:
+        CrestrlError: for an unknown level or section.
+    """
+    if level not in LEVELS:
+        raise CrestrlError(f"unknown bench level {level!r}; expected one of {', '.join(LEVELS)}")
+    chosen = list(SECTIONS) if not only else list(dict.fromkeys(only))
+    unknown = [x for x in chosen if x not in SECTIONS]
+    if unknown:
+        raise CrestrlError(
+            f"unknown bench section {unknown[0]!r}; expected some of {', '.join(SECTIONS)}"
+        )
+    settings = LEVELS[level]
+    say = _progress_printer(progress)
+    load_start = _load()
+    started = time.perf_counter()
+    sections: dict[str, Any] = {}
+    summary: dict[str, Any] = {k: None for keys in SUMMARY_KEYS.values() for k in keys}
+    for name in SECTIONS:
+        if name not in chosen:
+            sections[name] = _skipped("not selected (--only)")
+            continue
+        say(f"{name}: start")
+        t0 = time.perf_counter()
+        result = _RUNNERS[name](settings, say)
+        result["seconds"] = time.perf_counter() - t0
+        summary.update(result.pop("summary", {}))
+        sections[name] = result
+        say(f"{name}: done in {result['seconds']:.1f} s")
+    return {
+        "format": "crestrl-bench-1",
+        "level": level,
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "seconds": time.perf_counter() - started,
+        **summary,
+        "environment": {
+            **environment(),
+            "load_average_start": load_start,
+            "load_average_end": _load(),
+        },
+        "settings": {
+            **asdict(settings),
+            "sections": chosen,
+            "c3a": {"substeps": C3A_SUBSTEPS, "sources": C3A_SOURCES, "radius": C3A_RADIUS},
+            "train_settings": list(TRAIN_SETTINGS),
+            "sb3_settings": SB3_SETTINGS,
+            "scaling_overrides": list(SCALING_OVERRIDES),
+        },
+        "sections": sections,
+    }
+
+
+# ------------------------------------------------------------------------------ markdown
+
+
+def _num(x: float) -> str:
+    """A number with three significant digits (thousands separated)."""
+    if x is None or not math.isfinite(x):
+        return "n/a"
+    if abs(x) >= 1000:
+        return f"{x:,.0f}"
+    return f"{x:.3g}" if abs(x) >= 1 else f"{x:.3f}"
+
+
+def _table(rows: Sequence[dict[str, Any]]) -> list[str]:
+    out = ["| row | median | min | max | unit | samples |", "|---|---|---|---|---|---|"]
+    for r in rows:
+        if r.get("status") == "skipped":
+            out.append(f"| {r['name']} | skipped: {r['reason']} | | | | |")
+            continue
+        out.append(
+            f"| {r['name']} | {_num(r['median'])} | {_num(r['min'])} | {_num(r['max'])} | "
+            f"{r['unit']} | {r['samples']} |"
+        )
+    return out
+
+
+def _ratio_table(ratios: Sequence[dict[str, Any]]) -> list[str]:
+    if not ratios:
+        return []
+    out = ["", "| ratio (pair by pair) | median | min | max |", "|---|---|---|---|"]
+    for r in ratios:
+        out.append(f"| {r['name']} | **{r['median']:.3g}** | {r['min']:.3g} | {r['max']:.3g} |")
+    return out
+
+
+TITLES = {
+    "diffusion": "C3a diffusion step",
+    "envs": "Environment steps per second",
+    "train": "Training steps per second against Stable-Baselines3",
+    "scaling": "Scaling",
+}
+
+
+def _loads(values: Sequence[float] | None) -> str:
+    return "n/a" if values is None else " / ".join(f"{v:.2f}" for v in values)
+
+
+def render_markdown(result: dict[str, Any]) -> str:
+    """``bench.md``: the environment, then one table (and its ratios) per section."""
+    env = result["environment"]
+    lines = [
+        f"# crestrl bench ({result['level']})",
+        "",
+        f"crestrl {env['crestrl']}, Python {env['python']}, NumPy {env['numpy']}, "
+        f"numba {env['numba']}, torch {env['torch'] or 'not installed'}, "
+        f"Stable-Baselines3 {env['stable_baselines3'] or 'not installed'}; {env['cpu']}, "
+        f"{env['cpu_count']} CPUs ({env['cpus_usable']} usable, {env['numba_threads_max']} "
+        f"numba threads); load average (1, 5, 15 min) {_loads(env['load_average_start'])} at "
+        f"the start, {_loads(env['load_average_end'])} at the end; {result['created']}, "
+        f"{result['seconds']:.0f} s.",
+        "",
+        "Each row: median, min and max over its samples. Ratios are taken pair by pair from "
+        "samples measured in alternation (A B A B), so drifts of the machine hit both sides.",
+    ]
+    for name in SECTIONS:
+        sec = result["sections"][name]
+        lines += ["", f"## {TITLES[name]}", ""]
+        if sec.get("status") == "skipped":
+            lines.append(f"Skipped: {sec['reason']}.")
+            continue
+        for key in ("case", "unit", "cells_case"):
+            if key in sec:
+                lines += [sec[key][0].upper() + sec[key][1:] + ".", ""]
+        lines += _table(sec["rows"])
+        lines += _ratio_table(sec.get("ratios", []))
+        if name == "scaling":
+            lines += [
+                "",
+                f"Fit: {sec['fit']}: `scaling_exponent_cells` = "
+                f"**{result['scaling_exponent_cells']:.3f}**.",
+                "",
+                sec["grid_case"][0].upper() + sec["grid_case"][1:] + ":",
+                "",
+            ]
+            lines += _table(sec["grid_rows"])
+            lines += [
+                "",
+                f"Fit of log(cost) on log(nodes): exponent "
+                f"{result['c3a_grid_exponent_nodes']:.3f}.",
+            ]
+    keys = [k for keys in SUMMARY_KEYS.values() for k in keys if k != "env_steps_per_second"]
+    lines += ["", "## Summary", "", "| key | value |", "|---|---|"]
+    for k in keys:
+        v = result.get(k)
+        if isinstance(v, dict):
+            text = ", ".join(f"{a}: {_num(b)}" for a, b in v.items())
+        else:
+            text = "null" if v is None else _num(v)
+        lines.append(f"| `{k}` | {text} |")
+    return "\n".join(lines) + "\n"
+
+
+def write_bench(
+    out: Path,
+    level: str = "full",
+    *,
+    only: Sequence[str] | None = None,
+    force: bool = False,
+    progress: bool = True,
+    command: list[str] | None = None,
+) -> dict[str, Any]:
+    """Run :func:`run_bench` and write ``out/bench.json`` and ``out/bench.md``.
+
+    The files are written into a staging directory that replaces ``out`` only at the end (see
+    :func:`crestrl.io.rundir.staged_run_dir`), each file atomically.
+    """
+    from crestrl.io import atomic
+    from crestrl.io.rundir import check_can_write, staged_run_dir
+
+    check_can_write(out, force)  # before minutes of measuring
+    result = run_bench(level, only=only, progress=progress)
+    result["command"] = command
+    with staged_run_dir(out, force=force) as stage:
+        atomic.write_json(stage / "bench.json", result)
+        atomic.write_text(stage / "bench.md", render_markdown(result))
+    return result
