@@ -313,16 +313,16 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         command=_command_line(),
     )
 
-    def fmt(key: str, spec: str) -> str:
+    def fmt(key: str, spec: str, unit: str = "") -> str:
         value = result[key]
-        return "n/a" if value is None else format(value, spec)
+        return "n/a" if value is None else format(value, spec) + unit
 
     print(
-        f"bench ({level}): diffusion speedup {fmt('diffusion_speedup_f64', '.1f')}x (f64), "
-        f"{fmt('diffusion_speedup_f32', '.1f')}x (f32); C3a step {fmt('c3a_step_ms_f64', '.3f')}"
-        f" / {fmt('c3a_step_ms_f32', '.3f')} ms; batched per-world ratio "
-        f"{fmt('batched_per_world_ratio', '.2f')}; train vs SB3 "
-        f"{fmt('train_speedup_vs_sb3', '.2f')}x; scaling exponent "
+        f"bench ({level}): diffusion speedup {fmt('diffusion_speedup_f64', '.1f', 'x')} (f64), "
+        f"{fmt('diffusion_speedup_f32', '.1f', 'x')} (f32); C3a step "
+        f"{fmt('c3a_step_ms_f64', '.3f', ' ms')} (f64), {fmt('c3a_step_ms_f32', '.3f', ' ms')} "
+        f"(f32); batched per-world ratio {fmt('batched_per_world_ratio', '.2f')}; training vs "
+        f"SB3 {fmt('train_speedup_vs_sb3', '.2f', 'x')}; scaling exponent "
         f"{fmt('scaling_exponent_cells', '.2f')} -> {args.out}"
     )
     return 0
