@@ -669,8 +669,6 @@ def bench_scaling(s: BenchSettings, progress: Progress) -> dict[str, Any]:
         _row(f"world step, {n} cell{'s' if n > 1 else ''}", "us", cells[n], cells=n)
         for n in s.scaling_cells
     ]
-    for row in cell_rows:
-        row["per_cell_us"] = row["median"] / row["cells"]
     fit_n = [n for n in s.scaling_cells if n >= s.scaling_fit_from]
     exponent = _fit_exponent(fit_n, [statistics.median(cells[n]) for n in fit_n])
     grid_rows = [
