@@ -292,8 +292,16 @@ class DDPGConfig:
     torch_threads: int = _f(
         1,
         "torch.set_num_threads value applied when an agent is built (small MLPs run fastest on "
-        "one thread); 0 leaves torch's setting alone.",
+        "one thread); backend 'numba' sets the threads of SciPy's OpenBLAS to it as well. 0 "
+        "leaves both settings alone.",
         min=0,
+    )
+    backend: Literal["torch", "numba"] = _f(
+        "torch",
+        "Implementation of the update and of acting. 'torch': the reference (autograd and "
+        "torch's fused Adam). 'numba': the same arithmetic compiled into one call per update on "
+        "float32 buffers (crestrl.agents.compiled), equal to torch up to float32 rounding and "
+        "several times faster at small batches; checkpoints of either load into the other.",
     )
 
     def __post_init__(self) -> None:
@@ -317,6 +325,8 @@ class DDPGConfig:
             raise ConfigError(f"hidden = {list(self.hidden)} must list positive integers")
         if self.action not in ("angle", "direction"):
             raise ConfigError(f"action = {self.action!r}; choose 'angle' or 'direction'")
+        if self.backend not in ("torch", "numba"):
+            raise ConfigError(f"backend = {self.backend!r}; choose 'torch' or 'numba'")
         if self.noise not in ("ou", "gaussian_angle"):
             raise ConfigError(f"noise = {self.noise!r}; choose 'ou' or 'gaussian_angle'")
         if self.learning_starts > self.memory_size:

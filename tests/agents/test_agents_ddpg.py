@@ -1,4 +1,8 @@
-"""DDPG learner: TD targets, discounts, soft updates, determinism, acting, checkpoints."""
+"""DDPG learner: TD targets, discounts, soft updates, determinism, acting, checkpoints.
+
+Tests that take ``backend`` run on the torch reference and on the numba backend alike (their
+agreement with each other is tests/agents/test_agents_compiled.py).
+"""
 
 import math
 
@@ -11,6 +15,11 @@ from crestrl.agents.replay import ReplaySample
 from crestrl.config import DDPGConfig
 
 SMALL = {"hidden": (16, 16), "memory_size": 256, "learning_starts": 32, "batch_size": 16}
+
+
+@pytest.fixture(params=["torch", "numba"])
+def backend(request):
+    return request.param
 
 
 def _sample(seed, n=16, obs_dim=4, act_dim=1):
@@ -90,8 +99,8 @@ def test_soft_update_rate_1_copies():
 
 
 @pytest.mark.parametrize("action", ["angle", "direction"])
-def test_same_seed_same_weights_after_20_updates(action):
-    cfg = DDPGConfig(action=action, **SMALL)
+def test_same_seed_same_weights_after_20_updates(action, backend):
+    cfg = DDPGConfig(action=action, backend=backend, **SMALL)
     a, b, c = DDPG(4, cfg, seed=3), DDPG(4, cfg, seed=3), DDPG(4, cfg, seed=4)
     act_dim = a.critic_dim
     assert torch.equal(_weights(a), _weights(b))
@@ -107,8 +116,8 @@ def test_same_seed_same_weights_after_20_updates(action):
     assert a.updates == 20
 
 
-def test_targets_start_equal_and_move_by_the_soft_rate():
-    agent = DDPG(4, DDPGConfig(target_rate=0.1, **SMALL), seed=0)
+def test_targets_start_equal_and_move_by_the_soft_rate(backend):
+    agent = DDPG(4, DDPGConfig(target_rate=0.1, backend=backend, **SMALL), seed=0)
     for t, s in zip(agent.actor_target.parameters(), agent.actor.parameters(), strict=True):
         assert torch.equal(t, s) and not t.requires_grad
     before_t = [p.clone() for p in agent.critic_target.parameters()]
@@ -119,22 +128,23 @@ def test_targets_start_equal_and_move_by_the_soft_rate():
         torch.testing.assert_close(t1, t0 + 0.1 * (s - t0))
 
 
-def test_update_logs_and_critic_uses_replayed_actions():
-    agent = DDPG(4, DDPGConfig(**SMALL), seed=0)
+def test_update_logs_and_critic_uses_replayed_actions(backend):
+    agent = DDPG(4, DDPGConfig(backend=backend, **SMALL), seed=0)
     s = _sample(0)
     logs = agent.update(s)
     assert set(logs) == {"losses/critic", "losses/actor", "values/q_mean", "values/target_mean"}
     assert all(math.isfinite(v) for v in logs.values())
     # Critic loss is computed on the stored actions: changing them changes the loss.
-    other = DDPG(4, DDPGConfig(**SMALL), seed=0)
+    other = DDPG(4, DDPGConfig(backend=backend, **SMALL), seed=0)
     logs2 = other.update(s._replace(act=-s.act))
     assert logs2["losses/critic"] != logs["losses/critic"]
     assert logs2["values/target_mean"] == logs["values/target_mean"]
 
 
-def test_critic_regresses_to_the_td_target():
+def test_critic_regresses_to_the_td_target(backend):
     # Fixed sample, discount 0: Q(s, a) must approach r (100 steps of Adam at lr 1e-2).
-    agent = DDPG(4, DDPGConfig(critic_lr=1e-2, actor_lr=1e-6, **SMALL), seed=0)
+    cfg = DDPGConfig(critic_lr=1e-2, actor_lr=1e-6, backend=backend, **SMALL)
+    agent = DDPG(4, cfg, seed=0)
     s = _sample(0)._replace(discount=torch.zeros(16))
     first = agent.update(s)["losses/critic"]
     for _ in range(100):
@@ -145,8 +155,8 @@ def test_critic_regresses_to_the_td_target():
 # ----------------------------------------------------------------------------- acting
 
 
-def test_act_shapes_noise_and_clipping():
-    agent = DDPG(4, DDPGConfig(**SMALL), seed=0)
+def test_act_shapes_noise_and_clipping(backend):
+    agent = DDPG(4, DDPGConfig(backend=backend, **SMALL), seed=0)
     obs = np.random.default_rng(0).standard_normal((6, 4)).astype(np.float32)
     raw0, d0 = agent.act(obs, explore=False)
     assert raw0.shape == (6, 1) and d0.shape == (6, 2)
@@ -158,8 +168,10 @@ def test_act_shapes_noise_and_clipping():
     assert agent.critic_input(raw1).shape == (6, 1)
 
 
-def test_direction_exploration_rotates_and_keeps_the_length():
-    cfg = DDPGConfig(action="direction", noise="gaussian_angle", angle_sigma=0.3, **SMALL)
+def test_direction_exploration_rotates_and_keeps_the_length(backend):
+    cfg = DDPGConfig(
+        action="direction", noise="gaussian_angle", angle_sigma=0.3, backend=backend, **SMALL
+    )
     agent = DDPG(4, cfg, seed=0)
     obs = np.random.default_rng(0).standard_normal((5000, 4)).astype(np.float32)
     raw0, d0 = agent.act(obs, explore=False)
@@ -186,19 +198,19 @@ def test_noise_decay_and_reset_of_slots():
     agent.act(np.zeros((4, 4), dtype=np.float32), explore=True)
 
 
-def test_acting_leaves_global_rngs_alone():
+def test_acting_leaves_global_rngs_alone(backend):
     # Reading the legacy global state is the point here (nothing may advance it).
     np_before = np.random.get_state()[1].copy()  # noqa: NPY002
     torch_before = torch.get_rng_state()
-    agent = DDPG(4, DDPGConfig(**SMALL), seed=0)
+    agent = DDPG(4, DDPGConfig(backend=backend, **SMALL), seed=0)
     agent.act(np.zeros((2, 4), dtype=np.float32), explore=True)
     agent.update(_sample(0))
     assert np.array_equal(np.random.get_state()[1], np_before)  # noqa: NPY002
     assert torch.equal(torch.get_rng_state(), torch_before)
 
 
-def test_train_step_waits_for_learning_starts_and_scales_rewards():
-    cfg = DDPGConfig(reward_scale=10.0, updates_per_step=2, **SMALL)
+def test_train_step_waits_for_learning_starts_and_scales_rewards(backend):
+    cfg = DDPGConfig(reward_scale=10.0, updates_per_step=2, backend=backend, **SMALL)
     agent = DDPG(4, cfg, seed=0)
     obs = np.zeros((16, 4), dtype=np.float32)
     raw, _ = agent.act(obs, explore=True)
@@ -213,8 +225,8 @@ def test_train_step_waits_for_learning_starts_and_scales_rewards():
 # ----------------------------------------------------------------------------- checkpoints
 
 
-def _trained(action, seed=5):
-    cfg = DDPGConfig(action=action, **SMALL)
+def _trained(action, seed=5, backend="torch"):
+    cfg = DDPGConfig(action=action, backend=backend, **SMALL)
     agent = DDPG(4, cfg, seed=seed)
     rng = np.random.default_rng(0)
     for _ in range(6):
@@ -226,13 +238,13 @@ def _trained(action, seed=5):
 
 
 @pytest.mark.parametrize("action", ["angle", "direction"])
-def test_save_load_round_trip(tmp_path, action):
-    agent = _trained(action)
+def test_save_load_round_trip(tmp_path, action, backend):
+    agent = _trained(action, backend=backend)
     assert agent.updates > 0
     path = tmp_path / "ckpt" / "agent.pt"
     agent.save(path)
     assert [p.name for p in path.parent.iterdir()] == ["agent.pt"]  # no temp file left
-    restored = DDPG(4, DDPGConfig(action=action, **SMALL), seed=999)
+    restored = DDPG(4, DDPGConfig(action=action, backend=backend, **SMALL), seed=999)
     restored.load(path)
     built = DDPG.from_checkpoint(path)
     obs = np.random.default_rng(1).standard_normal((8, 4)).astype(np.float32)
@@ -250,10 +262,10 @@ def test_save_load_round_trip(tmp_path, action):
     assert restored.updates == agent.updates and restored.env_steps == agent.env_steps
 
 
-def test_state_dict_is_a_copy_and_shapes_are_checked():
-    agent = _trained("angle")
+def test_state_dict_is_a_copy_and_shapes_are_checked(backend):
+    agent = _trained("angle", backend=backend)
     state = agent.state_dict()
-    twin = DDPG(4, DDPGConfig(**SMALL), seed=1)
+    twin = DDPG(4, DDPGConfig(backend=backend, **SMALL), seed=1)
     twin.load_state_dict(state)
     agent.train_step()  # must not change the twin through shared optimiser tensors
     assert not torch.equal(_weights(agent), _weights(twin))
@@ -266,10 +278,10 @@ def test_state_dict_is_a_copy_and_shapes_are_checked():
         DDPG(5, DDPGConfig(**SMALL), seed=0).load_state_dict(state)
 
 
-def test_loaded_learning_rates_follow_the_new_config(tmp_path):
-    agent = _trained("angle")
+def test_loaded_learning_rates_follow_the_new_config(tmp_path, backend):
+    agent = _trained("angle", backend=backend)
     agent.save(tmp_path / "a.pt", include_replay=False)
-    fine = DDPG(4, DDPGConfig(actor_lr=2e-5, critic_lr=3e-5, **SMALL), seed=0)
+    fine = DDPG(4, DDPGConfig(actor_lr=2e-5, critic_lr=3e-5, backend=backend, **SMALL), seed=0)
     fine.load(tmp_path / "a.pt")
     assert fine.actor_opt.param_groups[0]["lr"] == 2e-5
     assert fine.critic_opt.param_groups[0]["lr"] == 3e-5

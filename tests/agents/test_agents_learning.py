@@ -36,9 +36,14 @@ def _contexts(rng, n):
     return np.concatenate((g, np.zeros((n, 2))), axis=1).astype(np.float32), g, theta
 
 
-def _train(action, seed=0):
+def _train(action, seed=0, backend="torch"):
     cfg = DDPGConfig(
-        action=action, gamma=0.0, learning_starts=4 * BATCH, batch_size=BATCH, memory_size=10000
+        action=action,
+        gamma=0.0,
+        learning_starts=4 * BATCH,
+        batch_size=BATCH,
+        memory_size=10000,
+        backend=backend,
     )
     agent = DDPG(4, cfg, seed=seed)
     rng = np.random.default_rng(seed + 1000)
@@ -56,16 +61,18 @@ def _train(action, seed=0):
     return float(err.mean()), float(worst)
 
 
-def test_direction_action_learns_the_bandit():
-    mean, worst = _train("direction")
-    print(f"direction: mean {mean:.1f} deg, worst 30-degree sector {worst:.1f} deg")
+@pytest.mark.parametrize("backend", ["torch", "numba"])
+def test_direction_action_learns_the_bandit(backend):
+    mean, worst = _train("direction", backend=backend)
+    print(f"direction, {backend}: mean {mean:.1f} deg, worst 30-degree sector {worst:.1f} deg")
     assert mean < 15.0
     assert worst < 25.0  # no wrap: no sector of target directions is left behind
 
 
-def test_angle_action_learns_the_bandit_more_loosely():
-    mean, worst = _train("angle")
-    print(f"angle: mean {mean:.1f} deg, worst 30-degree sector {worst:.1f} deg")
+@pytest.mark.parametrize("backend", ["torch", "numba"])
+def test_angle_action_learns_the_bandit_more_loosely(backend):
+    mean, worst = _train("angle", backend=backend)
+    print(f"angle, {backend}: mean {mean:.1f} deg, worst 30-degree sector {worst:.1f} deg")
     # Looser bound: the paper's parameterisation cannot be continuous around the circle.
     assert mean < 30.0
 

@@ -10,7 +10,8 @@ is first used.
 - :class:`Actor`, :class:`Critic`, :func:`mlp` -- ``crestrl.agents.networks``;
 - :class:`OUNoise`, :class:`GaussianAngleNoise`, :class:`LinearSchedule` --
   ``crestrl.agents.noise`` (NumPy only);
-- :class:`ReplayBuffer`, :class:`ReplaySample` -- ``crestrl.agents.replay``.
+- :class:`ReplayBuffer`, :class:`ReplaySample` -- ``crestrl.agents.replay``;
+- ``crestrl.agents.compiled`` -- the numba backend of :class:`DDPG` (``DDPGConfig.backend``).
 """
 
 from __future__ import annotations

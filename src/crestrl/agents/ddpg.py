@@ -11,6 +11,10 @@ not know the environment: a training loop calls
 and evaluation calls :meth:`DDPG.policy_directions`. All randomness (initial weights, noise,
 minibatches) comes from the ``seed`` given to the constructor, through private generators: the
 global NumPy and torch random states are neither read nor advanced.
+
+``config.backend`` picks who computes: "torch" (this module, the reference) or "numba"
+(:mod:`crestrl.agents.compiled`: the same update and actor in compiled code, working in place on
+the parameters and optimiser state of the torch modules below, which stay the agent's state).
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ import torch
 from numpy.typing import ArrayLike, NDArray
 from torch import nn
 
+from crestrl.agents.compiled import CompiledLearner, critic_input, to_direction
 from crestrl.agents.networks import Actor, Critic
 from crestrl.agents.noise import GaussianAngleNoise, LinearSchedule, OUNoise
 from crestrl.agents.replay import ReplayBuffer, ReplaySample
@@ -126,6 +131,15 @@ def _mean_logs(logs: list[dict[str, float]]) -> dict[str, float]:
     return {k: float(np.mean([d[k] for d in logs])) for k in logs[0]}
 
 
+_LOG_KEYS = ("losses/critic", "losses/actor", "values/q_mean", "values/target_mean")
+
+
+def _numpy32(t: torch.Tensor | NDArray[Any]) -> NDArray[np.float32]:
+    """A C-contiguous float32 array of a minibatch field (tensor or array), no copy if it is."""
+    arr = t.detach().numpy() if isinstance(t, torch.Tensor) else t
+    return np.ascontiguousarray(arr, dtype=np.float32)
+
+
 # ----------------------------------------------------------------------------- the learner
 
 
@@ -165,6 +179,9 @@ class DDPG:
             _float_tensors(self.critic_target, self.critic),
             _float_tensors(self.actor_target, self.actor),
         ]
+        # The numba backend re-homes the parameters and Adam state into its flat buffers (the
+        # modules and optimisers above keep working on them); None for the torch backend.
+        self._compiled = CompiledLearner(self) if config.backend == "numba" else None
 
         self.replay = ReplayBuffer(
             config.memory_size, obs_dim, self.actor.critic_dim, np.random.default_rng(replay_seq)
@@ -233,8 +250,7 @@ class DDPG:
         own per-slot noise (its scale is then left to its owner); each exploring call without
         it advances ``env_steps`` by one.
         """
-        obs_t = self._obs_tensor(obs)
-        raw = self.actor(obs_t).numpy().astype(np.float32)
+        raw = self._raw(obs)
         if explore:
             noise = noise_state
             if noise is None:
@@ -257,24 +273,38 @@ class DDPG:
             else:
                 angle = math.pi * draw if self.config.noise == "ou" else draw
                 raw = _rotate(raw, angle)
-        directions = self.actor.to_direction(torch.from_numpy(raw)).numpy().astype(np.float64)
-        return raw, directions
+        return raw, self._directions(raw)
 
     @torch.no_grad()
+    def _raw(self, obs: ArrayLike, target: bool = False) -> NDArray[np.float32]:
+        """Raw actions (B, raw_dim) float32 of the online (or target) actor for obs."""
+        obs_t = self._obs_tensor(obs)
+        if self._compiled is not None:
+            return self._compiled.raw_actions(obs_t.numpy(), target)
+        actor = self.actor_target if target else self.actor
+        return actor(obs_t).numpy().astype(np.float32)
+
+    @torch.no_grad()
+    def _directions(self, raw: NDArray[np.float32]) -> NDArray[np.float64]:
+        """Unit force directions (B, 2) float64 of raw actions (Actor.to_direction)."""
+        if self._compiled is not None:
+            return to_direction(raw, self.config.action == "angle")
+        return self.actor.to_direction(torch.from_numpy(raw)).numpy().astype(np.float64)
+
     def policy_directions(self, obs: ArrayLike, target: bool = False) -> NDArray[np.float64]:
         """Deterministic unit force directions (B, 2) of mu(s) for obs (B, obs_dim).
 
         ``target`` uses the target actor, a Polyak average of the actor (eq. 14) that does not
         swing from one update to the next.
         """
-        actor = self.actor_target if target else self.actor
-        raw = actor(self._obs_tensor(obs))
-        return actor.to_direction(raw).numpy().astype(np.float64)
+        return self._directions(self._raw(obs, target))
 
     @torch.no_grad()
     def critic_input(self, raw: ArrayLike) -> NDArray[np.float32]:
         """Critic-input actions (B, critic_dim) for raw actions (B, raw_dim): what is stored."""
         arr = np.asarray(raw, dtype=np.float32).reshape(-1, self.raw_dim)
+        if self._compiled is not None:
+            return critic_input(arr, self.config.action == "angle")
         return self.actor.to_critic_input(torch.from_numpy(arr)).numpy().astype(np.float32)
 
     def discount(self, steps: ArrayLike, terminated: ArrayLike) -> NDArray[np.float32]:
@@ -305,6 +335,15 @@ class DDPG:
         """``updates_per_step`` updates on fresh minibatches; mean logs, or {} if not ready."""
         if not self.ready or self.config.updates_per_step == 0:
             return {}
+        if self._compiled is not None:
+            rb, n = self.replay, self.config.batch_size
+            arrays = (rb.obs, rb.act, rb.reward, rb.next_obs, rb.discount)
+            sums = np.zeros(len(_LOG_KEYS))
+            for _ in range(self.config.updates_per_step):
+                sums += self._compiled.update(*arrays, rb.sample_indices(n))
+            self.updates += self.config.updates_per_step
+            means = sums / self.config.updates_per_step
+            return {k: float(v) for k, v in zip(_LOG_KEYS, means, strict=True)}
         logs = [
             self.update(self.replay.sample(self.config.batch_size))
             for _ in range(self.config.updates_per_step)
@@ -327,6 +366,11 @@ class DDPG:
         Returns losses/critic, losses/actor, values/q_mean (mean Q(s, a) before the step) and
         values/target_mean (mean y).
         """
+        if self._compiled is not None:
+            o, a, r, o2, d = (_numpy32(t) for t in sample)
+            out = self._compiled.update(o, a, r, o2, d, np.arange(o.shape[0], dtype=np.int64))
+            self.updates += 1
+            return {k: float(v) for k, v in zip(_LOG_KEYS, out, strict=True)}
         obs, act, reward, next_obs, discount = sample
         with torch.no_grad():
             next_a = self.actor_target.to_critic_input(self.actor_target(next_obs))
@@ -428,6 +472,8 @@ class DDPG:
         self.critic_target.load_state_dict(state["critic_target"])
         self.actor_opt.load_state_dict(copy.deepcopy(state["actor_opt"]))
         self.critic_opt.load_state_dict(copy.deepcopy(state["critic_opt"]))
+        if self._compiled is not None:
+            self._compiled.bind_optimizers()  # loading replaced the optimisers' state tensors
         self.set_learning_rates(self.config.actor_lr, self.config.critic_lr)
         self._noise_rng.bit_generator.state = state["noise_rng"]
         noise = state["noise"]

@@ -93,11 +93,16 @@ class ReplayBuffer:
         self.pointer = int((self.pointer + b) % self.capacity)
         self.size = min(self.size + b, self.capacity)
 
-    def sample(self, n: int) -> ReplaySample:
-        """``n`` transitions drawn uniformly with replacement from the stored ones."""
+    def sample_indices(self, n: int) -> NDArray[np.int64]:
+        """Ring rows (n,) of ``n`` transitions drawn uniformly with replacement: the draw that
+        :meth:`sample` makes (one generator call), for learners that gather the rows themselves."""
         if self.size == 0:
             raise ValueError("cannot sample from an empty replay buffer")
-        idx = self.rng.integers(0, self.size, size=n)
+        return self.rng.integers(0, self.size, size=n)
+
+    def sample(self, n: int) -> ReplaySample:
+        """``n`` transitions drawn uniformly with replacement from the stored ones."""
+        idx = self.sample_indices(n)
         # Fancy indexing copies, so the tensors never alias the ring (safe to overwrite later).
         return ReplaySample(*(torch.from_numpy(getattr(self, k)[idx]) for k in _FIELDS))
 
