@@ -37,7 +37,15 @@ from numpy.typing import NDArray
 if TYPE_CHECKING:
     from crestrl.agents.ddpg import DDPG
 
-__all__ = ["CompiledLearner", "actor_forward", "ddpg_update", "set_blas_threads"]
+__all__ = [
+    "CompiledLearner",
+    "actor_forward",
+    "critic_input",
+    "ddpg_update",
+    "rotate",
+    "set_blas_threads",
+    "to_direction",
+]
 
 F32 = NDArray[np.float32]
 I64 = NDArray[np.int64]
@@ -576,24 +584,46 @@ class CompiledLearner:
         )
 
 
+# Acting helpers: compiled because at one or a few dozen rows NumPy's per-call overhead of a
+# dozen small array ops (~10 us each function) is most of their cost.
+
+
+@_jit
 def _unit(raw: F32) -> F32:
     """u / |u| per row of raw (B, 2) in float32, (1, 0) where |u| <= 1e-8 (Actor.to_direction)."""
-    norm = np.sqrt(raw[:, 0] * raw[:, 0] + raw[:, 1] * raw[:, 1])
-    ok = norm > _ZERO_NORM
-    out = np.zeros(raw.shape, dtype=np.float32)
-    out[:, 0] = 1.0
-    out[ok] = raw[ok] / norm[ok, None]
+    out = np.empty_like(raw)
+    for i in range(raw.shape[0]):
+        x, y = raw[i, 0], raw[i, 1]
+        n = np.sqrt(x * x + y * y)
+        if n > _ZERO_NORM:
+            out[i, 0] = x / n
+            out[i, 1] = y / n
+        else:
+            out[i, 0] = 1.0
+            out[i, 1] = 0.0
+    return out
+
+
+@_jit
+def rotate(u: F32, angle: NDArray[np.float64]) -> F32:
+    """Rows of u (B, 2) turned counter-clockwise by angle (B,) radians, computed in float64."""
+    out = np.empty_like(u)
+    for i in range(u.shape[0]):
+        c, s = np.cos(angle[i]), np.sin(angle[i])
+        x, y = np.float64(u[i, 0]), np.float64(u[i, 1])
+        out[i, 0] = c * x - s * y
+        out[i, 1] = s * x + c * y
     return out
 
 
 def to_direction(raw: F32, angle: bool) -> NDArray[np.float64]:
-    """NumPy twin of Actor.to_direction: unit directions (B, 2) float64 from raw (B, raw_dim)."""
+    """Twin of Actor.to_direction: unit directions (B, 2) float64 from raw (B, raw_dim)."""
     if angle:
         psi = np.float32(math.pi) * (raw[:, 0] + np.float32(1.0))
         return np.stack((np.cos(psi), np.sin(psi)), axis=-1).astype(np.float64)
-    return _unit(raw).astype(np.float64)
+    return _unit(np.ascontiguousarray(raw)).astype(np.float64)
 
 
 def critic_input(raw: F32, angle: bool) -> F32:
-    """NumPy twin of Actor.to_critic_input: raw (angle) or u / |u| (direction), float32."""
-    return raw.astype(np.float32, copy=True) if angle else _unit(raw)
+    """Twin of Actor.to_critic_input: raw (angle) or u / |u| (direction), float32."""
+    return raw.astype(np.float32, copy=True) if angle else _unit(np.ascontiguousarray(raw))

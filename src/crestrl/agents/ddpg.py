@@ -33,7 +33,7 @@ import torch
 from numpy.typing import ArrayLike, NDArray
 from torch import nn
 
-from crestrl.agents.compiled import CompiledLearner, critic_input, to_direction
+from crestrl.agents import compiled
 from crestrl.agents.networks import Actor, Critic
 from crestrl.agents.noise import GaussianAngleNoise, LinearSchedule, OUNoise
 from crestrl.agents.replay import ReplayBuffer, ReplaySample
@@ -181,7 +181,7 @@ class DDPG:
         ]
         # The numba backend re-homes the parameters and Adam state into its flat buffers (the
         # modules and optimisers above keep working on them); None for the torch backend.
-        self._compiled = CompiledLearner(self) if config.backend == "numba" else None
+        self._compiled = compiled.CompiledLearner(self) if config.backend == "numba" else None
 
         self.replay = ReplayBuffer(
             config.memory_size, obs_dim, self.actor.critic_dim, np.random.default_rng(replay_seq)
@@ -206,11 +206,11 @@ class DDPG:
 
     # -- acting
 
-    def _obs_tensor(self, obs: ArrayLike) -> torch.Tensor:
+    def _obs_array(self, obs: ArrayLike) -> NDArray[np.float32]:
         arr = np.asarray(obs, dtype=np.float32)
         if arr.ndim != 2 or arr.shape[1] != self.obs_dim:
             raise ValueError(f"obs has shape {arr.shape}; expected (B, {self.obs_dim})")
-        return torch.from_numpy(arr)
+        return arr
 
     def _make_noise(self, n_slots: int) -> Noise:
         c = self.config
@@ -235,7 +235,6 @@ class DDPG:
         elif self._noise is not None:
             self._noise.reset(slots)
 
-    @torch.no_grad()
     def act(
         self, obs: ArrayLike, explore: bool, noise_state: Noise | None = None
     ) -> tuple[NDArray[np.float32], NDArray[np.float64]]:
@@ -272,24 +271,26 @@ class DDPG:
                     raw[:, 0] = np.mod(raw[:, 0] + draw / math.pi + 1.0, 2.0) - 1.0
             else:
                 angle = math.pi * draw if self.config.noise == "ou" else draw
-                raw = _rotate(raw, angle)
+                raw = _rotate(raw, angle) if self._compiled is None else compiled.rotate(raw, angle)
         return raw, self._directions(raw)
 
-    @torch.no_grad()
+    # The torch work of acting sits in these two; the numba backend skips torch altogether.
+
     def _raw(self, obs: ArrayLike, target: bool = False) -> NDArray[np.float32]:
         """Raw actions (B, raw_dim) float32 of the online (or target) actor for obs."""
-        obs_t = self._obs_tensor(obs)
+        arr = self._obs_array(obs)
         if self._compiled is not None:
-            return self._compiled.raw_actions(obs_t.numpy(), target)
+            return self._compiled.raw_actions(arr, target)
         actor = self.actor_target if target else self.actor
-        return actor(obs_t).numpy().astype(np.float32)
+        with torch.no_grad():
+            return actor(torch.from_numpy(arr)).numpy().astype(np.float32)
 
-    @torch.no_grad()
     def _directions(self, raw: NDArray[np.float32]) -> NDArray[np.float64]:
         """Unit force directions (B, 2) float64 of raw actions (Actor.to_direction)."""
         if self._compiled is not None:
-            return to_direction(raw, self.config.action == "angle")
-        return self.actor.to_direction(torch.from_numpy(raw)).numpy().astype(np.float64)
+            return compiled.to_direction(raw, self.config.action == "angle")
+        with torch.no_grad():
+            return self.actor.to_direction(torch.from_numpy(raw)).numpy().astype(np.float64)
 
     def policy_directions(self, obs: ArrayLike, target: bool = False) -> NDArray[np.float64]:
         """Deterministic unit force directions (B, 2) of mu(s) for obs (B, obs_dim).
@@ -299,13 +300,13 @@ class DDPG:
         """
         return self._directions(self._raw(obs, target))
 
-    @torch.no_grad()
     def critic_input(self, raw: ArrayLike) -> NDArray[np.float32]:
         """Critic-input actions (B, critic_dim) for raw actions (B, raw_dim): what is stored."""
         arr = np.asarray(raw, dtype=np.float32).reshape(-1, self.raw_dim)
         if self._compiled is not None:
-            return critic_input(arr, self.config.action == "angle")
-        return self.actor.to_critic_input(torch.from_numpy(arr)).numpy().astype(np.float32)
+            return compiled.critic_input(arr, self.config.action == "angle")
+        with torch.no_grad():
+            return self.actor.to_critic_input(torch.from_numpy(arr)).numpy().astype(np.float32)
 
     def discount(self, steps: ArrayLike, terminated: ArrayLike) -> NDArray[np.float32]:
         """:func:`discount_for` with this agent's gamma."""
@@ -336,14 +337,12 @@ class DDPG:
         if not self.ready or self.config.updates_per_step == 0:
             return {}
         if self._compiled is not None:
-            rb, n = self.replay, self.config.batch_size
+            rb, n, ups = self.replay, self.config.batch_size, self.config.updates_per_step
             arrays = (rb.obs, rb.act, rb.reward, rb.next_obs, rb.discount)
-            sums = np.zeros(len(_LOG_KEYS))
-            for _ in range(self.config.updates_per_step):
-                sums += self._compiled.update(*arrays, rb.sample_indices(n))
-            self.updates += self.config.updates_per_step
-            means = sums / self.config.updates_per_step
-            return {k: float(v) for k, v in zip(_LOG_KEYS, means, strict=True)}
+            # The kernel gathers the rows itself: the same index draws as sample(), no copies.
+            out = [self._compiled.update(*arrays, rb.sample_indices(n)) for _ in range(ups)]
+            self.updates += ups
+            return {k: sum(v) / ups for k, v in zip(_LOG_KEYS, zip(*out, strict=True), strict=True)}
         logs = [
             self.update(self.replay.sample(self.config.batch_size))
             for _ in range(self.config.updates_per_step)

@@ -84,12 +84,14 @@ class ReplayBuffer:
             self.pointer = (self.pointer + skipped) % self.capacity
             o, a, r, o2, d = o[skipped:], a[skipped:], r[skipped:], o2[skipped:], d[skipped:]
             b = self.capacity
-        idx = (self.pointer + np.arange(b)) % self.capacity
-        self.obs[idx] = o
-        self.act[idx] = a
-        self.reward[idx] = r
-        self.next_obs[idx] = o2
-        self.discount[idx] = d
+        rows: Any = slice(self.pointer, self.pointer + b)  # no wrap: a slice, no index array
+        if self.pointer + b > self.capacity:
+            rows = (self.pointer + np.arange(b)) % self.capacity
+        self.obs[rows] = o
+        self.act[rows] = a
+        self.reward[rows] = r
+        self.next_obs[rows] = o2
+        self.discount[rows] = d
         self.pointer = int((self.pointer + b) % self.capacity)
         self.size = min(self.size + b, self.capacity)
 
