@@ -2,12 +2,14 @@
 
 One training step = one env step plus one gradient update (critic and actor) of batch 64 on the
 paper's 64-128-64 networks, one torch thread, on the same task (single_leader through the
-Gymnasium env for SB3, through the batched env with one world for crestrl). Both learners warm
-up past learning_starts first; then the two are timed in alternation (A B A B ...) so drifts of
-this shared machine's speed hit both, and the ratio is taken pair by pair.
+Gymnasium env for SB3, through the batched env with one world for crestrl). crestrl runs with
+each learner backend asked for (``leader_agent.backend``: the torch reference and the compiled
+numba one). All learners warm up past learning_starts first; then they are timed in alternation
+(A B C A B C ...) so drifts of this shared machine's speed hit all, and each ratio to SB3 is
+taken round by round.
 
-Run: ``.venv/bin/python benchmarks/bench_train.py [--steps 2000] [--repeats 5] [--json PATH]``
-(needs the ``bench`` extra: stable-baselines3).
+Run: ``.venv/bin/python benchmarks/bench_train.py [--backend torch numba] [--steps 2000]
+[--repeats 5] [--json PATH]`` (needs the ``bench`` extra: stable-baselines3).
 """
 
 from __future__ import annotations
@@ -42,8 +44,8 @@ SETTINGS = [
 ]
 
 
-def crestrl_runner(workdir: Path):  # type: ignore[no-untyped-def]
-    cfg = load_config("single_leader", SETTINGS)
+def crestrl_runner(workdir: Path, backend: str):  # type: ignore[no-untyped-def]
+    cfg = load_config("single_leader", [*SETTINGS, f"leader_agent.backend={backend}"])
     trainer = Trainer(cfg, workdir)
     while not trainer.agents["leader"].ready:
         trainer.step()
@@ -90,43 +92,49 @@ def sb3_runner():  # type: ignore[no-untyped-def]
     return run
 
 
+def _stats(values: list[float]) -> dict[str, float]:
+    return {"median": statistics.median(values), "min": min(values), "max": max(values)}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument(
+        "--backend",
+        nargs="+",
+        choices=("torch", "numba"),
+        default=["torch", "numba"],
+        help="crestrl learner backends to time (default: both)",
+    )
     ap.add_argument("--steps", type=int, default=2000, help="training steps per timing sample")
-    ap.add_argument("--repeats", type=int, default=5, help="timing pairs")
+    ap.add_argument("--repeats", type=int, default=5, help="timing rounds")
     ap.add_argument("--json", type=Path, default=None, help="also write the numbers here")
     args = ap.parse_args()
     torch.set_num_threads(1)
     numba.set_num_threads(1)
     with tempfile.TemporaryDirectory() as tmp:
-        ours = crestrl_runner(Path(tmp))
-        theirs = sb3_runner()
-        ours(200)
-        theirs(200)
-        a, b, ratios = [], [], []
+        runners = {}
+        for backend in args.backend:
+            (Path(tmp) / backend).mkdir()
+            runners[f"crestrl_{backend}"] = crestrl_runner(Path(tmp) / backend, backend)
+        runners["sb3"] = sb3_runner()
+        for run in runners.values():
+            run(200)
+        seconds: dict[str, list[float]] = {name: [] for name in runners}
         for _ in range(args.repeats):
-            ta = ours(args.steps)
-            tb = theirs(args.steps)
-            a.append(args.steps / ta)
-            b.append(args.steps / tb)
-            ratios.append(tb / ta)
-    rows = {
-        "crestrl_steps_per_second": {"median": statistics.median(a), "min": min(a), "max": max(a)},
-        "sb3_steps_per_second": {"median": statistics.median(b), "min": min(b), "max": max(b)},
-        "train_speedup_vs_sb3": {
-            "median": statistics.median(ratios),
-            "min": min(ratios),
-            "max": max(ratios),
-        },
-        "steps": args.steps,
-        "repeats": args.repeats,
-        "torch": torch.__version__,
-    }
-    print(f"{'row':34s} {'median':>10s} {'min':>10s} {'max':>10s}")
-    for key in ("crestrl_steps_per_second", "sb3_steps_per_second", "train_speedup_vs_sb3"):
-        r = rows[key]
-        assert isinstance(r, dict)
-        print(f"{key:34s} {r['median']:10.2f} {r['min']:10.2f} {r['max']:10.2f}")
+            for name, run in runners.items():
+                seconds[name].append(run(args.steps))
+    rows: dict[str, object] = {}
+    for name, ts in seconds.items():
+        rows[f"{name}_steps_per_second"] = _stats([args.steps / t for t in ts])
+    for backend in args.backend:
+        ours = seconds[f"crestrl_{backend}"]
+        ratios = [tb / ta for ta, tb in zip(ours, seconds["sb3"], strict=True)]
+        rows[f"train_speedup_vs_sb3_{backend}"] = _stats(ratios)
+    rows.update(steps=args.steps, repeats=args.repeats, torch=torch.__version__)
+    print(f"{'row':40s} {'median':>10s} {'min':>10s} {'max':>10s}")
+    for key, r in rows.items():
+        if isinstance(r, dict):
+            print(f"{key:40s} {r['median']:10.2f} {r['min']:10.2f} {r['max']:10.2f}")
     if args.json:
         args.json.write_text(json.dumps(rows, indent=2) + "\n")
 
