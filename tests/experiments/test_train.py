@@ -7,6 +7,7 @@ import sys
 import time
 
 import numpy as np
+import pytest
 import torch
 
 from crestrl.config import load_config
@@ -65,18 +66,52 @@ def test_discounts_zero_on_arrival_and_bootstrap_on_truncation(tmp_path):
     assert t.c.episodes >= 16 * (16000 // 16 // 20)  # every episode ends within the cap
 
 
-def test_same_seed_same_weights(tmp_path):
+@pytest.mark.parametrize("backend", ["torch", "numba"])
+def test_same_seed_same_weights(tmp_path, backend):
+    sets = ["train.total_env_steps=40000", f"leader_agent.backend={backend}"]
     runs = []
     for k in range(2):
-        t = _trainer(tmp_path / str(k), "train.total_env_steps=40000", "seed=3")
+        t = _trainer(tmp_path / str(k), *sets, "seed=3")
         t.run()
         assert t.agents["leader"].updates > 50
         runs.append(_weights(t))
     for a, b in zip(*runs, strict=True):
         assert torch.equal(a, b)
-    other = _trainer(tmp_path / "o", "train.total_env_steps=40000", "seed=4")
+    other = _trainer(tmp_path / "o", *sets, "seed=4")
     other.run()
     assert not all(torch.equal(a, b) for a, b in zip(runs[0], _weights(other), strict=True))
+
+
+@pytest.mark.parametrize("backend", ["torch", "numba"])
+def test_restore_from_a_checkpoint_continues_exactly(tmp_path, backend):
+    # In-process twin of the kill test below, for both backends: a run stopped at 20,000 env
+    # steps and continued from its checkpoint to 40,000 ends where a 40,000-step run ends.
+    sets = [
+        f"leader_agent.backend={backend}",
+        "train.finetune_fraction=0",  # the schedule would depend on the budget
+        "train.eval_every=0",
+        "seed=5",
+    ]
+    full = _trainer(tmp_path / "full", *sets, "train.total_env_steps=40000")
+    full.run()
+    half = _trainer(tmp_path / "half", *sets, "train.total_env_steps=20000")
+    half.run()
+    rest = Trainer(
+        load_config("single_leader", [*FAST, *sets, "train.total_env_steps=40000"]), half.run_dir
+    )
+    rest.restore()
+    assert rest.c.env_steps == 20000
+    rest.run()
+    assert rest.c.env_steps == full.c.env_steps == 40000
+    assert rest.agents["leader"].updates == full.agents["leader"].updates
+    for a, b in zip(_weights(full), _weights(rest), strict=True):
+        assert torch.equal(a, b)
+    a_state = full.agents["leader"].state_dict(include_replay=False)
+    b_state = rest.agents["leader"].state_dict(include_replay=False)
+    for k, v in a_state["critic_opt"]["state"].items():
+        assert torch.equal(v["exp_avg_sq"], b_state["critic_opt"]["state"][k]["exp_avg_sq"])
+    episodes = "episodes.csv"
+    assert (full.run_dir / episodes).read_text() == (half.run_dir / episodes).read_text()
 
 
 def _cli(*args):
@@ -148,12 +183,12 @@ def test_refuses_existing_run_without_resume_or_force(tmp_path):
     assert (run / "keep.txt").exists()
 
 
-def test_learns_the_single_leader_task_on_a_small_budget(tmp_path):
+@pytest.mark.parametrize("backend", ["torch", "numba"])
+def test_learns_the_single_leader_task_on_a_small_budget(tmp_path, backend):
     """The bundled settings, 2 M env steps (a sixth of the full budget): the learned directions
     must already be close to the gradient (full runs: ~5 degrees at 2 M, 4-5 at 12 M)."""
-    cfg = load_config(
-        "single_leader", ["seed=11", "train.total_env_steps=2000000", "train.eval_every=0"]
-    )
+    sets = ["seed=11", "train.total_env_steps=2000000", "train.eval_every=0"]
+    cfg = load_config("single_leader", [*sets, f"leader_agent.backend={backend}"])
     run = tmp_path / "run"
     run.mkdir()
     t = Trainer(cfg, run)
