@@ -84,20 +84,27 @@ class ReplayBuffer:
             self.pointer = (self.pointer + skipped) % self.capacity
             o, a, r, o2, d = o[skipped:], a[skipped:], r[skipped:], o2[skipped:], d[skipped:]
             b = self.capacity
-        idx = (self.pointer + np.arange(b)) % self.capacity
-        self.obs[idx] = o
-        self.act[idx] = a
-        self.reward[idx] = r
-        self.next_obs[idx] = o2
-        self.discount[idx] = d
+        rows: Any = slice(self.pointer, self.pointer + b)  # no wrap: a slice, no index array
+        if self.pointer + b > self.capacity:
+            rows = (self.pointer + np.arange(b)) % self.capacity
+        self.obs[rows] = o
+        self.act[rows] = a
+        self.reward[rows] = r
+        self.next_obs[rows] = o2
+        self.discount[rows] = d
         self.pointer = int((self.pointer + b) % self.capacity)
         self.size = min(self.size + b, self.capacity)
 
-    def sample(self, n: int) -> ReplaySample:
-        """``n`` transitions drawn uniformly with replacement from the stored ones."""
+    def sample_indices(self, n: int) -> NDArray[np.int64]:
+        """Ring rows (n,) of ``n`` transitions drawn uniformly with replacement: the draw that
+        :meth:`sample` makes (one generator call), for learners that gather the rows themselves."""
         if self.size == 0:
             raise ValueError("cannot sample from an empty replay buffer")
-        idx = self.rng.integers(0, self.size, size=n)
+        return self.rng.integers(0, self.size, size=n)
+
+    def sample(self, n: int) -> ReplaySample:
+        """``n`` transitions drawn uniformly with replacement from the stored ones."""
+        idx = self.sample_indices(n)
         # Fancy indexing copies, so the tensors never alias the ring (safe to overwrite later).
         return ReplaySample(*(torch.from_numpy(getattr(self, k)[idx]) for k in _FIELDS))
 

@@ -77,6 +77,9 @@ TRAIN_SETTINGS = [
     "train.checkpoint_every=100000000",
 ]
 
+#: Learner backends timed against SB3; the first one gives ``train_speedup_vs_sb3``.
+TRAIN_BACKENDS = ("numba", "torch")
+
 # Stable-Baselines3 DDPG with the same task, networks and update schedule.
 SB3_SETTINGS: dict[str, Any] = {
     "env": "crestrl/SingleLeader-v0 (action='direction', max_steps=400)",
@@ -511,6 +514,7 @@ def _crestrl_runner(workdir: Path, settings: Sequence[str]) -> Callable[[int], f
     from crestrl.experiments.train import Trainer
 
     cfg = load_config("single_leader", list(settings))
+    workdir.mkdir(parents=True, exist_ok=True)
     trainer = Trainer(cfg, workdir)
     while not trainer.agents["leader"].ready:  # past learning_starts
         trainer.step()
@@ -568,41 +572,53 @@ def bench_train(s: BenchSettings, progress: Progress) -> dict[str, Any]:
         ):
             warnings.simplefilter("ignore")  # SB3 / Gymnasium advice about the env
             progress("train: warming up past learning_starts")
-            ours = _crestrl_runner(Path(tmp), TRAIN_SETTINGS)
+            ours = {
+                be: _crestrl_runner(Path(tmp) / be, [*TRAIN_SETTINGS, f"leader_agent.backend={be}"])
+                for be in TRAIN_BACKENDS
+            }
             theirs = None if missing else _sb3_runner()
             warm = max(1, s.train_steps // 4)
-            ours(warm)
+            for run in ours.values():
+                run(warm)
             if theirs is not None:
                 theirs(warm)
-            a: list[float] = []
+            a: dict[str, list[float]] = {be: [] for be in TRAIN_BACKENDS}
             b: list[float] = []
             for k in range(s.train_repeats):
                 progress(f"train: sample {k + 1}/{s.train_repeats}")
-                a.append(s.train_steps / ours(s.train_steps))
+                for be, run in ours.items():
+                    a[be].append(s.train_steps / run(s.train_steps))
                 if theirs is not None:
                     b.append(s.train_steps / theirs(s.train_steps))
     finally:
         torch.set_num_threads(threads)
-    rows = [_row("crestrl DDPG", "training steps/s", a)]
+    rows = [_row(f"crestrl DDPG, backend {be}", "training steps/s", a[be]) for be in TRAIN_BACKENDS]
     ratios = []
+    speedups: dict[str, float | None] = {be: None for be in TRAIN_BACKENDS}
     if missing:
         rows.append({"name": "Stable-Baselines3 DDPG", **_skipped(missing)})
-        speedup = None
     else:
         import stable_baselines3
 
         rows.append(
             _row(f"Stable-Baselines3 DDPG {stable_baselines3.__version__}", "training steps/s", b)
         )
-        ratios.append(_ratio("crestrl / Stable-Baselines3 (training steps/s)", a, b))
-        speedup = ratios[0]["median"]
+        for be in TRAIN_BACKENDS:
+            ratios.append(
+                _ratio(f"crestrl ({be}) / Stable-Baselines3 (training steps/s)", a[be], b)
+            )
+            speedups[be] = ratios[-1]["median"]
+    speedup = speedups[TRAIN_BACKENDS[0]]
     return {
         "status": "ok",
         "unit": "training steps per second: one env step plus one gradient update (critic and "
         "actor) of batch 64 on 64-128-64 networks, one torch thread, single_leader",
         "rows": rows,
         "ratios": ratios,
-        "summary": {"train_speedup_vs_sb3": speedup},
+        "summary": {
+            "train_speedup_vs_sb3": speedup,
+            **{f"train_speedup_vs_sb3_{be}": v for be, v in speedups.items()},
+        },
     }
 
 
@@ -717,7 +733,7 @@ SUMMARY_KEYS: dict[str, tuple[str, ...]] = {
         "batched_per_world_ratio_f32",
     ),
     "envs": ("env_steps_per_second",),
-    "train": ("train_speedup_vs_sb3",),
+    "train": ("train_speedup_vs_sb3", "train_speedup_vs_sb3_numba", "train_speedup_vs_sb3_torch"),
     "scaling": ("scaling_exponent_cells", "c3a_grid_exponent_nodes", "c3a_step_ms_by_grid"),
 }
 
