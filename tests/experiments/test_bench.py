@@ -71,9 +71,14 @@ def test_smoke_bench_writes_every_key_and_the_table(tmp_path):
 def test_train_section_without_sb3_is_recorded_as_skipped(monkeypatch):
     monkeypatch.setattr(bench, "_sb3_missing", lambda: "stable-baselines3 is not installed")
     section = bench.bench_train(bench.LEVELS["smoke"], lambda message: None)
-    assert section["summary"] == {"train_speedup_vs_sb3": None}
-    assert section["rows"][0]["median"] > 0  # crestrl's own rate is still measured
-    assert section["rows"][1] == {
+    assert section["summary"] == {
+        "train_speedup_vs_sb3": None,
+        "train_speedup_vs_sb3_numba": None,
+        "train_speedup_vs_sb3_torch": None,
+    }
+    # crestrl's own rates (both learner backends) are still measured
+    assert section["rows"][0]["median"] > 0 and section["rows"][1]["median"] > 0
+    assert section["rows"][2] == {
         "name": "Stable-Baselines3 DDPG",
         "status": "skipped",
         "reason": "stable-baselines3 is not installed",
