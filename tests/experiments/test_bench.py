@@ -48,7 +48,7 @@ def test_smoke_bench_writes_every_key_and_the_table(tmp_path):
     train = result["sections"]["train"]
     if result["environment"]["stable_baselines3"] is None:
         assert result["train_speedup_vs_sb3"] is None
-        assert train["rows"][1]["status"] == "skipped"
+        assert train["rows"][-1]["status"] == "skipped"  # after the two crestrl backends
     else:
         assert result["train_speedup_vs_sb3"] > 0
     scaling = result["sections"]["scaling"]
