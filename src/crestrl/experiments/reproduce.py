@@ -569,9 +569,14 @@ def _claims_32(
     cil: list[dict[str, Any]], coa: list[dict[str, Any]], pol: str, budget: Budget
 ) -> list[Claim]:
     t_cil, t_coa = _col(cil, "steps_to_90pct"), _col(coa, "steps_to_90pct")
-    ratio = np.asarray(t_coa) / np.asarray(t_cil)
+    # An episode that never reached 90 % took longer than the cap: for the "slower" test it
+    # counts as cap + 1 (censored), so a case that mostly never arrives still gets a p-value.
+    cap = float(budget.max_steps_32 + 1)
+    c_cil = [cap if math.isnan(t) else t for t in t_cil]
+    c_coa = [cap if math.isnan(t) else t for t in t_coa]
+    ratio = np.asarray(c_coa) / np.asarray(c_cil)
     med_ratio = _nan(np.median, ratio)
-    p_slow = _paired_one_sided(t_coa, t_cil, "greater")
+    p_slow = _paired_one_sided(c_coa, c_cil, "greater")
     nn_cil, nn_coa = (
         _col(cil, "nearest_neighbour_distance"),
         _col(coa, "nearest_neighbour_distance"),
@@ -592,18 +597,21 @@ def _claims_32(
             "3.2 (Fig. 5)",
             "With co-attraction the leaders migrate more slowly.",
             pol,
-            f"{n} paired episodes: steps until 90 % arrived, one-sided paired Wilcoxon "
-            "p < 0.01 and median CoA/CIL ratio >= 1.02",
+            f"{n} paired episodes: steps until 90 % arrived (never: cap + 1), one-sided "
+            "paired Wilcoxon p < 0.01 and median CoA/CIL ratio >= 1.02",
             {
-                "median_steps_to_90pct_cil": float(_nanmedian(t_cil)),
-                "median_steps_to_90pct_coa": float(_nanmedian(t_coa)),
+                "median_steps_to_90pct_cil": float(np.median(c_cil)),
+                "median_steps_to_90pct_coa": float(np.median(c_coa)),
+                "never_reached_90pct_cil": int(sum(math.isnan(t) for t in t_cil)),
+                "never_reached_90pct_coa": int(sum(math.isnan(t) for t in t_coa)),
                 "median_ratio": med_ratio,
                 "wilcoxon_p": p_slow,
                 "mannwhitney_p_unpaired": _mw(t_coa, t_cil, "greater"),
             },
             bool(p_slow is not None and p_slow < 0.01 and med_ratio >= 1.02),
-            f"median {_nanmedian(t_coa):.0f} vs {_nanmedian(t_cil):.0f} steps, ratio "
-            f"{med_ratio:.3f}, p = {_fmt(p_slow)}",
+            f"median {np.median(c_coa):.0f} vs {np.median(c_cil):.0f} steps, ratio "
+            f"{med_ratio:.3f}, p = {_fmt(p_slow)}; never 90 %: "
+            f"{sum(math.isnan(t) for t in t_coa)} vs {sum(math.isnan(t) for t in t_cil)}",
         ),
         Claim(
             "3.2-cluster",
