@@ -140,13 +140,42 @@ def evaluate_agents(
     return out
 
 
-def write_evaluation_figures(result: dict[str, Any], out: Path) -> list[Path]:
+DIRECTION_ARRAYS = ("grid_points", "learned_directions", "gradient_directions")
+
+
+def write_evaluation_tables(result: dict[str, Any], out: Path) -> None:
+    """``arrivals.csv`` (one row per episode) and, when mapped, ``directions.csv`` (Fig. 4)."""
+    from crestrl.io import atomic
+
+    if "arrival_steps" in result:
+        atomic.write_csv(
+            out / "arrivals.csv",
+            ["episode", "arrival_step", "baseline_arrival_step"],
+            [
+                (k, a, b)
+                for k, (a, b) in enumerate(
+                    zip(result["arrival_steps"], result["baseline_arrival_steps"], strict=True)
+                )
+            ],
+        )
+    if "grid_points" in result:
+        rows = np.concatenate([result[k] for k in DIRECTION_ARRAYS], axis=1).tolist()
+        atomic.write_csv(
+            out / "directions.csv",
+            ["x", "y", "learned_dx", "learned_dy", "gradient_dx", "gradient_dy"],
+            rows,
+        )
+
+
+def write_evaluation_figures(
+    result: dict[str, Any], out: Path, which: tuple[str, ...] = ("fig4", "figS1")
+) -> list[Path]:
     """Fig. 4A/B (learned vs gradient directions) and Fig. S1 (arrival histograms) as PNGs."""
     from crestrl.experiments import figures
     from crestrl.io import atomic
 
     written = []
-    if "grid_points" in result:
+    if "fig4" in which and "grid_points" in result:
         fig, axes = figures.new_figure(2)
         pts = np.asarray(result["grid_points"])
         figures.direction_map(
@@ -166,6 +195,8 @@ def write_evaluation_figures(result: dict[str, Any], out: Path) -> list[Path]:
         with atomic.atomic_path(path) as tmp:
             fig.savefig(tmp, dpi=110, format="png")
         written.append(path)
+    if "figS1" not in which:
+        return written
     fig, axes = figures.new_figure(1, width=6.5)
     a = [s for s in result["arrival_steps"] if s is not None]
     b = [s for s in result["baseline_arrival_steps"] if s is not None]

@@ -418,9 +418,11 @@ def fig4_and_s1(
     run: Path, out: Path, budget: Budget, seed: int, targets: Sequence[str]
 ) -> list[Claim]:
     from crestrl.experiments.evaluate import (
+        DIRECTION_ARRAYS,
         arrival_comparison,
         direction_errors,
         write_evaluation_figures,
+        write_evaluation_tables,
     )
     from crestrl.experiments.train import load_agents
 
@@ -440,27 +442,18 @@ def fig4_and_s1(
                 progress=lambda k, ep: bar.update(1),
             )
         )
-    arrays = ("grid_points", "learned_directions", "gradient_directions")
-    summary = {k: v for k, v in result.items() if k not in arrays}
+    summary = {k: v for k, v in result.items() if k not in DIRECTION_ARRAYS}
     claims: list[Claim] = []
     for t in ("fig4", "figS1"):
         if t in targets:
             (out / t).mkdir(parents=True, exist_ok=True)
     if "fig4" in targets:
         d = out / "fig4"
-        rows = np.concatenate([result[k] for k in arrays], axis=1).tolist()
-        atomic.write_csv(
-            d / "directions.csv",
-            ["x", "y", "learned_dx", "learned_dy", "gradient_dx", "gradient_dy"],
-            rows,
-        )
+        write_evaluation_tables({k: result[k] for k in DIRECTION_ARRAYS}, d)
         atomic.write_json(
             d / "directions.json", {k: v for k, v in summary.items() if "direction" in k}
         )
-        fig = write_evaluation_figures(result, d)
-        for p in fig:
-            if p.name.startswith("figS1"):
-                p.unlink()
+        write_evaluation_figures(result, d, which=("fig4",))
         err = summary["direction_error_deg"]
         claims.append(
             Claim(
@@ -482,21 +475,12 @@ def fig4_and_s1(
         )
     if "figS1" in targets:
         d = out / "figS1"
-        atomic.write_csv(
-            d / "arrivals.csv",
-            ["episode", "arrival_step", "baseline_arrival_step"],
-            [
-                (k, a, b)
-                for k, (a, b) in enumerate(
-                    zip(result["arrival_steps"], result["baseline_arrival_steps"], strict=True)
-                )
-            ],
-        )
+        write_evaluation_tables(summary, d)
         atomic.write_json(
             d / "arrivals.json",
             {k: v for k, v in summary.items() if "arrival_steps" not in k or "mean" in k},
         )
-        write_evaluation_figures({k: v for k, v in result.items() if k not in arrays}, d)
+        write_evaluation_figures(summary, d, which=("figS1",))
         m, mb, p = (
             summary["mean_arrival_steps"],
             summary["baseline_mean_arrival_steps"],
@@ -795,6 +779,8 @@ def _csv(v: Any) -> Any:
 
 
 def _snapshot(ax: Any, traj: Any, frame: int, title: str) -> None:
+    from matplotlib.patches import Circle
+
     from crestrl.kinds import ARRIVED, PLACODE, REMOVED
 
     f = min(frame, traj.n_frames - 1)
@@ -804,7 +790,7 @@ def _snapshot(ax: Any, traj: Any, frame: int, title: str) -> None:
         if st[i] == REMOVED:
             continue
         face = colours[int(kinds[i])]
-        circle = __import__("matplotlib.patches", fromlist=["Circle"]).Circle(
+        circle = Circle(
             pos[i],
             traj.diameters[i] / 2,
             facecolor=face,
@@ -821,8 +807,17 @@ def _snapshot(ax: Any, traj: Any, frame: int, title: str) -> None:
     ax.set_title(f"{title}, step {int(traj.steps[f])}", fontsize=9)
 
 
-def _save(fig: Any, path: Path) -> None:
+def _pyplot() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig: Any, path: Path) -> None:
+    plt = _pyplot()
 
     fig.tight_layout()
     with atomic.atomic_path(path) as tmp:
@@ -833,11 +828,7 @@ def _save(fig: Any, path: Path) -> None:
 def _figure_5(
     results: dict[str, SimulationResult], rows: list[dict[str, Any]], configs: Any, d: Path
 ) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = _pyplot()
     pol = "learned" if "cil/learned" in results else "rule"
     fig, axes = plt.subplots(2, 3, figsize=(10, 6.8))
     for r, case in enumerate(("cil", "coa")):
@@ -874,11 +865,7 @@ def _figure_5(
 def _figure_6(
     results: dict[str, SimulationResult], rows: list[dict[str, Any]], configs: Any, d: Path
 ) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = _pyplot()
     pol = "learned" if "paper/mixed/learned" in results else "rule"
     fig, axes = plt.subplots(2, 4, figsize=(12, 6.6))
     for r, rule in enumerate(("paper", "leader_c3a")):

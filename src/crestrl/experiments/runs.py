@@ -343,7 +343,12 @@ def evaluate_command(
     ``shown_as``: the path to print for ``out`` (when ``out`` is inside a staging directory).
     """
     from crestrl.config import load_config
-    from crestrl.experiments.evaluate import evaluate_agents, write_evaluation_figures
+    from crestrl.experiments.evaluate import (
+        DIRECTION_ARRAYS,
+        evaluate_agents,
+        write_evaluation_figures,
+        write_evaluation_tables,
+    )
     from crestrl.experiments.train import load_agents
 
     config = load_config(run / "config.toml")
@@ -358,28 +363,11 @@ def evaluate_command(
             target=config.train.use_target_actor,
             progress=lambda k, ep: bar.update(1),
         )
-    arrays = ("grid_points", "learned_directions", "gradient_directions")
-    summary = {k: v for k, v in result.items() if k not in arrays}
+    summary = {k: v for k, v in result.items() if k not in DIRECTION_ARRAYS}
     summary["actor"] = "target" if config.train.use_target_actor else "online"
     with staged_run_dir(out, force=force) as stage:
         atomic.write_json(stage / "summary.json", summary)
-        atomic.write_csv(
-            stage / "arrivals.csv",
-            ["episode", "arrival_step", "baseline_arrival_step"],
-            [
-                (k, a, b)
-                for k, (a, b) in enumerate(
-                    zip(result["arrival_steps"], result["baseline_arrival_steps"], strict=True)
-                )
-            ],
-        )
-        if "grid_points" in result:
-            rows = np.concatenate([result[k] for k in arrays], axis=1).tolist()
-            atomic.write_csv(
-                stage / "directions.csv",
-                ["x", "y", "learned_dx", "learned_dy", "gradient_dx", "gradient_dy"],
-                rows,
-            )
+        write_evaluation_tables(result, stage)
         write_evaluation_figures(result, stage)
     line = (
         f"mean arrival {_fmt(summary['mean_arrival_steps'])} vs agent-based "
