@@ -18,6 +18,20 @@ def test_stages_come_after_the_stages_they_start_from():
         assert init is None or order.index(init) < i
 
 
+def test_a_given_run_needs_no_stage_before_it():
+    assert stages_for(["fig5"]) == ["single_leader", "leaders_cil", "leaders_coa"]
+    assert stages_for(["fig5"], given={"leaders_cil", "leaders_coa"}) == [
+        "leaders_cil",
+        "leaders_coa",
+    ]
+    # a stage that is not given still brings what it starts from
+    assert stages_for(["fig5"], given={"leaders_cil"}) == [
+        "leaders_cil",
+        "single_leader",
+        "leaders_coa",
+    ]
+
+
 def test_runs_must_name_a_stage_and_a_finished_run(tmp_path):
     with pytest.raises(ConfigError, match="NAME=RUN"):
         parse_runs(["nonsense=somewhere"])

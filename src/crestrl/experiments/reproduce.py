@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 import shutil
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -172,15 +172,18 @@ BUDGETS: dict[str, Budget] = {
 # ---------------------------------------------------------------------------- training
 
 
-def stages_for(targets: Sequence[str]) -> list[str]:
-    """The training stages the targets need, each after the stages it starts from."""
+def stages_for(targets: Sequence[str], given: Collection[str] = ()) -> list[str]:
+    """The training stages the targets need, each after the stages it starts from.
+
+    A stage in ``given`` (a finished run passed with ``--runs``) needs nothing before it.
+    """
     order: list[str] = []
 
     def add(name: str) -> None:
         if name in order:
             return
         init = STAGES[name].init
-        if init is not None:
+        if init is not None and name not in given:
             add(init)
         order.append(name)
 
@@ -1044,7 +1047,7 @@ def reproduce(
         tqdm.write(msg)
 
     given = dict(runs or {})
-    needed = stages_for(targets) if learned else []
+    needed = stages_for(targets, given) if learned else []
     trained = train_stages(needed, out, budget, seed, given, log) if needed else {}
     claims: list[Claim] = []
     figures: list[Path] = []
