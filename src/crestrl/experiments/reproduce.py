@@ -132,7 +132,7 @@ BUDGETS: dict[str, Budget] = {
         episodes_32=50,
         episodes_33_per_kind=13,
         max_steps_32=1500,
-        max_steps_33=2000,
+        max_steps_33=6000,
         video_stride=2,
     ),
     # Small budgets that exercise every code path in minutes; the numbers mean little.
