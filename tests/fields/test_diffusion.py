@@ -246,3 +246,49 @@ def test_kernels_refuse_mismatched_scratch() -> None:
             3,
             np.zeros((3, 4, 4)),
         )
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+@pytest.mark.parametrize("shape", [(2, 2), (2, 3), (3, 5), (5, 3), (9, 17), (33, 33)])
+def test_small_fields_with_wall_sources_equal_reference(
+    shape: tuple[int, int], dtype: type[np.floating]
+) -> None:
+    # Held nodes on every wall and in two corners; odd and even substep counts (the result
+    # ends in either scratch buffer), both boundaries, both precisions.
+    ny, nx = shape
+    rng = np.random.default_rng(8)
+    walls = [0, nx - 1, (ny - 1) * nx, ny * nx - 1, (ny // 2) * nx, (ny // 2) * nx + nx - 1]
+    held = np.array([*walls, -1, nx // 2], dtype=np.int64)
+    tol = 1e-12 if dtype == np.float64 else 1e-5
+    for boundary in ("zero_flux", "absorbing"):
+        for substeps in (0, 1, 2, 3, 8):
+            C = rng.random(shape).astype(dtype)
+            ref = diffuse_reference(C, held, 1.0, 0.2, 0.01, boundary, substeps)
+            diffuse(C, held, 1.0, 0.2, 0.01, boundary == "absorbing", substeps, np.empty_like(C))
+            assert C.dtype == dtype
+            assert np.abs(C.astype(np.float64) - ref).max() <= tol
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_kernel_ignores_what_the_scratch_held_before(dtype: type[np.floating]) -> None:
+    # The kernel clears only the scratch cells its sweep reads and nothing writes (padding,
+    # ghost rows); whatever the scratch held before, NaN included, must not reach the field.
+    from crestrl.fields import kernels
+
+    ny, nx = 7, 11
+    rng = np.random.default_rng(9)
+    held = np.array([0, 12, 40, -1], dtype=np.int64)
+    p, lo, _, need = kernels._layout(ny, nx, np.dtype(dtype).itemsize)
+    nodes = np.empty(held.shape[0], dtype=np.uint64)
+    count = kernels._held_nodes(held, ny, nx, p, lo, nodes)
+    for absorbing in (False, True):
+        for substeps in (1, 4, 7):
+            C = rng.random((ny, nx)).astype(dtype)
+            boundary = "absorbing" if absorbing else "zero_flux"
+            ref = diffuse_reference(C, held, 1.0, 0.2, 0.0, boundary, substeps)
+            scratch = np.full(need, np.nan, dtype=dtype)
+            kernels._run(C, nodes, count, 1.0, 0.2, 0.0, absorbing, substeps, scratch)
+            assert np.isfinite(C).all()
+            assert np.abs(C.astype(np.float64) - ref).max() <= (
+                1e-12 if dtype == np.float64 else 1e-5
+            )

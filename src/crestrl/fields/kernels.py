@@ -16,14 +16,18 @@ done in the field's dtype, so float32 fields stay in float32 throughout.
 How the diffusion kernels are fast (measured by ``crestrl bench``): the FTCS update is written
 as ``a C + r ((W + E) + (S + N))`` with ``a = 1 - 4 r - k dt``, five floating-point operations
 per node instead of the reference's ten, with fused multiply-add allowed (``fastmath`` is
-limited to ``contract``: no reassociation, no assumptions about NaN or infinity). The field is
-copied once per call into a padded scratch layout: one ghost column on each side of every row,
-one ghost row above and below, rows padded to 32 bytes. Before each substep the ghosts are
-refilled with the mirror images (``C_{-1} = C_1``), so the walls need no special case and one
-branch-free loop over all rows updates every node, which LLVM vectorises (AVX2) with aligned
-rows. The two scratch buffers sit at a distance that keeps stores and loads of the loop apart
-modulo 4 KiB, which otherwise stalls loads on false store dependencies. Indices inside loops
-are a loop variable plus a small constant (views, unsigned held indices), so numba emits no
+limited to ``contract``: no reassociation, no assumptions about NaN or infinity; it is set on
+``_run`` itself, because a function inlined with ``inline="always"`` is compiled with its
+caller's flags). The field is copied once per call into a padded scratch layout: one ghost
+column on each side of every row, one ghost row above and below, rows padded to 32 bytes.
+Before each substep the ghosts are refilled with the mirror images (``C_{-1} = C_1``; columns
+from the top row down, so the sweep, which starts at the bottom, first reads the oldest
+stores), so the walls need no special case and one branch-free loop over all rows updates every
+node, which LLVM vectorises (AVX2) with aligned rows. Only the scratch cells that the sweep
+reads and nothing writes are cleared per call (ghost rows and padding), not the whole scratch.
+The two scratch buffers sit at a distance that keeps stores and loads of the loop apart modulo
+4 KiB, which otherwise stalls loads on false store dependencies. Indices inside loops are a
+loop variable plus a small constant (views, unsigned held indices), so numba emits no
 negative-index wraparound code there.
 
 The kernels trust their arguments (no shape checks beyond what is needed for memory safety);
@@ -123,12 +127,20 @@ def _hold(buf: Array, nodes: Array, count: int, value: Any) -> None:
 
 @njit(cache=True, inline="always")
 def _fill_ghosts(s: Array, ny: int, nx: int, p: int, lo: int) -> None:
-    """Mirror ghosts of buffer ``s``: ``C_{-1} = C_1`` and ``C_n = C_{n-2}`` on every side."""
-    west = s[lo - 1 :]  # west[q] is the west ghost of row q // p, west[q + 2] its node ix = 1
-    east = s[lo + nx - 2 :]  # east[q] is node ix = nx - 2 of a row, east[q + 2] its east ghost
-    for q in range(0, ny * p, p):
-        west[q] = west[q + 2]
-        east[q + 2] = east[q]
+    """Mirror ghosts of buffer ``s``: ``C_{-1} = C_1`` and ``C_n = C_{n-2}`` on every side.
+
+    The ghost columns are written from the top row down, so that the rows the next sweep
+    reads first (it starts at the bottom) hold the oldest stores: a vector load that overlaps
+    a scalar store still in the store buffer waits for it. Unsigned indices spare the
+    negative-index checks.
+    """
+    west = np.uint64(lo - 1)  # west ghost of row 0; its node ix = 1 is two further on
+    east = np.uint64(lo + nx)  # east ghost of row 0; its node ix = nx - 2 is two back
+    two = np.uint64(2)
+    for j in range(ny):
+        q = np.uint64(ny - 1 - j) * np.uint64(p)
+        s[west + q] = s[west + q + two]
+        s[east + q] = s[east + q - two]
     # Ghost rows, ghost columns included (corners are mirrored both ways).
     below = s[lo - p - 1 :]  # ghost row -1; row 1 is 2 p further on
     for c in range(nx + 2):
@@ -168,7 +180,9 @@ def _absorb(d: Array, ny: int, nx: int, p: int, lo: int, zero: Any) -> None:
         east[q] = zero
 
 
-@njit(cache=True)
+# ``fastmath`` here, not only on ``_stencil``: a function inlined with ``inline="always"`` is
+# compiled with its caller's flags, so without it the stencil would get no FMA.
+@njit(cache=True, fastmath=_FASTMATH)
 def _run(
     C: Array,
     nodes: Array,
@@ -197,15 +211,24 @@ def _run(
     size = (ny + 2) * p + 2 * (_ALIGN // C.itemsize)
     A, B = _buffers(scratch, span, size)
     # Values that no node depends on still go through the loop: keep them finite and normal.
-    A[:] = zero
-    B[:] = zero
+    # The sweep writes whole padded rows 0 .. ny-1 of its output, so only what it reads and
+    # nothing writes is cleared: both ghost rows with their padding (the ghost refill writes
+    # only their columns -1 .. nx) and A's padding columns; the margins are never read.
+    g = lo - 1 - p  # ghost row -1, from its (aligned) ghost column
+    top = g + (ny + 1) * p  # ghost row ny
+    for c in range(p):
+        A[g + c] = zero
+        B[g + c] = zero
+        A[top + c] = zero
+        B[top + c] = zero
     flat = C.reshape(ny * nx)
-    a_nodes = A[lo:]
     for iy in range(ny):
         row = flat[iy * nx : iy * nx + nx]
-        dst = a_nodes[iy * p : iy * p + nx]
+        dst = A[lo + iy * p : lo + iy * p + p - 1]  # the row's nodes and its padding
         for ix in range(nx):
             dst[ix] = row[ix]
+        for ix in range(nx, p - 1):
+            dst[ix] = zero
     _hold(A, nodes, count, val)
     for it in range(substeps):
         # Double buffering: even substeps go A -> B, odd ones B -> A.
