@@ -1,0 +1,64 @@
+"""Let numba use 512-bit vectors on hosts with AVX-512, before numba is first imported.
+
+LLVM compiles for the host CPU, but on CPUs with AVX-512 it prefers 256-bit vectors
+(``prefer-256-bit``). The C3a diffusion sweep (:mod:`crestrl.fields.kernels`) is bound by its
+vector loads and arithmetic, and 512-bit vectors make the float32 step about 5 % faster here.
+numba reads its target features once, from the environment variable ``NUMBA_CPU_FEATURES``,
+when it is imported, so :func:`configure` sets that variable, for this process and the
+processes it starts, to the host's own feature list with ``-prefer-256-bit`` appended; it
+changes nothing unless all of these hold:
+
+* ``CRESTRL_WIDE_VECTORS`` is not ``0`` (or ``false``, ``no``, ``off``): the opt-out;
+* numba has not been imported yet (its settings would no longer change);
+* ``NUMBA_CPU_FEATURES`` is not set already (the user's choice wins);
+* the host has ``avx512f``.
+
+The results do not change: the kernels allow no reassociation, so the vector width changes
+only how many nodes one instruction updates. numba keys its cache on the CPU features, so code
+compiled with and without the setting is kept apart.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Callable, Mapping, MutableMapping
+
+__all__ = ["OPT_OUT", "configure"]
+
+OPT_OUT = "CRESTRL_WIDE_VECTORS"
+_OFF = ("0", "false", "no", "off")
+
+
+def _host_features() -> str:
+    import llvmlite.binding as llvm  # llvmlite does not import numba
+
+    return str(llvm.get_host_cpu_features().flatten())
+
+
+def configure(
+    environ: MutableMapping[str, str] | None = None,
+    modules: Mapping[str, object] | None = None,
+    host_features: Callable[[], str] = _host_features,
+) -> bool:
+    """Set ``NUMBA_CPU_FEATURES`` for 512-bit vectors where allowed; return whether it did.
+
+    Args:
+        environ: the environment to read and update (default ``os.environ``).
+        modules: the imported modules (default ``sys.modules``).
+        host_features: the host's LLVM feature string (``+avx2,+avx512f,...``).
+    """
+    env = os.environ if environ is None else environ
+    mods = sys.modules if modules is None else modules
+    if env.get(OPT_OUT, "").strip().lower() in _OFF:
+        return False
+    if "numba" in mods or "NUMBA_CPU_FEATURES" in env:
+        return False
+    try:
+        features = host_features()
+    except Exception:  # no llvmlite or no host query: leave numba's defaults
+        return False
+    if "+avx512f" not in features.split(","):
+        return False
+    env["NUMBA_CPU_FEATURES"] = features + ",-prefer-256-bit"
+    return True

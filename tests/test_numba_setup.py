@@ -1,0 +1,83 @@
+"""The opt-in of 512-bit vectors for numba (crestrl._numba_setup)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from collections.abc import Callable
+
+import pytest
+
+from crestrl._numba_setup import OPT_OUT, configure
+
+WIDE = "+sse2,+avx2,+avx512f,+fma"
+NARROW = "+sse2,+avx2,-avx512f,+fma"
+
+
+def _host(features: str) -> Callable[[], str]:
+    return lambda: features
+
+
+def test_sets_the_host_features_without_prefer_256_bit() -> None:
+    env: dict[str, str] = {}
+    assert configure(env, {}, _host(WIDE))
+    assert env["NUMBA_CPU_FEATURES"] == WIDE + ",-prefer-256-bit"
+
+
+@pytest.mark.parametrize("value", ["0", "false", "No", " off "])
+def test_opt_out(value: str) -> None:
+    env = {OPT_OUT: value}
+    assert not configure(env, {}, _host(WIDE))
+    assert "NUMBA_CPU_FEATURES" not in env
+
+
+def test_other_opt_out_values_keep_it_on() -> None:
+    env = {OPT_OUT: "1"}
+    assert configure(env, {}, _host(WIDE))
+
+
+def test_nothing_once_numba_is_imported() -> None:
+    env: dict[str, str] = {}
+    assert not configure(env, {"numba": object()}, _host(WIDE))
+    assert env == {}
+
+
+def test_the_users_setting_wins() -> None:
+    env = {"NUMBA_CPU_FEATURES": "+avx2"}
+    assert not configure(env, {}, _host(WIDE))
+    assert env == {"NUMBA_CPU_FEATURES": "+avx2"}
+
+
+def test_nothing_without_avx512f_or_without_a_host_query() -> None:
+    env: dict[str, str] = {}
+    assert not configure(env, {}, _host(NARROW))
+
+    def broken() -> str:
+        raise RuntimeError("no llvmlite")
+
+    assert not configure(env, {}, broken)
+    assert env == {}
+
+
+def _features_after(code: str, **extra: str) -> str:
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CPU_FEATURES", OPT_OUT)}
+    env.update(extra)
+    out = subprocess.run(
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+    )
+    return out.stdout.strip()
+
+
+READ = "import numba.core.config as c; print(c.CPU_FEATURES)"
+
+
+def test_import_order_in_a_fresh_process() -> None:
+    import llvmlite.binding as llvm
+
+    wide_host = "+avx512f" in str(llvm.get_host_cpu_features().flatten()).split(",")
+    on = _features_after("import crestrl; " + READ)
+    assert on.endswith(",-prefer-256-bit") == wide_host
+    # Opted out, or numba imported first: numba keeps its own default (None).
+    assert _features_after("import crestrl; " + READ, **{OPT_OUT: "0"}) == "None"
+    assert _features_after("import numba; import crestrl; " + READ) == "None"
