@@ -15,3 +15,14 @@ PLACODE: Final = 2
 MOVING: Final = 0
 ARRIVED: Final = 1
 REMOVED: Final = 2
+
+# One palette for every picture of the package (figures, snapshots, the env renderer, videos):
+# matplotlib's tab10 red, blue and green, so a leader is the same colour in a report figure and
+# in the video beside it.
+KIND_COLOURS: Final = {LEADER: "#d62728", FOLLOWER: "#1f77b4", PLACODE: "#2ca02c"}
+
+
+def kind_rgb(kind: int) -> tuple[int, int, int]:
+    """The colour of a particle kind as 8-bit (r, g, b)."""
+    h = KIND_COLOURS[kind]
+    return int(h[1:3], 16), int(h[3:5], 16), int(h[5:7], 16)

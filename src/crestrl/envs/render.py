@@ -12,12 +12,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from crestrl.kinds import KIND_COLOURS, PLACODE
 from crestrl.world import ARRIVED, FOLLOWER, LEADER, REMOVED, World
 
 __all__ = ["LazyRenderer", "Renderer"]
 
-COLORS = {LEADER: "#d62728", FOLLOWER: "#1f77b4"}
-PLACODE_COLOR = "#2ca02c"
+COLORS = {LEADER: KIND_COLOURS[LEADER], FOLLOWER: KIND_COLOURS[FOLLOWER]}
+PLACODE_COLOR = KIND_COLOURS[PLACODE]
 
 
 class Renderer:

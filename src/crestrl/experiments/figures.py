@@ -13,9 +13,8 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
-from crestrl.io.trajectory import FOLLOWER, LEADER, PLACODE, REMOVED, Trajectory
-
-COLOURS = {LEADER: "#7b2d8e", FOLLOWER: "#2b6cb0", PLACODE: "#c53030"}
+from crestrl.io.trajectory import PLACODE, REMOVED, Trajectory
+from crestrl.kinds import KIND_COLOURS as COLOURS
 
 
 def field_image(ax: Axes, field: NDArray[np.float64], box: float, *, cmap: str = "viridis") -> None:
@@ -54,7 +53,7 @@ def arrival_histogram(
 
 
 def trajectory_paths(ax: Axes, traj: Trajectory, title: str = "") -> None:
-    """Paths of every NC cell over the run, placodes as red disks, last frame drawn."""
+    """Paths of every NC cell over the run, placodes as green disks, last frame drawn."""
     for i, kind in enumerate(traj.kinds):
         if kind == PLACODE:
             continue

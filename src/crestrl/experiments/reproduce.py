@@ -784,15 +784,14 @@ def _csv(v: Any) -> Any:
 def _snapshot(ax: Any, traj: Any, frame: int, title: str) -> None:
     from matplotlib.patches import Circle
 
-    from crestrl.kinds import ARRIVED, PLACODE, REMOVED
+    from crestrl.kinds import ARRIVED, KIND_COLOURS, PLACODE, REMOVED
 
     f = min(frame, traj.n_frames - 1)
     pos, st, kinds = traj.positions[f], traj.states[f], traj.kinds
-    colours = {LEADER: "#7b2cbf", FOLLOWER: "#1e88e5", PLACODE: "#d62828"}
     for i in range(len(kinds)):
         if st[i] == REMOVED:
             continue
-        face = colours[int(kinds[i])]
+        face = KIND_COLOURS[int(kinds[i])]
         circle = Circle(
             pos[i],
             traj.diameters[i] / 2,

@@ -41,7 +41,7 @@ from tqdm import tqdm
 from crestrl.errors import CrestrlError
 from crestrl.io.atomic import atomic_path
 from crestrl.io.trajectory import Trajectory
-from crestrl.kinds import ARRIVED, FOLLOWER, LEADER, MOVING, PLACODE, REMOVED
+from crestrl.kinds import ARRIVED, FOLLOWER, LEADER, MOVING, PLACODE, REMOVED, kind_rgb
 
 if TYPE_CHECKING:
     from crestrl.config import Config
@@ -62,7 +62,7 @@ FieldChoice = Literal["auto", "c3a", "sdf1", "none"]
 RGB = npt.NDArray[np.uint8]
 StrPath = str | os.PathLike[str]
 
-_FILL = {LEADER: (214, 39, 40), FOLLOWER: (31, 119, 180), PLACODE: (44, 160, 44)}
+_FILL = {k: kind_rgb(k) for k in (LEADER, FOLLOWER, PLACODE)}
 _EDGE = (20, 20, 20)
 _ARRIVED_EDGE = (255, 255, 255)
 _BACKGROUND = (30, 30, 30)  # title and status bars, gaps between panels
