@@ -122,7 +122,7 @@ BUDGETS: dict[str, Budget] = {
         train={
             "single_leader": None,
             "leaders_cil": 200_000,
-            "leaders_coa": 120_000,
+            "leaders_coa": 360_000,
             "single_leader_row": None,
             "leaders_followers_leaders": 32_000,
             "leaders_followers": 32_000,
