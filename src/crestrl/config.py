@@ -147,6 +147,14 @@ class PhysicsConfig:
     neighbors: Literal["cell_list", "dense"] = _f(
         "cell_list", "Contact search: a cell list (O(N)) or all pairs (O(N^2), the reference)."
     )
+    rest_without_cue: bool = _f(
+        True,
+        "A cell that senses none of the gradients it weighs ((1 - w_l) |grad Sdf1| + w_l "
+        "|grad C3a| = 0, e.g. a follower deep inside a group, where the C3a of the others is "
+        "held all around it) has no self-driven force, whatever direction its policy gave, as "
+        "under the agent-based rule and the proportional force law. false: it pushes with "
+        "force_gain in the direction given (docs/model.md 2.15).",
+    )
 
 
 @dataclass(frozen=True)

@@ -32,6 +32,9 @@ from crestrl.physics.forces import contact_acceleration_reference
 from crestrl.physics.integrate import final_kick, half_kick_drift
 from crestrl.physics.kernels import contact_acceleration_cell_list, leapfrog_batch
 
+#: A weighed gradient at or below this counts as no cue (``unit`` gives such a vector no direction).
+CUE_EPS = 1e-12
+
 __all__ = [
     "ARRIVED",
     "FOLLOWER",
@@ -297,13 +300,19 @@ class World:
         """A in eq. 1 for every NC cell (B, N): constant, or proportional to |grad C|.
 
         The proportional law uses the gradient a cell's guidance weighs:
-        A = gain ((1 - w) |grad Sdf1| + w |grad C3a|).
+        A = gain ((1 - w) |grad Sdf1| + w |grad C3a|). Under the constant law a cell for which
+        that weighed gradient is zero gets A = 0 when ``physics.rest_without_cue`` is set.
         """
         p = self.config.physics
-        if p.force_law == "constant":
-            return np.full((self.n_worlds, self.n_cells), p.force_gain)
         w = self.w_local
-        return p.force_gain * ((1 - w) * sensing.sdf1_norm + w * sensing.c3a_norm)
+        cue = (1 - w) * sensing.sdf1_norm + w * sensing.c3a_norm
+        if p.force_law == "proportional":
+            return p.force_gain * cue
+        mag = np.full((self.n_worlds, self.n_cells), p.force_gain)
+        if p.rest_without_cue:
+            # The same threshold as the unit vectors of the sensing: no cue, no direction.
+            mag[cue <= CUE_EPS] = 0.0
+        return mag
 
     def step(self, directions: Array, sensing: Sensing | None = None) -> StepResult:
         """Advance every running world one particle step.
@@ -311,8 +320,8 @@ class World:
         Args:
             directions: (B, N, 2) force directions, normalised here; a zero row means no
                 self-driven force. Arrived and removed cells ignore theirs.
-            sensing: the last :meth:`sense`, needed only by the proportional force law
-                (recomputed when omitted).
+            sensing: the last :meth:`sense`, needed by the proportional force law and by
+                ``physics.rest_without_cue`` (recomputed when omitted).
         """
         cfg = self.config
         ph = cfg.physics
@@ -321,7 +330,7 @@ class World:
         running = ~self.ended
         mobile = (self.states == MOVING) & running[:, None]
         mobile[:, nc:] = False
-        if ph.force_law == "proportional":
+        if ph.force_law == "proportional" or ph.rest_without_cue:
             mag = self.self_force_magnitude(sensing if sensing is not None else self.sense())
         else:
             mag = np.full((nb, nc), ph.force_gain)
