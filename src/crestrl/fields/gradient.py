@@ -22,6 +22,7 @@ from crestrl.errors import ConfigError
 from crestrl.fields.diffusion import check_boundary
 
 __all__ = [
+    "UNIT_EPS",
     "gradient_at",
     "gradient_at_each",
     "interpolate",
@@ -162,7 +163,11 @@ def gradient_at_each(
     return out
 
 
-def unit(vectors: npt.ArrayLike, eps: float = 1e-12) -> F64:
+#: Vectors no longer than this have no direction (``unit`` returns (0, 0) for them).
+UNIT_EPS = 1e-12
+
+
+def unit(vectors: npt.ArrayLike, eps: float = UNIT_EPS) -> F64:
     """Unit vectors along the last axis: ``(M, 2)`` in, ``(M, 2)`` out (any ``(..., 2)`` works).
 
     Rows with norm <= eps become exactly ``(0, 0)`` so that a cell in a flat field gets no

@@ -25,15 +25,12 @@ from numpy.typing import NDArray
 from crestrl.config import Config
 from crestrl.errors import ConfigError
 from crestrl.fields import kernels as fk
-from crestrl.fields.gradient import ring_gradient, unit
+from crestrl.fields.gradient import UNIT_EPS, ring_gradient, unit
 from crestrl.fields.grid import Grid
 from crestrl.kinds import ARRIVED, FOLLOWER, LEADER, MOVING, PLACODE, REMOVED
 from crestrl.physics.forces import contact_acceleration_reference
 from crestrl.physics.integrate import final_kick, half_kick_drift
 from crestrl.physics.kernels import contact_acceleration_cell_list, leapfrog_batch
-
-#: A weighed gradient at or below this counts as no cue (``unit`` gives such a vector no direction).
-CUE_EPS = 1e-12
 
 __all__ = [
     "ARRIVED",
@@ -310,8 +307,8 @@ class World:
             return p.force_gain * cue
         mag = np.full((self.n_worlds, self.n_cells), p.force_gain)
         if p.rest_without_cue:
-            # The same threshold as the unit vectors of the sensing: no cue, no direction.
-            mag[cue <= CUE_EPS] = 0.0
+            # The threshold of the sensing's unit vectors: no cue, no direction.
+            mag[cue <= UNIT_EPS] = 0.0
         return mag
 
     def step(self, directions: Array, sensing: Sensing | None = None) -> StepResult:
