@@ -138,7 +138,7 @@ def test_compiled_actor_equals_torch_forward(action):
         with torch.no_grad():
             want = actor(torch.from_numpy(obs)).numpy()
             want_dir = actor.to_direction(torch.from_numpy(want)).numpy()
-        got = fast._raw(obs, target)
+        got = fast.backend.raw_actions(obs, target)
         assert got.dtype == np.float32 and got.shape == want.shape
         np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-6)
         np.testing.assert_allclose(fast.policy_directions(obs, target), want_dir, atol=1e-5)
@@ -156,12 +156,12 @@ def test_compiled_actor_equals_torch_forward(action):
         np.testing.assert_allclose(fast.critic_input(rb), ref.critic_input(ra), atol=1e-5)
 
 
-def test_direction_of_a_zero_output_is_plus_x():
+def test_direction_of_a_zero_output_is_no_force_on_both_backends():
     ref, fast = _pair("direction")
-    raw = np.array([[0.0, 0.0], [3.0, -4.0], [1e-9, 0.0]], dtype=np.float32)
-    want = [[1.0, 0.0], [0.6, -0.8], [1.0, 0.0]]
-    np.testing.assert_allclose(fast._directions(raw), want, atol=1e-7)
-    np.testing.assert_array_equal(fast._directions(raw), ref._directions(raw))
+    raw = np.array([[0.0, 0.0], [3.0, -4.0], [1e-13, 0.0], [1e-9, 0.0]], dtype=np.float32)
+    want = [[0.0, 0.0], [0.6, -0.8], [0.0, 0.0], [1.0, 0.0]]
+    np.testing.assert_allclose(fast.backend.directions(raw), want, atol=1e-7)
+    np.testing.assert_array_equal(fast.backend.directions(raw), ref.backend.directions(raw))
     np.testing.assert_array_equal(fast.critic_input(raw), ref.critic_input(raw))
 
 

@@ -52,13 +52,14 @@ def test_angle_mapping_psi_is_pi_a_plus_1():
     np.testing.assert_allclose(d, expected, atol=1e-6)
 
 
-def test_direction_zero_guard_gives_a_unit_vector_and_finite_gradient():
+def test_direction_zero_guard_gives_no_force_and_finite_gradient():
     actor = Actor(4, "direction")
-    u = torch.tensor([[0.0, 0.0], [3.0, 4.0]], requires_grad=True)
+    u = torch.tensor([[0.0, 0.0], [3.0, 4.0], [1e-13, 0.0]], requires_grad=True)
     d = actor.to_direction(u)
-    np.testing.assert_allclose(d.detach().numpy(), [[1.0, 0.0], [0.6, 0.8]], atol=1e-6)
+    np.testing.assert_allclose(d.detach().numpy(), [[0.0, 0.0], [0.6, 0.8], [0.0, 0.0]], atol=1e-6)
     d.sum().backward()
     assert torch.isfinite(u.grad).all()
+    assert torch.equal(u.grad[0], torch.zeros(2))  # no direction, nothing to learn from
 
 
 def test_critic_takes_state_and_action():

@@ -54,8 +54,10 @@ def test_angle_action_is_psi_pi_a_plus_one(a, psi):
 def test_angle_action_is_clipped_and_direction_is_normalised_with_zero_guard():
     d = task.action_to_direction(np.array([[3.0], [-7.0]]), "angle")
     np.testing.assert_allclose(d, [[1.0, 0.0], [1.0, 0.0]], atol=1e-12)
-    d = task.action_to_direction(np.array([[3.0, 4.0], [0.0, 0.0], [1e-300, 0.0]]), "direction")
-    np.testing.assert_allclose(d, [[0.6, 0.8], [0.0, 0.0], [1.0, 0.0]])
+    a = np.array([[3.0, 4.0], [0.0, 0.0], [1e-300, 0.0], [1e-9, 0.0]])
+    d = task.action_to_direction(a, "direction")
+    # No longer than UNIT_EPS: no direction, no self-driven force (as in the learners).
+    np.testing.assert_allclose(d, [[0.6, 0.8], [0.0, 0.0], [0.0, 0.0], [1.0, 0.0]])
     with pytest.raises(ValueError, match="shape"):
         task.action_to_direction(np.zeros((3, 2)), "angle")
     with pytest.raises(ValueError, match="NaN"):

@@ -11,7 +11,10 @@ is first used.
 - :class:`OUNoise`, :class:`GaussianAngleNoise`, :class:`LinearSchedule` --
   ``crestrl.agents.noise`` (NumPy only);
 - :class:`ReplayBuffer`, :class:`ReplaySample` -- ``crestrl.agents.replay``;
-- ``crestrl.agents.compiled`` -- the numba backend of :class:`DDPG` (``DDPGConfig.backend``).
+- :class:`LearnerState`, :class:`Backend`, :class:`Batch` -- ``crestrl.agents.backend``: the
+  learner's networks, targets and optimisers as one value, and the interface of the backends
+  that compute on it: ``TorchBackend`` (``crestrl.agents.ddpg``, the reference) and
+  ``NumbaBackend`` (``crestrl.agents.compiled``), chosen by ``DDPGConfig.backend``.
 """
 
 from __future__ import annotations
@@ -20,14 +23,19 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from crestrl.agents.ddpg import DDPG, discount_for, soft_update, td_target
+    from crestrl.agents.backend import Backend, Batch, LearnerState
+    from crestrl.agents.ddpg import DDPG, TorchBackend, discount_for, soft_update, td_target
     from crestrl.agents.networks import Actor, Critic, mlp
     from crestrl.agents.noise import GaussianAngleNoise, LinearSchedule, OUNoise
     from crestrl.agents.replay import ReplayBuffer, ReplaySample
     from crestrl.config import DDPGConfig
 
 _WHERE = {
+    "Backend": "backend",
+    "Batch": "backend",
+    "LearnerState": "backend",
     "DDPG": "ddpg",
+    "TorchBackend": "ddpg",
     "discount_for": "ddpg",
     "soft_update": "ddpg",
     "td_target": "ddpg",
@@ -44,13 +52,17 @@ _WHERE = {
 __all__ = [
     "DDPG",
     "Actor",
+    "Backend",
+    "Batch",
     "Critic",
     "DDPGConfig",
     "GaussianAngleNoise",
+    "LearnerState",
     "LinearSchedule",
     "OUNoise",
     "ReplayBuffer",
     "ReplaySample",
+    "TorchBackend",
     "discount_for",
     "mlp",
     "soft_update",

@@ -1,20 +1,20 @@
 """Compiled DDPG learner: the backend ``DDPGConfig.backend = "numba"``.
 
-The torch code of :class:`crestrl.agents.ddpg.DDPG` is the reference. This module does the same
-arithmetic -- one whole update (critic step, actor step, both Adam steps, soft target updates)
-in one numba call, and the actor's forward pass for acting -- on float32 buffers. At batch 64 a
-torch update is about a hundred small ops and autograd nodes of several microseconds each, while
-its arithmetic is only ~22 MFLOP (a quarter of a millisecond of single-core BLAS), so the
-overhead, not the maths, sets the speed of training; here it is gone.
+:class:`NumbaBackend` implements :class:`crestrl.agents.backend.Backend` with the arithmetic of
+the torch reference (``TorchBackend`` in :mod:`crestrl.agents.ddpg`): one whole update (critic
+step, actor step, both Adam steps, soft target updates) in one numba call, :func:`ddpg_update`,
+and the actor's forward pass for acting, on float32 buffers. A torch update at these sizes is
+mostly per-op overhead, not arithmetic; here that overhead is gone (docs/model.md, "Learner
+backends", has the measurements).
 
 Layout. A network is an MLP ``sizes[0] -> sizes[1] -> ... -> sizes[L]`` (ReLU between layers,
 none after the last). All its parameters live in one flat float32 vector ``theta`` in torch's
 parameter order: W_0 (sizes[1], sizes[0]) row-major as nn.Linear stores it, b_0 (sizes[1]),
-W_1, b_1, ...; ``woff[l]`` is where W_l starts and b_l follows it. :class:`CompiledLearner`
-makes the torch parameters of the agent *views* of these vectors, and the Adam moments and step
-counters of its torch optimisers views of its own buffers. The torch modules, ``state_dict``,
-checkpoints and ``set_learning_rates`` therefore see the compiled learner's state with no copy,
-and a checkpoint of either backend loads into the other.
+W_1, b_1, ...; ``woff[l]`` is where W_l starts and b_l follows it (:class:`Net`). The backend
+makes the torch parameters of its :class:`~crestrl.agents.backend.LearnerState` *views* of these
+vectors, and the Adam moments and step counters of its optimisers views of its own buffers. The
+torch modules, ``state_dict``, checkpoints and learning-rate changes therefore see the compiled
+state with no copy, and a checkpoint of either backend loads into the other.
 
 Matrix products go through ``np.dot(a, b, out)`` on contiguous 2-D arrays, which numba lowers
 to BLAS sgemm; the rest are plain loops. Results agree with torch to float32 rounding (sums are
@@ -27,18 +27,23 @@ import ctypes
 import glob
 import math
 import os
-from typing import TYPE_CHECKING
+from typing import Any, NamedTuple
 
 import numpy as np
 import torch
 from numba import njit
 from numpy.typing import NDArray
 
-if TYPE_CHECKING:
-    from crestrl.agents.ddpg import DDPG
+from crestrl.agents.backend import LOG_KEYS, Batch, LearnerState, Logs
+from crestrl.config import DDPGConfig
+from crestrl.envs.task import angle_to_psi
+from crestrl.fields.gradient import UNIT_EPS
 
 __all__ = [
-    "CompiledLearner",
+    "Hyper",
+    "Net",
+    "NumbaBackend",
+    "Work",
     "actor_forward",
     "critic_input",
     "ddpg_update",
@@ -50,10 +55,9 @@ __all__ = [
 F32 = NDArray[np.float32]
 I64 = NDArray[np.int64]
 
-# Same constant as crestrl.agents.networks._ZERO_NORM: below it u / |u| is (1, 0).
-_ZERO_NORM = np.float32(1e-8)
-# error_model "numpy": x / 0 gives inf / nan as in torch, and without the Python model's
-# zero-divisor check in every division the element loops vectorise (Adam: 47 -> 8 us).
+# Outputs no longer than this have no direction, as in the env (crestrl.envs.task).
+_ZERO_NORM = np.float32(UNIT_EPS)
+# error_model "numpy": x / 0 gives inf / nan as in torch, and the element loops vectorise.
 _jit = njit(cache=True, error_model="numpy")
 
 
@@ -63,10 +67,10 @@ _jit = njit(cache=True, error_model="numpy")
 def set_blas_threads(n: int) -> bool:
     """Limit the OpenBLAS behind numba's ``np.dot`` (SciPy's copy) to ``n`` threads.
 
-    Numba calls SciPy's BLAS, which, unlike torch, ignores ``torch.set_num_threads``. Left
-    alone, OpenBLAS splits products as small as (64, 64) x (64, 128) over every core; on a
-    shared 2-core machine that made one such product 2.4 ms instead of 28 us (measured). Returns
-    whether a library was found and set (best effort: another BLAS build just keeps its setting).
+    Numba calls SciPy's BLAS, which, unlike torch, ignores ``torch.set_num_threads``, and left
+    alone splits even the learner's small products over every core, which is far slower on a
+    busy machine. Returns whether a library was found and set (best effort: another BLAS build
+    just keeps its setting).
     """
     import scipy
 
@@ -246,7 +250,7 @@ def _lerp(target: F32, source: F32, rate: float) -> None:
 
 @_jit
 def _critic_action(raw: F32, angle: bool, out: F32, norm: F32) -> None:
-    """Actor.to_critic_input: a itself (angle) or u / |u| with (1, 0) below 1e-8 (direction).
+    """Actor.to_critic_input: a itself (angle) or u / |u|, (0, 0) up to UNIT_EPS (direction).
 
     ``raw`` (B, raw_dim) is the actor output after tanh (angle); ``norm`` (B,) gets |u|.
     """
@@ -261,7 +265,7 @@ def _critic_action(raw: F32, angle: bool, out: F32, norm: F32) -> None:
             out[i, 0] = raw[i, 0] / n
             out[i, 1] = raw[i, 1] / n
         else:
-            out[i, 0] = 1.0
+            out[i, 0] = 0.0
             out[i, 1] = 0.0
 
 
@@ -277,112 +281,162 @@ def actor_forward(theta: F32, sizes: I64, woff: I64, obs: F32, angle: bool) -> F
     return raw
 
 
+# ----------------------------------------------------------------------------- update
+
+
+class Net(NamedTuple):
+    """One network of the update and its training state, all float32 but the layout."""
+
+    theta: F32  # parameters, flat in torch's order (see the module docstring)
+    target: F32  # the target network's parameters, same layout
+    sizes: I64  # layer widths (L+1,)
+    woff: I64  # where each layer's weight starts in theta (L,)
+    grad: F32  # dL/dtheta, like theta
+    m: F32  # Adam first moment, like theta
+    v: F32  # Adam second moment, like theta
+    step: F32  # (1,) Adam steps done (float32, as torch keeps it)
+
+
+class Hyper(NamedTuple):
+    """Settings of one update: Adam's (from the optimisers) and DDPGConfig's."""
+
+    actor_lr: float
+    critic_lr: float
+    beta1: float
+    beta2: float
+    eps: float
+    target_rate: float  # phi of eq. 14
+    grad_clip: float  # max gradient norm, 0 for none
+    direction_norm_penalty: float  # weight of mean (|u| - 1)^2 for action "direction"
+    angle: bool  # action "angle" (tanh output a) rather than "direction" (u)
+
+
+class Work(NamedTuple):
+    """Work arrays of :func:`ddpg_update` for batch B (float32, allocated once per B)."""
+
+    obs: F32  # (B, obs_dim) gathered s
+    next_obs: F32  # (B, obs_dim) gathered s'
+    reward: F32  # (B,)
+    discount: F32  # (B,)
+    y: F32  # (B,) critic targets
+    x_critic: F32  # (B, obs_dim + act_dim) critic input [s, a]
+    dx_critic: F32  # (B, obs_dim + act_dim) its gradient
+    action: F32  # (B, act_dim) critic-input action of an actor
+    norm: F32  # (B,) |u| of the actor's raw output
+    tape_actor: F32  # (B * actor width,) layer outputs
+    dtape_actor: F32  # (B * actor width,) their gradients
+    tape_critic: F32  # (B * critic width,)
+    dtape_critic: F32  # (B * critic width,)
+    d_actor: F32  # (B, raw_dim) dL / d actor output
+    d_q: F32  # (B, 1) dL / d Q
+
+
+@_jit
+def _actor_raw(actor: F32, sizes: I64, woff: I64, obs: F32, tape: F32, angle: bool) -> F32:
+    """Actor.forward into ``tape``: the last layer's output, through tanh for "angle"."""
+    raw = _forward(actor, sizes, woff, obs, tape)
+    if angle:
+        for i in range(obs.shape[0]):
+            raw[i, 0] = np.tanh(raw[i, 0])
+    return raw
+
+
 @_jit
 def ddpg_update(
-    actor: F32,
-    actor_target: F32,
-    critic: F32,
-    critic_target: F32,
-    a_sizes: I64,
-    a_woff: I64,
-    c_sizes: I64,
-    c_woff: I64,
-    a_grad: F32,
-    a_m: F32,
-    a_v: F32,
-    c_grad: F32,
-    c_m: F32,
-    c_v: F32,
-    steps: F32,
-    hyper: NDArray[np.float64],
-    angle: bool,
-    r_obs: F32,
-    r_act: F32,
-    r_reward: F32,
-    r_next: F32,
-    r_discount: F32,
-    idx: I64,
-    ws: tuple[F32, ...],
+    actor: Net, critic: Net, hyper: Hyper, batch: Batch, w: Work
 ) -> tuple[float, float, float, float]:
-    """One DDPG update (DDPG.update) on the transitions ``idx`` (B,) of the replay arrays.
+    """One DDPG update (TorchBackend.update) on the rows ``batch.rows`` (B,) of its arrays.
 
-    Networks, layouts, gradients, Adam moments m / v and ``steps`` (actor, critic; float32 as
-    torch keeps them) are updated in place. ``hyper`` = [actor_lr, critic_lr, beta1, beta2, eps,
-    target_rate, grad_clip, direction_norm_penalty]; ``ws`` are the work arrays of
-    :class:`CompiledLearner`. Returns (critic loss, actor loss, mean Q(s, a), mean y).
+    The parameters, targets, gradients, Adam moments and steps of ``actor`` and ``critic`` are
+    updated in place; ``w`` holds the work arrays. Returns (critic loss, actor loss,
+    mean Q(s, a), mean y).
     """
-    ob, nob, rew, disc, y, xc, dxc, ca, norm, tape_a, dtape_a, tape_c, dtape_c, d_a, d_c = ws
-    b = idx.shape[0]
-    obs_dim = ob.shape[1]
-    act_dim = ca.shape[1]
-    actor_lr, critic_lr, beta1, beta2, eps = hyper[0], hyper[1], hyper[2], hyper[3], hyper[4]
-    rate, clip, penalty = hyper[5], hyper[6], hyper[7]
+    h = hyper
+    b = batch.rows.shape[0]
+    obs_dim = w.obs.shape[1]
+    act_dim = w.action.shape[1]
     for i in range(b):
-        k = idx[i]
-        ob[i] = r_obs[k]
-        nob[i] = r_next[k]
-        rew[i] = r_reward[k]
-        disc[i] = r_discount[k]
+        k = batch.rows[i]
+        w.obs[i] = batch.obs[k]
+        w.next_obs[i] = batch.next_obs[k]
+        w.reward[i] = batch.reward[k]
+        w.discount[i] = batch.discount[k]
 
     # Critic target y = r + discount Q'(s', mu'(s')), no gradient.
-    raw = _forward(actor_target, a_sizes, a_woff, nob, tape_a)
-    if angle:
-        for i in range(b):
-            raw[i, 0] = np.tanh(raw[i, 0])
-    _critic_action(raw, angle, ca, norm)
-    xc[:, :obs_dim] = nob
-    xc[:, obs_dim:] = ca
-    q_next = _forward(critic_target, c_sizes, c_woff, xc, tape_c)
+    raw = _actor_raw(actor.target, actor.sizes, actor.woff, w.next_obs, w.tape_actor, h.angle)
+    _critic_action(raw, h.angle, w.action, w.norm)
+    w.x_critic[:, :obs_dim] = w.next_obs
+    w.x_critic[:, obs_dim:] = w.action
+    q_next = _forward(critic.target, critic.sizes, critic.woff, w.x_critic, w.tape_critic)
     for i in range(b):
-        y[i] = rew[i] + disc[i] * q_next[i, 0]
+        w.y[i] = w.reward[i] + w.discount[i] * q_next[i, 0]
 
     # Critic: minimise mean (Q(s, a) - y)^2 on the replayed actions.
-    xc[:, :obs_dim] = ob
+    w.x_critic[:, :obs_dim] = w.obs
     for i in range(b):
-        k = idx[i]
+        k = batch.rows[i]
         for j in range(act_dim):
-            xc[i, obs_dim + j] = r_act[k, j]
-    q = _forward(critic, c_sizes, c_woff, xc, tape_c)
+            w.x_critic[i, obs_dim + j] = batch.act[k, j]
+    q = _forward(critic.theta, critic.sizes, critic.woff, w.x_critic, w.tape_critic)
     scale = np.float32(2.0 / b)
     critic_loss = 0.0
     q_sum = 0.0
     y_sum = 0.0
     for i in range(b):
-        diff = q[i, 0] - y[i]
+        diff = q[i, 0] - w.y[i]
         critic_loss += np.float64(diff) * np.float64(diff)
         q_sum += q[i, 0]
-        y_sum += y[i]
-        d_c[i, 0] = scale * diff
-    _backward(critic, c_sizes, c_woff, xc, tape_c, dtape_c, d_c, c_grad, True, dxc, False)
-    if clip > 0.0:
-        _clip_grad_norm(c_grad, clip)
-    steps[1] += np.float32(1.0)
-    _adam(critic, c_grad, c_m, c_v, steps[1], critic_lr, beta1, beta2, eps)
+        y_sum += w.y[i]
+        w.d_q[i, 0] = scale * diff
+    _backward(
+        critic.theta,
+        critic.sizes,
+        critic.woff,
+        w.x_critic,
+        w.tape_critic,
+        w.dtape_critic,
+        w.d_q,
+        critic.grad,
+        True,
+        w.dx_critic,
+        False,
+    )
+    _adam_step(critic, h.critic_lr, h)
 
     # Actor: minimise -mean Q(s, mu(s)) through the updated, frozen critic.
-    raw = _forward(actor, a_sizes, a_woff, ob, tape_a)
-    if angle:
-        for i in range(b):
-            raw[i, 0] = np.tanh(raw[i, 0])
-    _critic_action(raw, angle, ca, norm)
-    xc[:, obs_dim:] = ca
-    q_pi = _forward(critic, c_sizes, c_woff, xc, tape_c)
+    raw = _actor_raw(actor.theta, actor.sizes, actor.woff, w.obs, w.tape_actor, h.angle)
+    _critic_action(raw, h.angle, w.action, w.norm)
+    w.x_critic[:, obs_dim:] = w.action
+    q_pi = _forward(critic.theta, critic.sizes, critic.woff, w.x_critic, w.tape_critic)
     inv_b = np.float32(1.0 / b)
     actor_loss = 0.0
     for i in range(b):
         actor_loss -= q_pi[i, 0]
-        d_c[i, 0] = -inv_b
+        w.d_q[i, 0] = -inv_b
     actor_loss /= b
-    _backward(critic, c_sizes, c_woff, xc, tape_c, dtape_c, d_c, c_grad, False, dxc, True)
+    _backward(
+        critic.theta,
+        critic.sizes,
+        critic.woff,
+        w.x_critic,
+        w.tape_critic,
+        w.dtape_critic,
+        w.d_q,
+        critic.grad,
+        False,
+        w.dx_critic,
+        True,
+    )
     # dL/d(raw output of the actor's last linear layer)
-    use_penalty = (not angle) and penalty > 0.0
-    pen = np.float32(penalty)
+    use_penalty = (not h.angle) and h.direction_norm_penalty > 0.0
+    pen = np.float32(h.direction_norm_penalty)
     pen_sum = 0.0
+    dxc, d_a = w.dx_critic, w.d_actor
     for i in range(b):
-        if angle:
+        if h.angle:
             d_a[i, 0] = dxc[i, obs_dim] * (np.float32(1.0) - raw[i, 0] * raw[i, 0])
             continue
-        n = norm[i]
+        n = w.norm[i]
         gx, gy = np.float32(0.0), np.float32(0.0)
         if n > _ZERO_NORM:  # d(u / |u|)/du = (I - u u^T / |u|^2) / |u|
             ux, uy = raw[i, 0], raw[i, 1]
@@ -399,20 +453,38 @@ def ddpg_update(
         d_a[i, 0] = gx
         d_a[i, 1] = gy
     if use_penalty:
-        actor_loss += penalty * pen_sum / b
-    _backward(actor, a_sizes, a_woff, ob, tape_a, dtape_a, d_a, a_grad, True, dxc, False)
-    if clip > 0.0:
-        _clip_grad_norm(a_grad, clip)
-    steps[0] += np.float32(1.0)
-    _adam(actor, a_grad, a_m, a_v, steps[0], actor_lr, beta1, beta2, eps)
+        actor_loss += h.direction_norm_penalty * pen_sum / b
+    _backward(
+        actor.theta,
+        actor.sizes,
+        actor.woff,
+        w.obs,
+        w.tape_actor,
+        w.dtape_actor,
+        d_a,
+        actor.grad,
+        True,
+        w.dx_critic,
+        False,
+    )
+    _adam_step(actor, h.actor_lr, h)
 
     # Soft target updates (eq. 14).
-    _lerp(critic_target, critic, rate)
-    _lerp(actor_target, actor, rate)
+    _lerp(critic.target, critic.theta, h.target_rate)
+    _lerp(actor.target, actor.theta, h.target_rate)
     return critic_loss / b, actor_loss, q_sum / b, y_sum / b
 
 
-# ----------------------------------------------------------------------------- binding
+@_jit
+def _adam_step(net: Net, lr: float, h: Hyper) -> None:
+    """Clip net's gradient (grad_clip > 0), count the step, apply Adam with rate ``lr``."""
+    if h.grad_clip > 0.0:
+        _clip_grad_norm(net.grad, h.grad_clip)
+    net.step[0] += np.float32(1.0)
+    _adam(net.theta, net.grad, net.m, net.v, net.step[0], lr, h.beta1, h.beta2, h.eps)
+
+
+# ----------------------------------------------------------------------------- the backend
 
 
 def _flat_params(module: torch.nn.Module) -> F32:
@@ -429,168 +501,165 @@ def _flat_params(module: torch.nn.Module) -> F32:
     return flat
 
 
-class CompiledLearner:
-    """The numba backend of one :class:`~crestrl.agents.ddpg.DDPG` (see the module docstring).
+def _bind_adam(opt: torch.optim.Adam, module: torch.nn.Module, net: Net) -> None:
+    """Take over the Adam state of ``opt`` for ``module`` into ``net``'s m, v and step.
 
-    Built by the agent after its torch modules and optimisers; from then on the agent's
-    parameters, Adam moments and Adam steps are views of the arrays held here. Call
-    :meth:`bind_optimizers` again whenever the optimisers' state was replaced (load_state_dict).
+    Copies each parameter's exp_avg, exp_avg_sq and step (zeros for a fresh optimiser) into
+    the flat buffers, then replaces them in the optimiser state by views of those buffers, so
+    the optimiser's state_dict always shows the current state.
+    """
+    (group,) = opt.param_groups
+    if group["weight_decay"] or group["amsgrad"] or group["maximize"]:
+        raise ValueError("the numba backend implements plain Adam only")
+    steps = set()
+    off = 0
+    for p in module.parameters():
+        n = p.numel()
+        st = opt.state[p]
+        if st:
+            net.m[off : off + n] = st["exp_avg"].detach().reshape(-1).numpy()
+            net.v[off : off + n] = st["exp_avg_sq"].detach().reshape(-1).numpy()
+            steps.add(float(st["step"]))
+        else:
+            net.m[off : off + n] = 0.0
+            net.v[off : off + n] = 0.0
+            steps.add(0.0)
+        st["exp_avg"] = torch.from_numpy(net.m[off : off + n]).view(p.shape)
+        st["exp_avg_sq"] = torch.from_numpy(net.v[off : off + n]).view(p.shape)
+        st["step"] = torch.from_numpy(net.step).view(())
+        off += n
+    if len(steps) != 1:
+        raise ValueError(f"Adam steps differ between parameters: {sorted(steps)}")
+    net.step[0] = steps.pop()
+
+
+def _net(module: torch.nn.Module, target: torch.nn.Module, sizes: list[int]) -> Net:
+    """The compiled layout of ``module`` and its target; their torch parameters become views."""
+    sizes_arr, woff, n, _ = mlp_layout(sizes)
+    theta, theta_target = _flat_params(module), _flat_params(target)
+    if theta.size != n:
+        raise RuntimeError("compiled layout does not match the torch networks")
+
+    def zeros(k: int) -> F32:
+        return np.zeros(k, dtype=np.float32)
+
+    return Net(theta, theta_target, sizes_arr, woff, zeros(n), zeros(n), zeros(n), zeros(1))
+
+
+class NumbaBackend:
+    """The compiled backend on a :class:`~crestrl.agents.backend.LearnerState`.
+
+    At construction the torch parameters of the state become views of this backend's flat
+    vectors, and the Adam moments and steps of its optimisers views of its buffers (again after
+    every :meth:`load_state_dict`): the modules, their state_dict and checkpoints see the
+    compiled state with no copy, and the optimisers' learning rates reach the kernel.
     """
 
-    def __init__(self, agent: DDPG) -> None:
-        cfg = agent.config
-        if cfg.torch_threads > 0:
-            set_blas_threads(cfg.torch_threads)
-        self.agent = agent
-        self.angle = cfg.action == "angle"
-        hidden = list(cfg.hidden)
-        raw_dim, act_dim = agent.raw_dim, agent.critic_dim
-        self.a_sizes, self.a_woff, a_n, self.a_width = mlp_layout([agent.obs_dim, *hidden, raw_dim])
-        self.c_sizes, self.c_woff, c_n, self.c_width = mlp_layout(
-            [agent.obs_dim + act_dim, *hidden, 1]
-        )
-        self.actor = _flat_params(agent.actor)
-        self.actor_target = _flat_params(agent.actor_target)
-        self.critic = _flat_params(agent.critic)
-        self.critic_target = _flat_params(agent.critic_target)
-        if (self.actor.size, self.critic.size) != (a_n, c_n):
-            raise RuntimeError("compiled layout does not match the torch networks")
-        self.a_grad = np.zeros(a_n, dtype=np.float32)
-        self.c_grad = np.zeros(c_n, dtype=np.float32)
-        self.a_m = np.zeros(a_n, dtype=np.float32)
-        self.a_v = np.zeros(a_n, dtype=np.float32)
-        self.c_m = np.zeros(c_n, dtype=np.float32)
-        self.c_v = np.zeros(c_n, dtype=np.float32)
-        self.steps = np.zeros(2, dtype=np.float32)  # Adam steps of actor, critic
-        self.hyper = np.zeros(8, dtype=np.float64)
-        self._ws: tuple[F32, ...] = ()
-        self.bind_optimizers()
+    def __init__(self, state: LearnerState, config: DDPGConfig) -> None:
+        if config.torch_threads > 0:
+            set_blas_threads(config.torch_threads)
+        self.state = state
+        self.config = config
+        self.angle = config.action == "angle"
+        hidden = list(config.hidden)
+        obs_dim, raw_dim, act_dim = state.actor.obs_dim, state.actor.raw_dim, state.critic.act_dim
+        self.actor = _net(state.actor, state.actor_target, [obs_dim, *hidden, raw_dim])
+        self.critic = _net(state.critic, state.critic_target, [obs_dim + act_dim, *hidden, 1])
+        self._bind_optimizers()
+        self._work: Work | None = None
 
-    def bind_optimizers(self) -> None:
-        """Take over the Adam state of the agent's torch optimisers (after any load).
-
-        Copies each parameter's exp_avg, exp_avg_sq and step (zeros for a fresh optimiser)
-        into this learner's buffers, then replaces them in the optimiser state by views of
-        those buffers, so the optimisers' state_dict always shows the current state.
-        """
-        agent = self.agent
-        jobs = (
-            (agent.actor_opt, agent.actor, self.a_m, self.a_v, 0),
-            (agent.critic_opt, agent.critic, self.c_m, self.c_v, 1),
-        )
-        for opt, module, m, v, k in jobs:
-            (group,) = opt.param_groups
-            if group["weight_decay"] or group["amsgrad"] or group["maximize"]:
-                raise ValueError("the numba backend implements plain Adam only")
-            steps = set()
-            off = 0
-            for p in module.parameters():
-                n = p.numel()
-                st = opt.state[p]
-                if st:
-                    m[off : off + n] = st["exp_avg"].detach().reshape(-1).numpy()
-                    v[off : off + n] = st["exp_avg_sq"].detach().reshape(-1).numpy()
-                    steps.add(float(st["step"]))
-                else:
-                    m[off : off + n] = 0.0
-                    v[off : off + n] = 0.0
-                    steps.add(0.0)
-                st["exp_avg"] = torch.from_numpy(m[off : off + n]).view(p.shape)
-                st["exp_avg_sq"] = torch.from_numpy(v[off : off + n]).view(p.shape)
-                st["step"] = torch.from_numpy(self.steps[k : k + 1]).view(())
-                off += n
-            if len(steps) != 1:
-                raise ValueError(f"Adam steps differ between parameters: {sorted(steps)}")
-            self.steps[k] = steps.pop()
-        a_group, c_group = agent.actor_opt.param_groups[0], agent.critic_opt.param_groups[0]
-        adam = (*a_group["betas"], a_group["eps"])
-        if adam != (*c_group["betas"], c_group["eps"]):
+    def _bind_optimizers(self) -> None:
+        s = self.state
+        _bind_adam(s.actor_opt, s.actor, self.actor)
+        _bind_adam(s.critic_opt, s.critic, self.critic)
+        a_group, c_group = s.actor_opt.param_groups[0], s.critic_opt.param_groups[0]
+        if (*a_group["betas"], a_group["eps"]) != (*c_group["betas"], c_group["eps"]):
             raise ValueError("the numba backend needs equal Adam betas and eps for both networks")
-        self.hyper[2:5] = adam
 
-    def _workspace(self, b: int) -> tuple[F32, ...]:
+    def _workspace(self, b: int) -> Work:
         """Work arrays of ddpg_update for batch b, allocated once per batch size."""
-        if self._ws and self._ws[0].shape[0] == b:
-            return self._ws
-        d = self.agent.obs_dim
-        a, r = self.agent.critic_dim, self.agent.raw_dim
+        if self._work is not None and self._work.obs.shape[0] == b:
+            return self._work
+        d = self.state.actor.obs_dim
+        a, r = self.state.critic.act_dim, self.state.actor.raw_dim
+        wa = b * int(self.actor.sizes[1:].sum())
+        wc = b * int(self.critic.sizes[1:].sum())
 
         def z(*shape: int) -> F32:
             return np.zeros(shape, dtype=np.float32)
 
-        self._ws = (
-            z(b, d),  # obs
-            z(b, d),  # next obs
-            z(b),  # reward
-            z(b),  # discount
-            z(b),  # y
-            z(b, d + a),  # critic input [s, a]
-            z(b, d + a),  # its gradient
-            z(b, a),  # critic input action of the actor
-            z(b),  # |u|
-            z(b * self.a_width),  # actor tape
-            z(b * self.a_width),  # actor gradient tape
-            z(b * self.c_width),  # critic tape
-            z(b * self.c_width),  # critic gradient tape
-            z(b, r),  # dL / d actor output
-            z(b, 1),  # dL / d Q
+        self._work = Work(
+            obs=z(b, d),
+            next_obs=z(b, d),
+            reward=z(b),
+            discount=z(b),
+            y=z(b),
+            x_critic=z(b, d + a),
+            dx_critic=z(b, d + a),
+            action=z(b, a),
+            norm=z(b),
+            tape_actor=z(wa),
+            dtape_actor=z(wa),
+            tape_critic=z(wc),
+            dtape_critic=z(wc),
+            d_actor=z(b, r),
+            d_q=z(b, 1),
         )
-        return self._ws
+        return self._work
 
-    def update(
-        self, obs: F32, act: F32, reward: F32, next_obs: F32, discount: F32, idx: I64
-    ) -> tuple[float, float, float, float]:
-        """One update on rows ``idx`` of the arrays (replay ring or a minibatch): ddpg_update."""
-        agent = self.agent
-        cfg = agent.config
-        hyper = self.hyper
-        hyper[0] = agent.actor_opt.param_groups[0]["lr"]
-        hyper[1] = agent.critic_opt.param_groups[0]["lr"]
-        hyper[5] = cfg.target_rate
-        hyper[6] = cfg.grad_clip
-        hyper[7] = cfg.direction_norm_penalty
-        return ddpg_update(
-            self.actor,
-            self.actor_target,
-            self.critic,
-            self.critic_target,
-            self.a_sizes,
-            self.a_woff,
-            self.c_sizes,
-            self.c_woff,
-            self.a_grad,
-            self.a_m,
-            self.a_v,
-            self.c_grad,
-            self.c_m,
-            self.c_v,
-            self.steps,
-            hyper,
-            self.angle,
-            obs,
-            act,
-            reward,
-            next_obs,
-            discount,
-            idx,
-            self._workspace(idx.shape[0]),
+    def _hyper(self) -> Hyper:
+        a_group = self.state.actor_opt.param_groups[0]
+        c_group = self.state.critic_opt.param_groups[0]
+        beta1, beta2 = a_group["betas"]
+        cfg = self.config
+        return Hyper(
+            actor_lr=float(a_group["lr"]),
+            critic_lr=float(c_group["lr"]),
+            beta1=float(beta1),
+            beta2=float(beta2),
+            eps=float(a_group["eps"]),
+            target_rate=float(cfg.target_rate),
+            grad_clip=float(cfg.grad_clip),
+            direction_norm_penalty=float(cfg.direction_norm_penalty),
+            angle=self.angle,
         )
 
-    def raw_actions(self, obs: F32, target: bool = False) -> F32:
+    def update(self, batch: Batch) -> Logs:
+        """One update on the rows of ``batch``: :func:`ddpg_update`."""
+        work = self._workspace(batch.rows.shape[0])
+        out = ddpg_update(self.actor, self.critic, self._hyper(), batch, work)
+        return {k: float(v) for k, v in zip(LOG_KEYS, out, strict=True)}
+
+    def raw_actions(self, obs: F32, target: bool) -> F32:
         """Actor.forward of the online (or target) actor for obs (B, obs_dim), float32."""
-        theta = self.actor_target if target else self.actor
-        return actor_forward(
-            theta, self.a_sizes, self.a_woff, np.ascontiguousarray(obs), self.angle
-        )
+        theta = self.actor.target if target else self.actor.theta
+        net = self.actor
+        return actor_forward(theta, net.sizes, net.woff, np.ascontiguousarray(obs), self.angle)
+
+    def directions(self, raw: F32) -> NDArray[np.float64]:
+        return to_direction(raw, self.angle)
+
+    def critic_input(self, raw: F32) -> F32:
+        return critic_input(raw, self.angle)
+
+    def rotate(self, u: F32, angle: NDArray[np.float64]) -> F32:
+        return rotate(u, angle)
+
+    def state_dict(self) -> dict[str, Any]:
+        return self.state.state_dict()  # the torch tensors are views of this backend's buffers
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.state.load_state_dict(state)  # copies into the parameter views ...
+        self._bind_optimizers()  # ... but replaces the optimisers' state tensors
 
 
-# Acting helpers: compiled because at one or a few dozen rows NumPy's per-call overhead of a
-# dozen small array ops (~10 us each function) is most of their cost.
+# Acting helpers: compiled because at a few dozen rows NumPy's per-call overhead dominates.
 
 
 @_jit
 def _unit(raw: F32) -> F32:
-    """u / |u| per row of raw (B, 2) in float32, (1, 0) where |u| <= 1e-8 (Actor.to_direction)."""
+    """u / |u| per row of raw (B, 2) in float32, (0, 0) where |u| <= UNIT_EPS: the numba twin of
+    :func:`crestrl.envs.task.action_to_direction` ("direction") and Actor.to_direction."""
     out = np.empty_like(raw)
     for i in range(raw.shape[0]):
         x, y = raw[i, 0], raw[i, 1]
@@ -599,7 +668,7 @@ def _unit(raw: F32) -> F32:
             out[i, 0] = x / n
             out[i, 1] = y / n
         else:
-            out[i, 0] = 1.0
+            out[i, 0] = 0.0
             out[i, 1] = 0.0
     return out
 
@@ -619,7 +688,7 @@ def rotate(u: F32, angle: NDArray[np.float64]) -> F32:
 def to_direction(raw: F32, angle: bool) -> NDArray[np.float64]:
     """Twin of Actor.to_direction: unit directions (B, 2) float64 from raw (B, raw_dim)."""
     if angle:
-        psi = np.float32(math.pi) * (raw[:, 0] + np.float32(1.0))
+        psi = angle_to_psi(raw[:, 0])  # float32, as torch computes it
         return np.stack((np.cos(psi), np.sin(psi)), axis=-1).astype(np.float64)
     return _unit(np.ascontiguousarray(raw)).astype(np.float64)
 

@@ -12,9 +12,10 @@ and evaluation calls :meth:`DDPG.policy_directions`. All randomness (initial wei
 minibatches) comes from the ``seed`` given to the constructor, through private generators: the
 global NumPy and torch random states are neither read nor advanced.
 
-``config.backend`` picks who computes: "torch" (this module, the reference) or "numba"
-(:mod:`crestrl.agents.compiled`: the same update and actor in compiled code, working in place on
-the parameters and optimiser state of the torch modules below, which stay the agent's state).
+``config.backend`` picks who computes (:mod:`crestrl.agents.backend`): "torch" (the
+:class:`TorchBackend` below, the reference) or "numba" (``crestrl.agents.compiled.NumbaBackend``,
+the same update and actor in compiled code). Both work on one :class:`LearnerState` (networks,
+targets, Adam), so a checkpoint of either loads into the other.
 """
 
 from __future__ import annotations
@@ -33,13 +34,14 @@ import torch
 from numpy.typing import ArrayLike, NDArray
 from torch import nn
 
-from crestrl.agents import compiled
+from crestrl.agents.backend import LOG_KEYS, STATE_KEYS, Backend, Batch, LearnerState, Logs
+from crestrl.agents.compiled import NumbaBackend
 from crestrl.agents.networks import Actor, Critic
 from crestrl.agents.noise import GaussianAngleNoise, LinearSchedule, OUNoise
 from crestrl.agents.replay import ReplayBuffer, ReplaySample
 from crestrl.config import DDPGConfig
 
-__all__ = ["DDPG", "discount_for", "soft_update", "td_target"]
+__all__ = ["DDPG", "TorchBackend", "discount_for", "make_backend", "soft_update", "td_target"]
 
 _FORMAT = 1  # version of the state_dict layout
 
@@ -127,11 +129,8 @@ def _rotate(u: NDArray[np.float32], angle: NDArray[np.float64]) -> NDArray[np.fl
     return np.stack((c * x - s * y, s * x + c * y), axis=-1).astype(np.float32)
 
 
-def _mean_logs(logs: list[dict[str, float]]) -> dict[str, float]:
-    return {k: float(np.mean([d[k] for d in logs])) for k in logs[0]}
-
-
-_LOG_KEYS = ("losses/critic", "losses/actor", "values/q_mean", "values/target_mean")
+def _mean_logs(logs: list[Logs]) -> Logs:
+    return {k: sum(d[k] for d in logs) / len(logs) for k in LOG_KEYS}
 
 
 def _numpy32(t: torch.Tensor | NDArray[Any]) -> NDArray[np.float32]:
@@ -140,17 +139,112 @@ def _numpy32(t: torch.Tensor | NDArray[Any]) -> NDArray[np.float32]:
     return np.ascontiguousarray(arr, dtype=np.float32)
 
 
+# ----------------------------------------------------------------------------- torch backend
+
+
+class TorchBackend:
+    """The reference backend: torch modules and autograd on a :class:`LearnerState`."""
+
+    def __init__(self, state: LearnerState, config: DDPGConfig) -> None:
+        self.state = state
+        self.config = config
+        self._soft_pairs = [
+            _float_tensors(state.critic_target, state.critic),
+            _float_tensors(state.actor_target, state.actor),
+        ]
+
+    def raw_actions(self, obs: NDArray[np.float32], target: bool) -> NDArray[np.float32]:
+        actor = self.state.actor_target if target else self.state.actor
+        with torch.no_grad():
+            return actor(torch.from_numpy(obs)).numpy().astype(np.float32)
+
+    def directions(self, raw: NDArray[np.float32]) -> NDArray[np.float64]:
+        with torch.no_grad():
+            return self.state.actor.to_direction(torch.from_numpy(raw)).numpy().astype(np.float64)
+
+    def critic_input(self, raw: NDArray[np.float32]) -> NDArray[np.float32]:
+        with torch.no_grad():
+            out = self.state.actor.to_critic_input(torch.from_numpy(raw))
+        return out.numpy().astype(np.float32)
+
+    def rotate(self, u: NDArray[np.float32], angle: NDArray[np.float64]) -> NDArray[np.float32]:
+        return _rotate(u, angle)
+
+    def update(self, batch: Batch) -> Logs:
+        """One DDPG update on a minibatch (paper Fig. 3).
+
+        1. critic: minimise mean (y - Q(s, a))^2 over the replayed (s, a), with
+           y = r + discount Q'(s', mu'(s')) from the target networks (no gradient);
+        2. actor: minimise -mean Q(s, mu(s)) (the deterministic policy gradient), plus
+           direction_norm_penalty mean (|u| - 1)^2 for action "direction";
+        3. soft target updates with rate phi = target_rate (eq. 14).
+        """
+        s, c = self.state, self.config
+        obs, act, reward, next_obs, discount = (torch.from_numpy(x[batch.rows]) for x in batch[:5])
+        with torch.no_grad():
+            next_a = s.actor_target.to_critic_input(s.actor_target(next_obs))
+            y = td_target(reward, discount, s.critic_target(next_obs, next_a))
+
+        q = s.critic(obs, act)
+        critic_loss = torch.nn.functional.mse_loss(q, y)
+        _step(s.critic_opt, critic_loss, s.critic, c.grad_clip)
+
+        # The critic is only a fixed function here: freezing it skips its weight gradients.
+        s.critic.requires_grad_(False)
+        try:
+            raw = s.actor(obs)
+            actor_loss = -s.critic(obs, s.actor.to_critic_input(raw)).mean()
+            if c.action == "direction" and c.direction_norm_penalty > 0:
+                norm = torch.linalg.vector_norm(raw, dim=-1)
+                actor_loss = actor_loss + c.direction_norm_penalty * ((norm - 1.0) ** 2).mean()
+            _step(s.actor_opt, actor_loss, s.actor, c.grad_clip)
+        finally:
+            s.critic.requires_grad_(True)
+
+        with torch.no_grad():
+            for targets, sources in self._soft_pairs:  # eq. 14 as one foreach op per network
+                torch._foreach_lerp_(targets, sources, c.target_rate)
+        return {
+            "losses/critic": float(critic_loss.item()),
+            "losses/actor": float(actor_loss.item()),
+            "values/q_mean": float(q.detach().mean().item()),
+            "values/target_mean": float(y.mean().item()),
+        }
+
+    def state_dict(self) -> dict[str, Any]:
+        return self.state.state_dict()
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.state.load_state_dict(state)
+
+
+def _step(opt: torch.optim.Optimizer, loss: torch.Tensor, module: nn.Module, clip: float) -> None:
+    """Backpropagate ``loss``, clip the gradient norm of ``module`` (clip > 0), step ``opt``."""
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    if clip > 0:
+        nn.utils.clip_grad_norm_(module.parameters(), clip)
+    opt.step()
+
+
+def make_backend(state: LearnerState, config: DDPGConfig) -> Backend:
+    """The backend ``config.backend`` names, working on ``state``."""
+    if config.backend == "numba":
+        return NumbaBackend(state, config)
+    return TorchBackend(state, config)
+
+
 # ----------------------------------------------------------------------------- the learner
 
 
 class DDPG:
     """DDPG agent for ``obs_dim``-dimensional states (paper Fig. 3), see the module docstring.
 
-    Attributes used by training loops: ``actor``, ``critic``, ``actor_target``,
-    ``critic_target``, ``replay`` (a :class:`ReplayBuffer` of ``config.memory_size``),
-    ``updates`` (gradient updates done) and ``env_steps`` (exploring :meth:`act` calls so far;
-    it drives the noise decay, and a loop that counts env steps differently, e.g. with action
-    repeat, may assign it).
+    Attributes used by training loops: ``backend`` (its ``state`` holds ``actor``, ``critic``,
+    ``actor_target``, ``critic_target`` and their optimisers, also readable on the agent),
+    ``replay`` (a :class:`ReplayBuffer` of ``config.memory_size``), ``updates`` (gradient
+    updates done) and ``env_steps`` (exploring :meth:`act` calls so far; it drives the noise
+    decay, and a loop that counts env steps differently, e.g. with action repeat, may assign it).
     """
 
     def __init__(self, obs_dim: int, config: DDPGConfig, seed: int) -> None:
@@ -166,31 +260,42 @@ class DDPG:
         # One child stream per consumer, so e.g. more noise draws never shift the minibatches.
         init_seq, replay_seq, noise_seq = np.random.SeedSequence(self.seed).spawn(3)
         gen = torch.Generator().manual_seed(int(init_seq.generate_state(1, np.uint64)[0]))
-        self.actor = Actor(obs_dim, config.action, config.hidden, generator=gen)
-        self.critic = Critic(obs_dim, self.actor.critic_dim, config.hidden, generator=gen)
-        self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
-        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
-        # fused: one kernel per optimiser step instead of a dozen small ops per tensor.
-        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=config.actor_lr, fused=True)
-        self.critic_opt = torch.optim.Adam(
-            self.critic.parameters(), lr=config.critic_lr, fused=True
-        )
-        self._soft_pairs = [
-            _float_tensors(self.critic_target, self.critic),
-            _float_tensors(self.actor_target, self.actor),
-        ]
-        # The numba backend re-homes the parameters and Adam state into its flat buffers (the
-        # modules and optimisers above keep working on them); None for the torch backend.
-        self._compiled = compiled.CompiledLearner(self) if config.backend == "numba" else None
+        self.backend = make_backend(LearnerState.build(obs_dim, config, gen), config)
 
         self.replay = ReplayBuffer(
-            config.memory_size, obs_dim, self.actor.critic_dim, np.random.default_rng(replay_seq)
+            config.memory_size, obs_dim, self.critic_dim, np.random.default_rng(replay_seq)
         )
         self._noise_rng = np.random.default_rng(noise_seq)
         self._noise: Noise | None = None  # built at the first exploring act(), one row per slot
         self._schedule = LinearSchedule(config.sigma, config.sigma_final, config.sigma_decay_steps)
         self.updates = 0
         self.env_steps = 0
+
+    # -- the state's parts, for loops and tests that look at the networks
+
+    @property
+    def actor(self) -> Actor:
+        return self.backend.state.actor
+
+    @property
+    def critic(self) -> Critic:
+        return self.backend.state.critic
+
+    @property
+    def actor_target(self) -> Actor:
+        return self.backend.state.actor_target
+
+    @property
+    def critic_target(self) -> Critic:
+        return self.backend.state.critic_target
+
+    @property
+    def actor_opt(self) -> torch.optim.Adam:
+        return self.backend.state.actor_opt
+
+    @property
+    def critic_opt(self) -> torch.optim.Adam:
+        return self.backend.state.critic_opt
 
     # -- shapes
 
@@ -249,7 +354,7 @@ class DDPG:
         own per-slot noise (its scale is then left to its owner); each exploring call without
         it advances ``env_steps`` by one.
         """
-        raw = self._raw(obs)
+        raw = self.backend.raw_actions(self._obs_array(obs), False)
         if explore:
             noise = noise_state
             if noise is None:
@@ -271,26 +376,8 @@ class DDPG:
                     raw[:, 0] = np.mod(raw[:, 0] + draw / math.pi + 1.0, 2.0) - 1.0
             else:
                 angle = math.pi * draw if self.config.noise == "ou" else draw
-                raw = _rotate(raw, angle) if self._compiled is None else compiled.rotate(raw, angle)
-        return raw, self._directions(raw)
-
-    # The torch work of acting sits in these two; the numba backend skips torch altogether.
-
-    def _raw(self, obs: ArrayLike, target: bool = False) -> NDArray[np.float32]:
-        """Raw actions (B, raw_dim) float32 of the online (or target) actor for obs."""
-        arr = self._obs_array(obs)
-        if self._compiled is not None:
-            return self._compiled.raw_actions(arr, target)
-        actor = self.actor_target if target else self.actor
-        with torch.no_grad():
-            return actor(torch.from_numpy(arr)).numpy().astype(np.float32)
-
-    def _directions(self, raw: NDArray[np.float32]) -> NDArray[np.float64]:
-        """Unit force directions (B, 2) float64 of raw actions (Actor.to_direction)."""
-        if self._compiled is not None:
-            return compiled.to_direction(raw, self.config.action == "angle")
-        with torch.no_grad():
-            return self.actor.to_direction(torch.from_numpy(raw)).numpy().astype(np.float64)
+                raw = self.backend.rotate(raw, angle)
+        return raw, self.backend.directions(raw)
 
     def policy_directions(self, obs: ArrayLike, target: bool = False) -> NDArray[np.float64]:
         """Deterministic unit force directions (B, 2) of mu(s) for obs (B, obs_dim).
@@ -298,15 +385,12 @@ class DDPG:
         ``target`` uses the target actor, a Polyak average of the actor (eq. 14) that does not
         swing from one update to the next.
         """
-        return self._directions(self._raw(obs, target))
+        return self.backend.directions(self.backend.raw_actions(self._obs_array(obs), target))
 
     def critic_input(self, raw: ArrayLike) -> NDArray[np.float32]:
         """Critic-input actions (B, critic_dim) for raw actions (B, raw_dim): what is stored."""
         arr = np.asarray(raw, dtype=np.float32).reshape(-1, self.raw_dim)
-        if self._compiled is not None:
-            return compiled.critic_input(arr, self.config.action == "angle")
-        with torch.no_grad():
-            return self.actor.to_critic_input(torch.from_numpy(arr)).numpy().astype(np.float32)
+        return self.backend.critic_input(arr)
 
     def discount(self, steps: ArrayLike, terminated: ArrayLike) -> NDArray[np.float32]:
         """:func:`discount_for` with this agent's gamma."""
@@ -332,90 +416,35 @@ class DDPG:
         need = max(self.config.learning_starts, self.config.batch_size)
         return len(self.replay) >= need
 
-    def train_step(self) -> dict[str, float]:
+    def train_step(self) -> Logs:
         """``updates_per_step`` updates on fresh minibatches; mean logs, or {} if not ready."""
         if not self.ready or self.config.updates_per_step == 0:
             return {}
-        if self._compiled is not None:
-            rb, n, ups = self.replay, self.config.batch_size, self.config.updates_per_step
-            arrays = (rb.obs, rb.act, rb.reward, rb.next_obs, rb.discount)
-            # The kernel gathers the rows itself: the same index draws as sample(), no copies.
-            out = [self._compiled.update(*arrays, rb.sample_indices(n)) for _ in range(ups)]
-            self.updates += ups
-            return {k: sum(v) / ups for k, v in zip(_LOG_KEYS, zip(*out, strict=True), strict=True)}
+        rb, n = self.replay, self.config.batch_size
+        # Rows of the ring, drawn as ReplayBuffer.sample draws them; the backend gathers them.
         logs = [
-            self.update(self.replay.sample(self.config.batch_size))
+            self.backend.update(
+                Batch(rb.obs, rb.act, rb.reward, rb.next_obs, rb.discount, rb.sample_indices(n))
+            )
             for _ in range(self.config.updates_per_step)
         ]
+        self.updates += len(logs)
         return _mean_logs(logs)
 
-    def _clip(self, module: nn.Module) -> None:
-        if self.config.grad_clip > 0:
-            nn.utils.clip_grad_norm_(module.parameters(), self.config.grad_clip)
-
-    def update(self, sample: ReplaySample) -> dict[str, float]:
-        """One DDPG update on a minibatch (paper Fig. 3).
-
-        1. critic: minimise mean (y - Q(s, a))^2 over the replayed (s, a), with
-           y = r + discount Q'(s', mu'(s')) from the target networks (no gradient);
-        2. actor: minimise -mean Q(s, mu(s)) (the deterministic policy gradient), plus
-           direction_norm_penalty mean (|u| - 1)^2 for action "direction";
-        3. soft target updates with rate phi = target_rate (eq. 14).
+    def update(self, sample: ReplaySample) -> Logs:
+        """One DDPG update (:meth:`TorchBackend.update`) on a minibatch of B transitions.
 
         Returns losses/critic, losses/actor, values/q_mean (mean Q(s, a) before the step) and
         values/target_mean (mean y).
         """
-        if self._compiled is not None:
-            o, a, r, o2, d = (_numpy32(t) for t in sample)
-            out = self._compiled.update(o, a, r, o2, d, np.arange(o.shape[0], dtype=np.int64))
-            self.updates += 1
-            return {k: float(v) for k, v in zip(_LOG_KEYS, out, strict=True)}
-        obs, act, reward, next_obs, discount = sample
-        with torch.no_grad():
-            next_a = self.actor_target.to_critic_input(self.actor_target(next_obs))
-            y = td_target(reward, discount, self.critic_target(next_obs, next_a))
-
-        q = self.critic(obs, act)
-        critic_loss = torch.nn.functional.mse_loss(q, y)
-        self.critic_opt.zero_grad(set_to_none=True)
-        critic_loss.backward()
-        self._clip(self.critic)
-        self.critic_opt.step()
-
-        # The critic is only a fixed function here: freezing it skips its weight gradients.
-        self.critic.requires_grad_(False)
-        try:
-            raw = self.actor(obs)
-            actor_loss = -self.critic(obs, self.actor.to_critic_input(raw)).mean()
-            if self.config.action == "direction" and self.config.direction_norm_penalty > 0:
-                norm = torch.linalg.vector_norm(raw, dim=-1)
-                actor_loss = (
-                    actor_loss + self.config.direction_norm_penalty * ((norm - 1.0) ** 2).mean()
-                )
-            self.actor_opt.zero_grad(set_to_none=True)
-            actor_loss.backward()
-            self._clip(self.actor)
-            self.actor_opt.step()
-        finally:
-            self.critic.requires_grad_(True)
-
-        with torch.no_grad():
-            for targets, sources in self._soft_pairs:  # eq. 14 as one foreach op per network
-                torch._foreach_lerp_(targets, sources, self.config.target_rate)
+        o, a, r, o2, d = (_numpy32(t) for t in sample)
+        logs = self.backend.update(Batch(o, a, r, o2, d, np.arange(len(o), dtype=np.int64)))
         self.updates += 1
-        return {
-            "losses/critic": float(critic_loss.item()),
-            "losses/actor": float(actor_loss.item()),
-            "values/q_mean": float(q.detach().mean().item()),
-            "values/target_mean": float(y.mean().item()),
-        }
+        return logs
 
     def set_learning_rates(self, actor_lr: float, critic_lr: float) -> None:
         """Change both Adam learning rates (e.g. for a fine-tuning phase); keeps their moments."""
-        for group in self.actor_opt.param_groups:
-            group["lr"] = float(actor_lr)
-        for group in self.critic_opt.param_groups:
-            group["lr"] = float(critic_lr)
+        self.backend.state.set_learning_rates(actor_lr, critic_lr)
 
     # -- state
 
@@ -431,12 +460,7 @@ class DDPG:
             "obs_dim": self.obs_dim,
             "seed": self.seed,
             "config": dataclasses.asdict(self.config),
-            "actor": self.actor.state_dict(),
-            "critic": self.critic.state_dict(),
-            "actor_target": self.actor_target.state_dict(),
-            "critic_target": self.critic_target.state_dict(),
-            "actor_opt": self.actor_opt.state_dict(),
-            "critic_opt": self.critic_opt.state_dict(),
+            **self.backend.state_dict(),  # networks, targets, optimisers: STATE_KEYS
             "noise_rng": self._noise_rng.bit_generator.state,
             "noise": None,
             "updates": self.updates,
@@ -465,14 +489,7 @@ class DDPG:
                 f"checkpoint networks (obs_dim, action, hidden) = {theirs} do not match this "
                 f"agent's {mine}"
             )
-        self.actor.load_state_dict(state["actor"])
-        self.critic.load_state_dict(state["critic"])
-        self.actor_target.load_state_dict(state["actor_target"])
-        self.critic_target.load_state_dict(state["critic_target"])
-        self.actor_opt.load_state_dict(copy.deepcopy(state["actor_opt"]))
-        self.critic_opt.load_state_dict(copy.deepcopy(state["critic_opt"]))
-        if self._compiled is not None:
-            self._compiled.bind_optimizers()  # loading replaced the optimisers' state tensors
+        self.backend.load_state_dict({k: state[k] for k in STATE_KEYS})
         self.set_learning_rates(self.config.actor_lr, self.config.critic_lr)
         self._noise_rng.bit_generator.state = state["noise_rng"]
         noise = state["noise"]

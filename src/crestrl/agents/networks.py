@@ -19,6 +19,9 @@ from typing import Literal
 import torch
 from torch import nn
 
+from crestrl.envs.task import angle_to_psi
+from crestrl.fields.gradient import UNIT_EPS
+
 __all__ = ["ActionKind", "Actor", "Critic", "mlp"]
 
 ActionKind = Literal["angle", "direction"]
@@ -26,8 +29,6 @@ ActionKind = Literal["angle", "direction"]
 # Output layers start small (uniform +-3e-3, Lillicrap et al. 2016, the DDPG paper): the tanh of
 # the angle actor starts unsaturated and every Q starts near 0. The paper only says "He init".
 _OUT_INIT = 3e-3
-# Below this length the direction u / |u| is undefined; such rows point along +x instead.
-_ZERO_NORM = 1e-8
 
 
 def mlp(
@@ -105,17 +106,16 @@ class Actor(nn.Module):
     def to_direction(self, raw: torch.Tensor) -> torch.Tensor:
         """Unit force directions (B, 2) from raw actions.
 
-        angle: (cos psi, sin psi) with psi = pi (a + 1) (paper section 2.3); direction: u / |u|,
-        with (1, 0) where |u| is (numerically) zero.
+        The torch twin of :func:`crestrl.envs.task.action_to_direction`: angle gives
+        (cos psi, sin psi) with psi = pi (a + 1) (``angle_to_psi``, paper section 2.3); direction
+        gives u / |u|, and (0, 0), no force, where |u| <= UNIT_EPS, as the env reads such a vector.
         """
         if self.action == "angle":
-            psi = math.pi * (raw[..., 0] + 1.0)
+            psi = angle_to_psi(raw[..., 0])
             return torch.stack((torch.cos(psi), torch.sin(psi)), dim=-1)
         norm = torch.linalg.vector_norm(raw, dim=-1, keepdim=True)
-        unit = raw / norm.clamp_min(_ZERO_NORM)
-        fallback = torch.zeros_like(raw)
-        fallback[..., 0] = 1.0
-        return torch.where(norm > _ZERO_NORM, unit, fallback)
+        unit = raw / norm.clamp_min(UNIT_EPS)
+        return torch.where(norm > UNIT_EPS, unit, torch.zeros_like(raw))
 
     def to_critic_input(self, raw: torch.Tensor) -> torch.Tensor:
         """What Q(s, a) takes as a: a itself for "angle" (B, 1), the unit vector (B, 2) else."""

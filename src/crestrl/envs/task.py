@@ -13,14 +13,16 @@ R = w_l R_local + (1 - w_l) R_step (sections 2.3 and 3.2).
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
 from crestrl.config import Config, EnvConfig
+from crestrl.fields.gradient import unit
 from crestrl.world import Sensing
 
 __all__ = [
@@ -28,6 +30,7 @@ __all__ = [
     "FeatureGroup",
     "action_dim",
     "action_to_direction",
+    "angle_to_psi",
     "direction_to_action",
     "feature_bounds",
     "feature_groups",
@@ -172,12 +175,26 @@ def action_dim(mode: ActionMode | str) -> int:
     raise ValueError(f"unknown action mode {mode!r}; choose angle or direction")
 
 
+def angle_to_psi(a: Any) -> Any:
+    """Force angle psi = pi (a + 1) of an angle action a in [-1, 1] (paper section 2.3).
+
+    Plain arithmetic, so one rule serves NumPy arrays (the env), torch tensors (the torch
+    learner) and float32 arrays (the numba learner), each in its own precision.
+    """
+    return math.pi * (a + 1.0)
+
+
 def action_to_direction(actions: NDArray[np.floating], mode: ActionMode | str) -> F64:
     """Force directions (..., 2) from actions (..., A) (MODEL_NOTES 3.9).
 
-    ``'angle'``: a is clipped to [-1, 1] and psi = pi (a + 1), direction (cos psi, sin psi).
-    ``'direction'``: a / |a|, not clipped (the length carries no meaning, so clipping would
-    only bend the direction); an exact zero vector stays (0, 0), i.e. no self-driven force.
+    ``'angle'``: a is clipped to [-1, 1] and psi = :func:`angle_to_psi` (a), direction
+    (cos psi, sin psi). ``'direction'``: a / |a| (:func:`crestrl.fields.gradient.unit`), not
+    clipped (the length carries no meaning, so clipping would only bend the direction).
+
+    A vector no longer than ``UNIT_EPS`` (an exact zero included) gives (0, 0): no self-driven
+    force. That is what a rule policy without a cue sends to make its cell rest, and the
+    learners read their own outputs the same way, so nothing invents a direction (such as +x)
+    that the vector does not have.
     """
     a = np.asarray(actions, dtype=np.float64)
     if a.ndim == 0 or a.shape[-1] != action_dim(mode):
@@ -187,12 +204,9 @@ def action_to_direction(actions: NDArray[np.floating], mode: ActionMode | str) -
     if not np.isfinite(a).all():
         raise ValueError("actions contain NaN or inf")
     if mode == "angle":
-        psi = np.pi * (np.clip(a[..., 0], -1.0, 1.0) + 1.0)
+        psi = angle_to_psi(np.clip(a[..., 0], -1.0, 1.0))
         return np.stack([np.cos(psi), np.sin(psi)], axis=-1)
-    norm = np.hypot(a[..., 0], a[..., 1])[..., None]
-    out = np.zeros_like(a)
-    np.divide(a, norm, out=out, where=norm > 0.0)
-    return out
+    return unit(a)
 
 
 def direction_to_action(directions: NDArray[np.floating], mode: ActionMode | str) -> F64:
