@@ -1,5 +1,6 @@
 # Two commands do all set-up on a fresh machine with Python 3.11:
-#   make demo   -- creates .venv, installs crestrl, runs the main job
+#   make demo   -- creates .venv, installs crestrl with its 'train' extra, runs the main job
+#                  into runs/demo (which it owns: a second run replaces it once it has finished)
 #   make test   -- creates .venv, installs the dev extras, runs lint, type checks and tests
 PYTHON ?= python3.11
 VENV   ?= .venv
@@ -17,12 +18,18 @@ $(VENV)/.installed: $(BIN)/python pyproject.toml constraints.txt
 	$(PIP) install -q -c constraints.txt -e .
 	touch $@
 
-$(VENV)/.installed-dev: $(BIN)/python pyproject.toml constraints.txt
-	$(PIP) install -q -c constraints.txt -e '.[dev]'
+$(VENV)/.installed-train: $(BIN)/python pyproject.toml constraints.txt
+	$(PIP) install -q -c constraints.txt -e '.[train]'
 	touch $(VENV)/.installed $@
 
-demo: $(VENV)/.installed
-	$(BIN)/crestrl demo --out runs/demo
+$(VENV)/.installed-dev: $(BIN)/python pyproject.toml constraints.txt
+	$(PIP) install -q -c constraints.txt -e '.[dev]'
+	touch $(VENV)/.installed $(VENV)/.installed-train $@
+
+# The demo trains DDPG, so it needs the 'train' extra (torch). It owns runs/demo: --force
+# replaces the previous demo, and only once the new one is complete.
+demo: $(VENV)/.installed-train
+	$(BIN)/crestrl demo --out runs/demo --force
 
 lint: $(VENV)/.installed-dev
 	$(BIN)/ruff check src tests benchmarks

@@ -7,6 +7,7 @@ detected before anything is written.
 from __future__ import annotations
 
 import argparse
+import errno
 import os
 import sys
 from collections.abc import Sequence
@@ -17,6 +18,11 @@ from crestrl import __version__
 from crestrl.errors import ConfigError, CrestrlError
 
 EXIT_USAGE = 2
+
+#: Write errors the user can fix (disk full, read-only file system, permissions): one line.
+_WRITE_ERRNOS = frozenset(
+    {errno.ENOSPC, errno.EROFS, errno.EACCES, errno.EPERM, errno.EDQUOT, errno.EFBIG}
+)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -301,10 +307,18 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _check_out(out: Path, force: bool) -> None:
+    """Before any work: ``out`` may be replaced (or ``force``), and can be created and written."""
+    from crestrl.io.rundir import check_can_write, check_writable
+
+    check_can_write(out, force)
+    check_writable(out)
+
+
 def _cmd_simulate(args: argparse.Namespace) -> int:
-    from crestrl.config import load_config
+    from crestrl.config import check_memory, load_config
     from crestrl.experiments.runs import write_simulation
-    from crestrl.io.rundir import check_can_write
+    from crestrl.experiments.simulate import DEFAULT_BATCH
 
     overrides = list(args.overrides)
     if args.seed is not None:
@@ -320,7 +334,14 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         raise CrestrlError(
             f"--c3a-every: scenario {config.scenario.name!r} has no C3a field (c3a.enabled = false)"
         )
-    check_can_write(args.out, args.force)
+    check_memory(
+        config,
+        f"simulate --episodes {args.episodes}",
+        worlds=min(DEFAULT_BATCH, args.episodes),
+        episodes=args.episodes,
+        saved_trajectories=args.save_trajectories,
+    )
+    _check_out(args.out, args.force)
     summary = write_simulation(
         config,
         policy=args.policy,
@@ -353,27 +374,35 @@ def _cmd_train(args: argparse.Namespace) -> int:
         return train_command(None, args.resume, resume=True, progress=not args.quiet)
     if not args.config or args.out is None:
         raise CrestrlError("train needs CONFIG and --out RUN (or --resume RUN)")
-    from crestrl.config import load_config
-    from crestrl.io.rundir import check_can_write
+    from crestrl.config import check_memory, load_config
 
     overrides = list(args.overrides)
     if args.seed is not None:
         overrides.append(f"seed={args.seed}")
     config = load_config(args.config, overrides)
-    check_can_write(args.out, args.force)
+    check_memory(config, "train", worlds=config.train.n_worlds, training=True)
+    _check_out(args.out, args.force)
     return train_command(
         config, args.out, force=args.force, progress=not args.quiet, command=_command_line()
     )
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from crestrl.config import check_memory, load_config
     from crestrl.experiments.runs import evaluate_command
-    from crestrl.io.rundir import check_can_write
+    from crestrl.experiments.simulate import DEFAULT_BATCH
 
-    out = args.out if args.out is not None else args.run / "eval"
+    out = args.out = args.out if args.out is not None else args.run / "eval"
     if not (args.run / "config.toml").is_file():
         raise CrestrlError(f"{args.run} is not a run directory (no config.toml)")
-    check_can_write(out, args.force)
+    # The learned policy and the agent-based model each run every episode.
+    check_memory(
+        load_config(args.run / "config.toml"),
+        f"evaluate --episodes {args.episodes}",
+        worlds=min(DEFAULT_BATCH, args.episodes),
+        episodes=2 * args.episodes,
+    )
+    _check_out(out, args.force)
     return evaluate_command(
         args.run,
         out,
@@ -385,10 +414,19 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
+    from crestrl.config import check_memory, load_config
     from crestrl.experiments.demo import run_demo
-    from crestrl.io.rundir import check_can_write
+    from crestrl.experiments.simulate import DEFAULT_BATCH
 
-    check_can_write(args.out, args.force)
+    episodes = max(args.episodes, 2 * args.eval_episodes)
+    check_memory(
+        load_config("single_leader"),
+        "demo",
+        worlds=min(DEFAULT_BATCH, episodes),
+        episodes=episodes,
+        training=True,
+    )
+    _check_out(args.out, args.force)
     run_demo(
         args.out,
         episodes=args.episodes,
@@ -403,7 +441,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 def _cmd_render(args: argparse.Namespace) -> int:
     from crestrl.experiments.runs import render_command
+    from crestrl.io.rundir import check_writable
 
+    check_writable(args.out)
     return render_command(
         list(args.inputs),
         args.out,
@@ -420,8 +460,10 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
     from crestrl.experiments.reproduce import parse_runs, reproduce
+    from crestrl.io.rundir import check_writable
 
     runs = parse_runs(args.runs)
+    check_writable(args.out)
     targets = list(args.targets)
     if args.rule_only and any(t in ("fig4", "figS1", "all") for t in targets):
         raise ConfigError("--rule-only has nothing to show for fig4/figS1 (they are learned)")
@@ -444,14 +486,13 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 def _cmd_bench(args: argparse.Namespace) -> int:
     from crestrl.experiments.bench import SECTIONS, write_bench
-    from crestrl.io.rundir import check_can_write
 
     if args.quick and args.smoke:
         raise CrestrlError("--quick and --smoke exclude each other")
     for name in args.only:
         if name not in SECTIONS:
             raise CrestrlError(f"--only {name!r}: expected one of {', '.join(SECTIONS)}")
-    check_can_write(args.out, args.force)
+    _check_out(args.out, args.force)
     level = "smoke" if args.smoke else "quick" if args.quick else "full"
     result = write_bench(
         args.out,
@@ -514,6 +555,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(COMMANDS[args.command](args))
     except CrestrlError as exc:
         print(f"crestrl: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as exc:
+        if exc.errno not in _WRITE_ERRNOS:
+            raise
+        # Staged outputs are removed on the way out, so the previous output is still intact.
+        # A failed write() names no file; the command's output is then the one to name.
+        where = exc.filename if exc.filename is not None else getattr(args, "out", None)
+        where = where if where is not None else "the output"
+        print(f"crestrl: error: cannot write {where}: {exc.strerror or exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print("crestrl: interrupted; nothing was moved into the output directory", file=sys.stderr)

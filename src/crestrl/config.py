@@ -13,7 +13,9 @@ table before validation, so they are checked exactly like the file.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
+import os
 import tomllib
 import typing
 from collections.abc import Mapping, Sequence
@@ -43,10 +45,25 @@ __all__ = [
     "StartConfig",
     "TrainConfig",
     "apply_overrides",
+    "available_memory",
     "bundled_scenarios",
+    "check_memory",
+    "estimate_memory",
     "load_config",
     "resolve_config",
 ]
+
+
+#: Largest physics.dt allowed (see PhysicsConfig.dt for the reason).
+MAX_PARTICLE_DT = 0.2
+#: Most FTCS substeps of one particle step (physics.dt / c3a.dt): each costs a pass over the grid.
+MAX_C3A_SUBSTEPS = 10_000
+#: Most grid intervals along the box side: beyond, the grid alone outgrows any memory.
+MAX_GRID_INTERVALS = 1_000_000
+#: Most FTCS steps of the Sdf1 warm-up (sdf1.warmup_time / sdf1.dt), each a pass over the grid.
+MAX_SDF1_SUBSTEPS = 10_000_000
+#: sdf1.warmup_time is at most this many box diffusion times box.size^2 / sdf1.diffusivity.
+MAX_WARMUP_DIFFUSION_TIMES = 100.0
 
 
 def _f(default: Any, doc: str, **limits: Any) -> Any:
@@ -126,7 +143,14 @@ class PlacodeConfig:
 
 @dataclass(frozen=True)
 class PhysicsConfig:
-    dt: float = _f(0.1, "Particle time step (paper: 0.1).", gt=0.0)
+    dt: float = _f(
+        0.1,
+        "Particle time step (paper: 0.1). At most 0.2: the contact repulsion (eq. 2) is stiff, "
+        "and with the default contact parameters a step of 0.27 or more lets a colliding pair "
+        "overlap deeply within one step and throws the cells out of the box (leaders_cil).",
+        gt=0.0,
+        max=MAX_PARTICLE_DT,
+    )
     mass: float = _f(1.0, "Cell mass m (paper: 1).", gt=0.0)
     tau: float = _f(0.5, "Damping relaxation time; drag force -(m/tau) v (paper: 0.5).", gt=0.0)
     force_law: Literal["constant", "proportional"] = _f(
@@ -173,7 +197,10 @@ class Sdf1Config:
     source_value: float = _f(1.0, "Value held on the nodes a placode covers (paper: 1).", gt=0.0)
     warmup_time: float = _f(
         1.0,
-        "Diffusion time before the field is frozen (MODEL_NOTES 3.3; the code used 1).",
+        "Diffusion time before the field is frozen (MODEL_NOTES 3.3; the code used 1). At "
+        "most 100 box.size^2 / diffusivity (1e4 for the default box): by then the field has "
+        "reached its steady state, so a longer warm-up changes nothing and only costs time "
+        "(warmup_time / dt grid passes before the first step).",
         gt=0.0,
     )
 
@@ -541,9 +568,21 @@ def bundled_scenarios() -> list[str]:
 def _read_source(source: str | Path) -> tuple[dict[str, Any], str]:
     path = Path(source)
     if path.suffix == ".toml" or path.exists():
+        if path.is_dir():
+            raise ConfigError(f"config file {str(source)!r} is a directory; give a .toml file")
         if not path.is_file():
             raise ConfigError(f"config file {str(source)!r} does not exist")
-        text = path.read_text(encoding="utf-8")
+        try:
+            text = path.read_text(encoding="utf-8")
+        except UnicodeDecodeError as exc:
+            raise ConfigError(
+                f"config file {str(source)!r} is not UTF-8 text (byte 0x{exc.object[exc.start]:02x}"
+                f" at offset {exc.start}); TOML files must be UTF-8"
+            ) from None
+        except OSError as exc:
+            raise ConfigError(
+                f"config file {str(source)!r} cannot be read ({exc.strerror or exc})"
+            ) from None
         label = str(path)
     else:
         name = str(source)
@@ -700,11 +739,21 @@ def _validate(cfg: Config) -> None:
     if cfg.n_cells < 1:
         raise ConfigError("leaders.count + followers.count must be at least 1")
     substeps = cfg.physics.dt / cfg.c3a.dt
+    if substeps > MAX_C3A_SUBSTEPS:
+        raise ConfigError(
+            f"physics.dt / c3a.dt = {substeps:g} diffusion substeps per particle step; at most "
+            f"{MAX_C3A_SUBSTEPS} (each is a pass over the grid)"
+        )
     if abs(substeps - round(substeps)) > 1e-9 or round(substeps) < 1:
         raise ConfigError(
             f"physics.dt / c3a.dt = {substeps:g} must be a whole number of diffusion substeps"
         )
     ratio = cfg.box.size / cfg.grid.spacing
+    if not ratio <= MAX_GRID_INTERVALS:  # also inf, e.g. box.size = 1e308
+        raise ConfigError(
+            f"box.size / grid.spacing = {ratio:g} grid intervals per side; at most "
+            f"{MAX_GRID_INTERVALS} (the fields hold (size / spacing + 1)^2 nodes)"
+        )
     if abs(ratio - round(ratio)) > 1e-9:
         raise ConfigError(
             f"box.size / grid.spacing = {ratio:g} must be a whole number of grid intervals"
@@ -712,6 +761,18 @@ def _validate(cfg: Config) -> None:
     check_stability(
         cfg.sdf1.diffusivity, cfg.sdf1.dt, cfg.grid.spacing, cfg.sdf1.decay, name="sdf1"
     )
+    longest = MAX_WARMUP_DIFFUSION_TIMES * cfg.box.size**2 / cfg.sdf1.diffusivity
+    if cfg.sdf1.warmup_time > longest:
+        raise ConfigError(
+            f"sdf1.warmup_time = {cfg.sdf1.warmup_time:g} is out of range; it must be <= "
+            f"{longest:g} ({MAX_WARMUP_DIFFUSION_TIMES:g} box.size^2 / sdf1.diffusivity): the "
+            "field is at its steady state by then, a longer warm-up only costs time"
+        )
+    if cfg.sdf1.warmup_time / cfg.sdf1.dt > MAX_SDF1_SUBSTEPS:
+        raise ConfigError(
+            f"sdf1.warmup_time / sdf1.dt = {cfg.sdf1.warmup_time / cfg.sdf1.dt:g} warm-up steps; "
+            f"at most {MAX_SDF1_SUBSTEPS:g} (each is a pass over the grid)"
+        )
     if cfg.c3a.leader_sources == "leaders" and cfg.c3a.sensing == "ring":
         raise ConfigError(
             "c3a.leader_sources = 'leaders' needs c3a.sensing = 'others' (the ring reads the "
@@ -772,6 +833,103 @@ def _validate(cfg: Config) -> None:
                         f"start.positions[{i}] = {list(p)} touches placode {k} (distance "
                         f"{math.dist(p, q):.3g} <= {contact})"
                     )
+
+
+# ----------------------------------------------------------------------------- memory
+
+#: Bytes held per finished episode in a simulation's results (Python objects), per NC cell.
+_EPISODE_BYTES, _EPISODE_CELL_BYTES = 400, 40
+#: Bytes of one saved trajectory frame per particle (positions, velocities, state, copies).
+_FRAME_PARTICLE_BYTES = 80
+#: Copies of every network parameter a DDPG learner holds: actor and critic, their targets,
+#: gradients and Adam's two moments, and the numba backend's float32 mirrors.
+_PARAMETER_COPIES = 12
+
+
+def _mlp_parameters(sizes: Sequence[int]) -> int:
+    return sum((a + 1) * b for a, b in itertools.pairwise(sizes))
+
+
+def estimate_memory(
+    cfg: Config,
+    *,
+    worlds: int = 1,
+    episodes: int = 0,
+    saved_trajectories: int = 0,
+    training: bool = False,
+) -> dict[str, int]:
+    """Bytes a run of ``cfg`` will allocate, by part: an upper estimate made from the config
+    alone, before any work, so that a run that cannot fit is refused at once.
+
+    ``worlds``: boxes stepped together; ``episodes``: finished episodes kept in memory (a
+    simulation or evaluation); ``saved_trajectories``: episodes whose frames are kept;
+    ``training``: add the replay memories and networks of the DDPG learners.
+    """
+    nodes = (round(cfg.box.size / cfg.grid.spacing) + 1) ** 2
+    nc, m = cfg.n_cells, cfg.n_cells + len(cfg.placode_positions())
+    # Sdf1: the field, its work buffer and the source table; C3a: the shared field, one per
+    # sensing cell for sensing 'others', the leader-made one and the work buffers.
+    per_world = 0
+    if cfg.c3a.enabled:
+        own = nc if cfg.c3a.sensing == "others" else 0
+        per_world = (2 + own) * nodes * 8
+    parts = {
+        "fields": 3 * nodes * 8 + (worlds + 1) * per_world,
+        "episodes": episodes * (_EPISODE_BYTES + _EPISODE_CELL_BYTES * nc),
+        "trajectories": saved_trajectories
+        * (cfg.episode.max_steps + 1)
+        * m
+        * _FRAME_PARTICLE_BYTES,
+    }
+    if training:
+        obs, act = 6, 2  # at most: position, sdf1 and c3a directions; a direction action
+        replay = params = 0
+        kinds = [("leaders", cfg.leader_agent), ("followers", cfg.follower_agent)]
+        for kind, agent in kinds:
+            if getattr(cfg, kind).count == 0:
+                continue
+            replay += agent.memory_size * (2 * obs + act + 2) * 4
+            hidden = list(agent.hidden)
+            n = _mlp_parameters([obs, *hidden, act]) + _mlp_parameters([obs + act, *hidden, 1])
+            # Activations of one minibatch (forward and backward) beside the parameter copies.
+            params += n * _PARAMETER_COPIES * 4 + agent.batch_size * sum(hidden) * 4 * 8
+        parts["replay memory"] = replay
+        parts["networks"] = params
+    return parts
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available to a new allocation (Linux MemAvailable), or None if unknown."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (OSError, ValueError, AttributeError):
+        return None
+
+
+def _gib(n: float) -> str:
+    return f"{n / 2**30:.3g} GiB"
+
+
+def check_memory(cfg: Config, what: str, **sizes: Any) -> None:
+    """Refuse, with one line naming the estimate and the memory available, a run whose
+    :func:`estimate_memory` (``sizes`` are its keywords) exceeds the memory available."""
+    parts = estimate_memory(cfg, **sizes)
+    total = sum(parts.values())
+    free = available_memory()
+    if free is None or total <= free:
+        return
+    largest = max(parts, key=lambda k: parts[k])
+    raise ConfigError(
+        f"{what} needs about {_gib(total)} of memory ({largest}: {_gib(parts[largest])}), more "
+        f"than the {_gib(free)} available; make the run smaller"
+    )
 
 
 def _check_point(p: Sequence[float], key: str, size: float, diameter: float) -> None:

@@ -239,26 +239,34 @@ def test_train_usage_errors(tmp_path):
     assert proc.returncode == 2 and "not a run directory" in proc.stderr
 
 
-def test_demo_end_to_end_on_a_tiny_budget(tmp_path):
+def test_demo_end_to_end_on_a_tiny_budget(tmp_path, capsys):
+    from crestrl.experiments.runs import run_trajectory_files
+
     out = tmp_path / "demo"
-    code = main(
-        [
-            "demo",
-            "--out",
-            str(out),
-            "--episodes",
-            "5",
-            "--train-steps",
-            "20000",
-            "--eval-episodes",
-            "4",
-            "--quiet",
-        ]
-    )
-    assert code == 0
+    args = ["demo", "--out", str(out), "--episodes", "5", "--train-steps", "20000"]
+    args += ["--eval-episodes", "4", "--quiet"]
+    assert main(args) == 0
     assert (out / "demo.png").stat().st_size > 1000
     assert (out / "single_leader" / "final" / "leader.pt").is_file()
     summary = json.loads((out / "single_leader" / "eval" / "summary.json").read_text())
     assert len(summary["arrival_steps"]) == 4
     assert (out / "single_leader" / "eval" / "figS1_arrival_steps.png").is_file()
     assert not list(tmp_path.glob(".demo.staging*"))
+    # Trajectories lie where `crestrl render DIR` looks, each beside the config it ran with.
+    assert list(run_trajectory_files(out)) == [0]
+    for name in ("leaders_cil", "leaders_coa"):
+        assert list(run_trajectory_files(out / name)) == [0]
+        assert f'name = "{name}"' in (out / name / "config.toml").read_text()
+    # Every path the demo prints exists once it has finished (none inside its staging folder).
+    printed = capsys.readouterr().out
+    assert ".staging" not in printed
+    named = [w.strip(",;") for w in printed.split() if str(tmp_path) in w]
+    assert len(named) >= 8
+    for word in named:
+        assert (tmp_path / word.split(str(tmp_path) + "/")[1]).exists(), word
+    # A second demo into the same folder is refused without --force and replaces it with it.
+    first = (out / "summary.json").read_bytes()
+    assert main(args) == 2
+    assert main([*args, "--force"]) == 0
+    assert (out / "summary.json").read_bytes() == first
+    assert not list(tmp_path.glob(".demo.*"))

@@ -1,4 +1,15 @@
-"""The main job of ``make demo``: a baseline simulation of the agent-based model with a figure."""
+"""The main job of ``make demo``: a baseline simulation of the agent-based model with a figure,
+then DDPG trained on ``single_leader`` and evaluated against it.
+
+Layout of OUT (every folder with a ``config.toml`` is a run directory that ``crestrl render``
+and ``crestrl evaluate`` accept):
+
+- ``config.toml``, ``run.json``, ``summary.json``, ``demo.png`` and ``trajectories/
+  episode_0000.npz`` (.extxyz): the agent-based model on ``single_leader``;
+- ``leaders_cil/``, ``leaders_coa/``: one episode each from the same start, with its
+  trajectory in ``trajectories/``;
+- ``single_leader/``: the DDPG run, its evaluation in ``single_leader/eval/``.
+"""
 
 from __future__ import annotations
 
@@ -8,12 +19,16 @@ import numpy as np
 
 from crestrl.config import load_config
 from crestrl.experiments import figures
-from crestrl.experiments.runs import evaluate_command, train_command, write_run_metadata
+from crestrl.experiments.runs import (
+    evaluate_command,
+    save_run_trajectory,
+    train_command,
+    write_run_metadata,
+)
 from crestrl.experiments.simulate import simulate
 from crestrl.fields.gradient import gradient_at, unit
 from crestrl.io import atomic
 from crestrl.io.rundir import staged_run_dir
-from crestrl.io.trajectory import save_npz, write_extxyz
 from crestrl.policies import GradientPolicy
 from crestrl.world import World
 
@@ -32,17 +47,19 @@ def run_demo(
     ``single_leader`` for ``train_steps`` env steps, evaluated on ``eval_episodes`` starts."""
     single = load_config("single_leader", [f"seed={seed}"])
     print(f"[1/5] agent-based model, single_leader, {episodes} episodes")
-    res = simulate(single, lambda w: GradientPolicy(w.w_local), episodes, seed)
+    res = simulate(single, lambda w: GradientPolicy(w.w_local), episodes, seed, save_trajectories=1)
     summary = {"single_leader": res.summary()}
     steps = [s for e in res.arrival_steps for s in e if s is not None]
 
     trajs = {}
+    configs = {}
     for k, name in enumerate(("leaders_cil", "leaders_coa")):
         print(f"[{k + 2}/5] agent-based model, {name}, one episode with trajectory")
         cfg = load_config(name, [f"seed={seed}"])
         # episode 0 of the same seed: the same initial configuration for both cases
         one = simulate(cfg, lambda w: GradientPolicy(w.w_local), 1, seed, save_trajectories=1)
         trajs[name] = one.episodes[0].trajectory
+        configs[name] = cfg
         summary[name] = {
             "arrival_steps": one.episodes[0].arrival_steps,
             "steps": one.episodes[0].steps,
@@ -71,7 +88,7 @@ def run_demo(
         cfg = load_config("single_leader", [f"seed={seed}", f"train.total_env_steps={train_steps}"])
         write_run_metadata(run, cfg, command=["crestrl", "demo"], kind="train")
         print(f"[4/5] DDPG on single_leader, {train_steps} env steps")
-        train_command(cfg, run, progress=progress, existing=True)
+        train_command(cfg, run, progress=progress, existing=True, shown_as=out / "single_leader")
         print(f"[5/5] evaluation on {eval_episodes} starts against the agent-based model")
         evaluate_command(
             run,
@@ -83,15 +100,26 @@ def run_demo(
         )
         with atomic.atomic_path(stage / "demo.png") as tmp:
             fig.savefig(tmp, dpi=110, format="png")
+        first = res.episodes[0].trajectory
+        assert first is not None
+        written = [save_run_trajectory(stage, 0, first)]
         for name, traj in trajs.items():
             assert traj is not None
-            save_npz(traj, stage / f"{name}.npz")
-            write_extxyz(traj, stage / f"{name}.extxyz")
+            (stage / name).mkdir()
+            write_run_metadata(stage / name, configs[name], command=["crestrl", "demo"], episodes=1)
+            written.append(save_run_trajectory(stage / name, 0, traj))
+    # Printed once the staging directory has become OUT: these paths exist now.
     mean = float(np.mean(steps)) if steps else float("nan")
     print(f"agent-based single_leader mean arrival {mean:.2f} steps over {len(steps)} arrivals")
     print(f"baseline figure: {out / 'demo.png'}; summary: {out / 'summary.json'}")
+    shown = [out / p.relative_to(stage) for p in written]
+    print(f"trajectories (.npz, .extxyz for OVITO): {', '.join(map(str, shown))}")
     ev = out / "single_leader" / "eval"
     print(
-        f"DDPG: {ev / 'summary.json'}, {ev / 'fig4_directions.png'}, "
-        f"{ev / 'figS1_arrival_steps.png'}"
+        f"DDPG: {out / 'single_leader' / 'final'}; evaluation: {ev / 'summary.json'}, "
+        f"{ev / 'fig4_directions.png'}, {ev / 'figS1_arrival_steps.png'}"
+    )
+    print(
+        f"videos: crestrl render {out} --out single_leader.mp4; crestrl render "
+        f"{out / 'leaders_cil'} {out / 'leaders_coa'} --out cil_vs_coa.mp4"
     )

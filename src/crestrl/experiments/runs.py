@@ -17,13 +17,14 @@ from crestrl.config import Config
 from crestrl.experiments.simulate import EpisodeResult, simulate
 from crestrl.io import atomic
 from crestrl.io.rundir import staged_run_dir
-from crestrl.io.trajectory import save_npz, write_extxyz
+from crestrl.io.trajectory import Trajectory, save_npz, write_extxyz
 from crestrl.policies import make_policy
 
 __all__ = [
     "environment_info",
     "render_command",
     "run_trajectory_files",
+    "save_run_trajectory",
     "write_run_metadata",
     "write_simulation",
 ]
@@ -124,14 +125,20 @@ def write_simulation(
             for i, s in enumerate(ep.arrival_steps):
                 rows.append((k, i, kinds[i], s))
         atomic.write_csv(stage / "arrivals.csv", ["episode", "cell", "kind", "arrival_step"], rows)
-        if save_trajectories:
-            (stage / TRAJECTORY_DIR).mkdir()
-            for k, ep in enumerate(result.episodes[:save_trajectories]):
-                assert ep.trajectory is not None
-                stem = stage / TRAJECTORY_DIR / _EPISODE_STEM.format(k)
-                save_npz(ep.trajectory, stem.with_suffix(".npz"))
-                write_extxyz(ep.trajectory, stem.with_suffix(".extxyz"))
+        for k, ep in enumerate(result.episodes[:save_trajectories]):
+            assert ep.trajectory is not None
+            save_run_trajectory(stage, k, ep.trajectory)
     return summary
+
+
+def save_run_trajectory(run: Path, episode: int, traj: Trajectory) -> Path:
+    """Write episode ``episode``'s trajectory where :func:`run_trajectory_files` finds it:
+    ``run/trajectories/episode_XXXX.npz`` and ``.extxyz``; returns the ``.npz`` path."""
+    stem = run / TRAJECTORY_DIR / _EPISODE_STEM.format(episode)
+    stem.parent.mkdir(exist_ok=True)
+    save_npz(traj, stem.with_suffix(".npz"))
+    write_extxyz(traj, stem.with_suffix(".extxyz"))
+    return stem.with_suffix(".npz")
 
 
 def run_trajectory_files(run: Path) -> dict[int, Path]:
@@ -277,10 +284,12 @@ def train_command(
     progress: bool = True,
     command: list[str] | None = None,
     existing: bool = False,
+    shown_as: Path | None = None,
 ) -> int:
     """``crestrl train``: create (or continue) a run directory and train into it.
 
     ``existing``: ``out`` was prepared by the caller (metadata written) and is used as is.
+    ``shown_as``: the path to print for ``out`` (when ``out`` is inside a staging directory).
     """
     import shutil
 
@@ -323,7 +332,8 @@ def train_command(
         bar.update(trainer.c.env_steps - seen[0])
     print(
         f"trained {config.scenario.name}: {trainer.c.env_steps} env steps, "
-        f"{trainer.c.episodes} episodes, {trainer.c.wall_seconds / 60:.1f} min -> {out / 'final'}"
+        f"{trainer.c.episodes} episodes, {trainer.c.wall_seconds / 60:.1f} min -> "
+        f"{(shown_as if shown_as is not None else out) / 'final'}"
     )
     return 0
 

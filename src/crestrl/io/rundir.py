@@ -11,15 +11,16 @@ from __future__ import annotations
 import os
 import secrets
 import shutil
+import tempfile
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from crestrl.errors import OutputExistsError
+from crestrl.errors import CrestrlError, OutputExistsError
 from crestrl.io.atomic import fsync_dir
 
-__all__ = ["check_can_write", "staged_run_dir"]
+__all__ = ["check_can_write", "check_writable", "staged_run_dir"]
 
 StrPath = str | os.PathLike[str]
 
@@ -48,6 +49,30 @@ def check_can_write(out: StrPath, force: bool = False) -> None:
     reason = _refusal(Path(out))
     if reason is not None:
         raise OutputExistsError(f"{reason}; pass --force to overwrite it or choose another --out")
+
+
+def check_writable(out: StrPath) -> None:
+    """Raise :class:`~crestrl.errors.CrestrlError` in one line if ``out`` could not be created
+    and written: a parent that is a file, a read-only file system, no permission.
+
+    Tries what a run will do, creating and deleting a small file in the folder that will hold
+    ``out`` (the nearest existing one), so a CLI learns this before starting long work.
+    """
+    target = Path(os.path.abspath(out))
+    folder = target.parent
+    while not os.path.lexists(folder):
+        folder = folder.parent
+    if not folder.is_dir():
+        raise CrestrlError(f"cannot create output {out}: {folder} is not a directory")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=f".{target.name}.probe-", dir=folder)
+        try:
+            os.write(fd, b"crestrl")
+        finally:
+            os.close(fd)
+            os.unlink(probe)
+    except OSError as exc:
+        raise CrestrlError(f"cannot write output {out}: {folder}: {exc.strerror or exc}") from None
 
 
 def _new_sibling_dir(target: Path, tag: str) -> Path:

@@ -9,9 +9,14 @@ the velocity-independent part,
     r(t+dt)  = r(t) + v_half dt                                        (eq. 6)
     v(t+dt)  = (v_half + f(t+dt) dt / 2) / (1 + dt / (2 tau))          (eq. 7, solved for v)
 
-This keeps the scheme second order and explicit in positions, is stable for any dt / tau, and
-has the exact terminal speed |f| tau (a free cell under the constant force A0 reaches
-A0 tau / m; MODEL_NOTES 3.7 documents the choice). The authors' code used one force
+This keeps the scheme second order and explicit in positions, and has the exact terminal
+speed |f| tau (a free cell under the constant force A0 reaches A0 tau / m; MODEL_NOTES 3.7
+documents the choice). The damping alone is stable for any dt / tau (the velocity factor
+(1 - dt / 2 tau) / (1 + dt / 2 tau) has modulus below one), but the contact forces in f are
+explicit, and the stiff exponential repulsion of eq. 2 needs a step short against a collision:
+with the default contact parameters, collisions throw cells out of the box from dt = 0.2
+(leaders_followers) or 0.27 (leaders_cil) on. The config therefore bounds physics.dt, and a
+simulation whose state blows up stops with an error. The authors' code used one force
 evaluation per step (semi-implicit Euler) instead.
 """
 
