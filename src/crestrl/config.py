@@ -55,7 +55,7 @@ __all__ = [
 
 
 #: Largest physics.dt allowed (see PhysicsConfig.dt for the reason).
-MAX_PARTICLE_DT = 0.2
+MAX_PARTICLE_DT = 0.15
 #: Most FTCS substeps of one particle step (physics.dt / c3a.dt): each costs a pass over the grid.
 MAX_C3A_SUBSTEPS = 10_000
 #: Most grid intervals along the box side: beyond, the grid alone outgrows any memory.
@@ -145,9 +145,10 @@ class PlacodeConfig:
 class PhysicsConfig:
     dt: float = _f(
         0.1,
-        "Particle time step (paper: 0.1). At most 0.2: the contact repulsion (eq. 2) is stiff, "
-        "and with the default contact parameters a step of 0.27 or more lets a colliding pair "
-        "overlap deeply within one step and throws the cells out of the box (leaders_cil).",
+        "Particle time step (paper: 0.1). At most 0.15: contacts (eq. 2) are stiff and "
+        "integrated explicitly; with the default contact parameters a step of 0.2 "
+        "(leaders_followers) or 0.27 (leaders_cil) lets colliding cells overlap deeply within "
+        "one step and throws them out of the box.",
         gt=0.0,
         max=MAX_PARTICLE_DT,
     )
@@ -837,8 +838,9 @@ def _validate(cfg: Config) -> None:
 
 # ----------------------------------------------------------------------------- memory
 
-#: Bytes held per finished episode in a simulation's results (Python objects), per NC cell.
-_EPISODE_BYTES, _EPISODE_CELL_BYTES = 400, 40
+#: Bytes held per finished episode of a simulation, and per NC cell of it: the Python objects
+#: of the results, of the summary and of the CSV rows, all in memory before they are written.
+_EPISODE_BYTES, _EPISODE_CELL_BYTES = 400, 150
 #: Bytes of one saved trajectory frame per particle (positions, velocities, state, copies).
 _FRAME_PARTICLE_BYTES = 80
 #: Copies of every network parameter a DDPG learner holds: actor and critic, their targets,

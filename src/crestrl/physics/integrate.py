@@ -15,8 +15,8 @@ documents the choice). The damping alone is stable for any dt / tau (the velocit
 (1 - dt / 2 tau) / (1 + dt / 2 tau) has modulus below one), but the contact forces in f are
 explicit, and the stiff exponential repulsion of eq. 2 needs a step short against a collision:
 with the default contact parameters, collisions throw cells out of the box from dt = 0.2
-(leaders_followers) or 0.27 (leaders_cil) on. The config therefore bounds physics.dt, and a
-simulation whose state blows up stops with an error. The authors' code used one force
+(leaders_followers) or 0.27 (leaders_cil) on. The config therefore allows physics.dt <= 0.15,
+and a simulation whose state blows up stops with an error. The authors' code used one force
 evaluation per step (semi-implicit Euler) instead.
 """
 
