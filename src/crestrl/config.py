@@ -67,7 +67,8 @@ MAX_WARMUP_DIFFUSION_TIMES = 100.0
 
 
 def _f(default: Any, doc: str, **limits: Any) -> Any:
-    """A dataclass field with a docstring and optional numeric limits (min, max, gt, lt)."""
+    """A dataclass field with a docstring and optional numeric limits (min, max, gt, lt);
+    ``why``, if given, is the reason for the limits, told with a refusal."""
     return field(default=default, metadata={"doc": doc, **limits})
 
 
@@ -151,6 +152,7 @@ class PhysicsConfig:
         "one step and throws them out of the box.",
         gt=0.0,
         max=MAX_PARTICLE_DT,
+        why="contacts are integrated explicitly and throw cells out of the box from dt = 0.2",
     )
     mass: float = _f(1.0, "Cell mass m (paper: 1).", gt=0.0)
     tau: float = _f(0.5, "Damping relaxation time; drag force -(m/tau) v (paper: 0.5).", gt=0.0)
@@ -697,14 +699,15 @@ def _check_limits(meta: Mapping[str, Any], value: Any, key: str) -> None:
         return
     lo, hi = meta.get("min"), meta.get("max")
     gt, lt = meta.get("gt"), meta.get("lt")
+    why = f" ({meta['why']})" if "why" in meta else ""
     if lo is not None and value < lo:
-        raise ConfigError(f"{key} = {value!r} is out of range; it must be >= {lo}")
+        raise ConfigError(f"{key} = {value!r} is out of range; it must be >= {lo}{why}")
     if hi is not None and value > hi:
-        raise ConfigError(f"{key} = {value!r} is out of range; it must be <= {hi}")
+        raise ConfigError(f"{key} = {value!r} is out of range; it must be <= {hi}{why}")
     if gt is not None and value <= gt:
-        raise ConfigError(f"{key} = {value!r} is out of range; it must be > {gt}")
+        raise ConfigError(f"{key} = {value!r} is out of range; it must be > {gt}{why}")
     if lt is not None and value >= lt:
-        raise ConfigError(f"{key} = {value!r} is out of range; it must be < {lt}")
+        raise ConfigError(f"{key} = {value!r} is out of range; it must be < {lt}{why}")
 
 
 def _build(cls: Any, raw: Any, prefix: str) -> Any:

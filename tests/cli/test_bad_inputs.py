@@ -99,7 +99,7 @@ def test_config_path_that_is_a_directory(tmp_path, capsys, no_work, name):
     [
         ("box.size=1e308", ["box.size / grid.spacing", "at most"]),
         ("box.size=inf", ["box.size", "finite"]),
-        ("physics.dt=50", ["physics.dt", "<= 0.15"]),
+        ("physics.dt=50", ["physics.dt", "<= 0.15 (contacts", "from dt = 0.2"]),
         ("c3a.dt=1e-9", ["physics.dt / c3a.dt", "at most"]),
         ("sdf1.warmup_time=1e9", ["sdf1.warmup_time", "steady state"]),
         ("sdf1.dt=1e-12", ["sdf1.warmup_time / sdf1.dt", "at most"]),
