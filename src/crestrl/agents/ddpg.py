@@ -23,7 +23,6 @@ import copy
 import dataclasses
 import math
 import os
-import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -38,6 +37,7 @@ from crestrl.agents.networks import Actor, Critic
 from crestrl.agents.noise import GaussianAngleNoise, LinearSchedule, OUNoise
 from crestrl.agents.replay import ReplayBuffer, ReplaySample
 from crestrl.config import DDPGConfig
+from crestrl.io import atomic
 
 __all__ = ["DDPG", "discount_for", "soft_update", "td_target"]
 
@@ -489,20 +489,11 @@ class DDPG:
         self.env_steps = int(state["env_steps"])
 
     def save(self, path: str | os.PathLike[str], include_replay: bool = True) -> None:
-        """Write :meth:`state_dict` atomically: torch.save to a temp file, then os.replace."""
+        """Write :meth:`state_dict` atomically (:func:`crestrl.io.atomic.write_stream`)."""
         target = Path(path)
         target.parent.mkdir(parents=True, exist_ok=True)
         state = _to_torch_tree(self.state_dict(include_replay=include_replay))
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                torch.save(state, fh)
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, target)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        atomic.write_stream(target, lambda fh: torch.save(state, fh))
 
     def load(self, path: str | os.PathLike[str]) -> None:
         """Restore a checkpoint written by :meth:`save` (loaded with weights_only=True)."""

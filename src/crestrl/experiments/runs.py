@@ -16,7 +16,7 @@ from crestrl import __version__
 from crestrl.config import Config
 from crestrl.experiments.simulate import EpisodeResult, simulate
 from crestrl.io import atomic
-from crestrl.io.rundir import staged_run_dir
+from crestrl.io.rundir import claim_run_dir, staged_run_dir
 from crestrl.io.trajectory import save_npz, write_extxyz
 from crestrl.policies import make_policy
 
@@ -79,8 +79,35 @@ def write_simulation(
     :func:`~crestrl.experiments.simulate.simulate`; 0: none).
 
     Everything is written into a staging directory that replaces ``out`` only at the end, so an
-    interrupted run leaves ``out`` as it was.
+    interrupted run leaves ``out`` as it was. ``out`` is locked before the simulation starts,
+    so a second writer is refused at once rather than after the work.
     """
+    with claim_run_dir(out, force=force):
+        return _write_simulation(
+            config,
+            policy=policy,
+            episodes=episodes,
+            out=out,
+            save_trajectories=save_trajectories,
+            c3a_every=c3a_every,
+            force=force,
+            progress=progress,
+            command=command,
+        )
+
+
+def _write_simulation(
+    config: Config,
+    *,
+    policy: str,
+    episodes: int,
+    out: Path,
+    save_trajectories: int,
+    c3a_every: int,
+    force: bool,
+    progress: bool,
+    command: list[str] | None,
+) -> dict[str, Any]:
     bar = tqdm(total=episodes, desc=config.scenario.name, unit="ep", disable=not progress)
     recent: list[float] = []
 
@@ -281,7 +308,40 @@ def train_command(
     """``crestrl train``: create (or continue) a run directory and train into it.
 
     ``existing``: ``out`` was prepared by the caller (metadata written) and is used as is.
+    Otherwise ``out`` is locked for the whole run, before anything is written.
     """
+    if existing:  # the caller owns out and holds the lock of the directory it writes
+        return _train_command(
+            config,
+            out,
+            resume=resume,
+            force=force,
+            progress=progress,
+            command=command,
+            existing=True,
+        )
+    with claim_run_dir(out, force=force, check=not resume):
+        return _train_command(
+            config,
+            out,
+            resume=resume,
+            force=force,
+            progress=progress,
+            command=command,
+            existing=False,
+        )
+
+
+def _train_command(
+    config: Config | None,
+    out: Path,
+    *,
+    resume: bool,
+    force: bool,
+    progress: bool,
+    command: list[str] | None,
+    existing: bool,
+) -> int:
     import shutil
 
     from crestrl.config import load_config
@@ -291,8 +351,6 @@ def train_command(
     if resume:
         if not (out / "config.toml").is_file():
             raise CrestrlError(f"{out} is not a run directory (no config.toml); nothing to resume")
-        if not (out / "checkpoint" / "state.json").is_file():
-            raise CrestrlError(f"{out} has no checkpoint/ yet; start it again with --force")
         config = load_config(out / "config.toml")
     elif not existing:
         assert config is not None
@@ -341,7 +399,30 @@ def evaluate_command(
     """``crestrl evaluate``: compare a run's learned policy with the agent-based model.
 
     ``shown_as``: the path to print for ``out`` (when ``out`` is inside a staging directory).
+    ``out`` is locked before the evaluation starts.
     """
+    with claim_run_dir(out, force=force):
+        return _evaluate_command(
+            run,
+            out,
+            episodes=episodes,
+            seed=seed,
+            force=force,
+            progress=progress,
+            shown_as=shown_as,
+        )
+
+
+def _evaluate_command(
+    run: Path,
+    out: Path,
+    *,
+    episodes: int,
+    seed: int,
+    force: bool,
+    progress: bool,
+    shown_as: Path | None,
+) -> int:
     from crestrl.config import load_config
     from crestrl.experiments.evaluate import (
         DIRECTION_ARRAYS,

@@ -10,20 +10,35 @@ After every decision round each learner does ``updates_per_step`` updates.
 A run directory holds ``config.toml`` (resolved, with the seed), ``run.json``, ``progress.csv``
 (scalars every ``train.log_every`` env steps), ``episodes.csv`` (one row per finished training
 episode), ``tb/`` (TensorBoard, same keys), ``checkpoint/`` (everything needed to continue:
-networks, optimisers, replay memories, noise and generator states, the worlds mid-episode and
-the loop's counters; written atomically every ``train.checkpoint_every`` episodes) and
-``final/`` (the networks at the end). ``crestrl train --resume RUN`` continues from
-``checkpoint/`` and, the run being deterministic, ends exactly where the uninterrupted run would.
+networks, optimisers, replay memories, noise and generator states, the worlds mid-episode,
+the loop's counters and the loss sums not yet logged; written every
+``train.checkpoint_every`` episodes), ``checkpoint.prev/`` (the one before) and ``final/``
+(the networks at the end). ``crestrl train --resume RUN`` continues from ``checkpoint/`` and,
+the run being deterministic, ends exactly where the uninterrupted run would, networks and
+logs byte for byte.
+
+A checkpoint is written into ``.checkpoint.tmp/``, its ``manifest.json`` (format version,
+size and sha256 of every file, the config's hash, the step) last; only then is
+``checkpoint/`` moved to ``checkpoint.prev/`` and the new one moved into place. At every
+moment one complete checkpoint exists under one of the two names. Resume verifies the
+manifest and falls back to ``checkpoint.prev/`` (saying so on stderr) when ``checkpoint/`` is
+missing or damaged; it refuses, naming the file, when neither verifies, and starts from the
+beginning when the run was killed before its first checkpoint.
 """
 
 from __future__ import annotations
 
 import csv
 import dataclasses
+import hashlib
 import json
 import os
+import pickle
 import shutil
+import sys
 import time
+import tomllib
+import zipfile
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -42,9 +57,40 @@ from crestrl.envs.task import FeatureGroup
 from crestrl.errors import CrestrlError
 from crestrl.fields.gradient import unit
 from crestrl.io import atomic
+from crestrl.io.manifest import ManifestError, verify_manifest, write_manifest
 from crestrl.seeding import TRAIN
 
-__all__ = ["Trainer", "agent_config", "load_agents", "train_run"]
+__all__ = [
+    "CheckpointError",
+    "Trainer",
+    "agent_config",
+    "config_digest",
+    "load_agents",
+    "train_run",
+]
+
+CHECKPOINT_FORMAT = 1
+CHECKPOINT_KIND = "crestrl-checkpoint"
+CHECKPOINT_DIR = "checkpoint"
+PREVIOUS_DIR = "checkpoint.prev"
+STAGING_DIR = ".checkpoint.tmp"
+#: Settings a resume may change (the budget, the simulator's threads): left out of the hash.
+_RESUMABLE_KEYS = ("total_env_steps", "max_episodes", "max_minutes", "sim_threads")
+# What torch.load, np.load and json raise on a truncated, empty or foreign file.
+_READ_ERRORS = (
+    OSError,
+    EOFError,
+    ValueError,
+    KeyError,
+    RuntimeError,
+    pickle.UnpicklingError,
+    zipfile.BadZipFile,
+)
+
+
+class CheckpointError(CrestrlError):
+    """A checkpoint cannot be written, or none of a run's checkpoints can be resumed from."""
+
 
 PROGRESS_KEYS = (
     "env_steps",
@@ -191,6 +237,9 @@ class Trainer:
         self._lr_scale = 1.0
         self._writer: Any = None
         self._last_logs: dict[str, float] = {}
+        # Whether checkpoint/ is known complete (written or verified by this process), so that
+        # the next checkpoint may demote it to checkpoint.prev/.
+        self._checkpoint_sound = False
 
     def _init_from(self, run: Path) -> set[str]:
         """Copy the networks of a previous run into the learners of the same cell types.
@@ -492,16 +541,18 @@ class Trainer:
                 arrays[f"open.{name}.{attr}"] = getattr(op, attr)
         return arrays
 
-    def checkpoint(self, started: float | None) -> None:
-        """Write ``checkpoint/`` atomically (a fresh directory renamed over the old one)."""
-        tmp = self.run_dir / ".checkpoint.tmp"
-        if tmp.exists():
-            shutil.rmtree(tmp)
-        tmp.mkdir()
+    def _checkpoint_files(self) -> list[str]:
+        return [*(f"{name}.pt" for name in self.agents), "state.npz", "state.json", "config.toml"]
+
+    def _write_checkpoint(self, tmp: Path, started: float | None) -> None:
         for name, agent in self.agents.items():
             agent.save(tmp / f"{name}.pt", include_replay=True)
-        atomic.save_npz(tmp / "state.npz", **self._state_arrays())
         c = self.c
+        losses = list(c.losses)
+        arrays = self._state_arrays()
+        for i, key in enumerate(losses):
+            arrays[f"loss.{i}"] = np.asarray(c.losses[key], dtype=np.float64)
+        _named(tmp / "state.npz", atomic.save_npz, tmp / "state.npz", **arrays)
         wall = c.wall_seconds + (time.perf_counter() - started if started is not None else 0.0)
         meta = {
             "env_steps": c.env_steps,
@@ -521,26 +572,135 @@ class Trainer:
             "env_next_episode": self.env.seeds.next_episode,
             "env_episodes_finished": self.env.episodes_finished,
             "lr_scale": self._lr_scale,
+            "losses": losses,  # the sums since the last log row, arrays loss.<i> of state.npz
         }
-        atomic.write_json(tmp / "state.json", meta)
-        final = self.run_dir / "checkpoint"
-        old = self.run_dir / ".checkpoint.old"
-        if final.exists():
-            os.replace(final, old)
-        os.replace(tmp, final)
-        if old.exists():
-            shutil.rmtree(old)
+        _named(tmp / "state.json", atomic.write_json, tmp / "state.json", meta)
+        _named(tmp / "config.toml", atomic.write_text, tmp / "config.toml", self.config.to_toml())
+        _named(
+            tmp / "manifest.json",
+            write_manifest,
+            tmp,
+            kind=CHECKPOINT_KIND,
+            version=CHECKPOINT_FORMAT,
+            env_steps=c.env_steps,
+            episodes=c.episodes,
+            config_sha256=config_digest(self.config),
+        )
+
+    def checkpoint(self, started: float | None) -> None:
+        """Write a verified checkpoint (see the module docstring for the order of the steps)."""
+        run = self.run_dir
+        tmp, final, prev = run / STAGING_DIR, run / CHECKPOINT_DIR, run / PREVIOUS_DIR
+        try:
+            if tmp.exists():  # left by a killed run; never read, since it may be partial
+                shutil.rmtree(tmp)
+            tmp.mkdir()
+            self._write_checkpoint(tmp, started)
+        except OSError as exc:
+            shutil.rmtree(tmp, ignore_errors=True)
+            kept = f"{final} is kept" if final.exists() else "no earlier checkpoint exists"
+            raise CheckpointError(
+                f"cannot write the checkpoint: {_os_error(exc)}; {kept}"
+            ) from None
+        try:
+            if final.exists():
+                if self._checkpoint_sound:
+                    if prev.exists():
+                        shutil.rmtree(prev)
+                    os.replace(final, prev)  # killed here: prev/ is complete, resume uses it
+                else:  # damaged or missing at resume: prev/ holds the good one, keep it
+                    shutil.rmtree(final)
+            os.replace(tmp, final)
+            atomic.fsync_dir(run)
+        except OSError as exc:
+            raise CheckpointError(f"cannot put the checkpoint in place: {_os_error(exc)}") from None
+        self._checkpoint_sound = True
+
+    def _check_config(self, ck: Path, manifest: dict[str, Any]) -> None:
+        if manifest.get("config_sha256") == config_digest(self.config):
+            return
+        saved_path = ck / "config.toml"
+        diff: list[str] = []
+        try:
+            saved = _flat(_resumable_table(tomllib.loads(saved_path.read_text("utf-8"))))
+            now = _flat(_resumable_table(tomllib.loads(self.config.to_toml())))
+            diff = [
+                f"{k} = {saved.get(k, '(unset)')} there, {now.get(k, '(unset)')} now"
+                for k in sorted(saved.keys() | now.keys())
+                if saved.get(k) != now.get(k)
+            ]
+        except (OSError, ValueError):
+            pass
+        what = "; ".join(diff[:3]) + (" ..." if len(diff) > 3 else "") if diff else "it differs"
+        raise CheckpointError(
+            f"{ck} was written for another configuration than {self.run_dir / 'config.toml'} "
+            f"({what}); put the setting back or start a new run"
+        )
+
+    def _find_checkpoint(self) -> tuple[Path | None, dict[str, Any], list[str]]:
+        """The newest checkpoint that verifies, its manifest, and why newer ones did not."""
+        problems: list[str] = []
+        for name in (CHECKPOINT_DIR, PREVIOUS_DIR):
+            ck = self.run_dir / name
+            try:
+                manifest = verify_manifest(
+                    ck,
+                    kind=CHECKPOINT_KIND,
+                    version=CHECKPOINT_FORMAT,
+                    required=self._checkpoint_files(),
+                )
+                self._check_config(ck, manifest)
+            except (ManifestError, CheckpointError) as exc:
+                problems.append(str(exc))
+                continue
+            return ck, manifest, problems
+        return None, {}, problems
 
     def restore(self) -> None:
-        """Continue from ``checkpoint/``: state, counters, and logs cut back to match it."""
-        ck = self.run_dir / "checkpoint"
-        if not (ck / "state.json").exists():
-            raise CrestrlError(f"{self.run_dir} has no checkpoint to resume from")
+        """Continue from the newest checkpoint that verifies; logs are cut back to match it."""
+        run = self.run_dir
+        ck, manifest, problems = self._find_checkpoint()
+        if ck is None:
+            if any(os.path.lexists(run / n) for n in (CHECKPOINT_DIR, PREVIOUS_DIR)):
+                raise CheckpointError(
+                    f"cannot resume {run}: {'; '.join(problems)}; start a new run instead"
+                )
+            # Killed before its first checkpoint: from the start is where it stands.
+            print(f"{run} has no checkpoint yet; training it from the beginning", file=sys.stderr)
+            _truncate_csv(run / "progress.csv", 0)
+            _truncate_csv(run / "episodes.csv", 0)
+            return
+        if problems:
+            print(
+                f"crestrl: {problems[0]}; resuming from {ck} (env step {manifest['env_steps']})",
+                file=sys.stderr,
+            )
+        self._checkpoint_sound = ck.name == CHECKPOINT_DIR
+        try:
+            self._load_checkpoint(ck)
+        except CrestrlError:
+            raise
+        except _READ_ERRORS as exc:
+            raise CheckpointError(f"cannot resume from {ck}: {_short(exc)}") from None
+
+    def _load_checkpoint(self, ck: Path) -> None:
         for name, agent in self.agents.items():
-            agent.load(ck / f"{name}.pt")
-        meta = json.loads((ck / "state.json").read_text())
-        with np.load(ck / "state.npz") as z:
-            arrays = {k: z[k] for k in z.files}
+            path = ck / f"{name}.pt"
+            try:
+                agent.load(path)
+            except _READ_ERRORS as exc:
+                raise CheckpointError(
+                    f"{path} is not a readable checkpoint ({_short(exc)})"
+                ) from None
+        try:
+            meta = json.loads((ck / "state.json").read_bytes())
+        except _READ_ERRORS as exc:
+            raise CheckpointError(f"{ck / 'state.json'} is not readable ({_short(exc)})") from None
+        try:
+            with np.load(ck / "state.npz") as z:
+                arrays = {k: z[k] for k in z.files}
+        except _READ_ERRORS as exc:
+            raise CheckpointError(f"{ck / 'state.npz'} is not readable ({_short(exc)})") from None
         w = self.env.world
         w.positions[...] = arrays["world.positions"]
         w.velocities[...] = arrays["world.velocities"]
@@ -585,6 +745,9 @@ class Trainer:
         c.recent_arrived.extend(meta["recent_arrived"])
         self._lr_scale = 1.0
         self._apply_finetune()
+        c.losses.clear()
+        for i, key in enumerate(meta["losses"]):
+            c.losses[key] = arrays[f"loss.{i}"].tolist()
         _truncate_csv(self.run_dir / "progress.csv", c.progress_rows)
         _truncate_csv(self.run_dir / "episodes.csv", c.episode_rows)
 
@@ -651,22 +814,78 @@ def _mean(values: deque[float]) -> float:
 
 
 def _truncate_csv(path: Path, rows: int) -> None:
-    """Keep the header and the first ``rows`` data rows (drop what a killed run wrote later)."""
+    """Keep the header and the first ``rows`` data rows (drop what a killed run wrote later).
+
+    Works on bytes, so the line endings stay as written (the csv module ends rows with CRLF)
+    and a row a kill cut short is dropped; a file left without its header is removed.
+    """
     if not path.exists():
         return
-    lines = path.read_text().splitlines(keepends=True)
-    if len(lines) > rows + 1:
-        atomic.write_text(path, "".join(lines[: rows + 1]))
+    data = path.read_bytes()
+    lines = data.splitlines(keepends=True)
+    keep = [ln for ln in lines[: rows + 1] if ln.endswith(b"\n")]
+    if not keep:
+        path.unlink()
+    elif len(keep) < len(lines) or b"".join(keep) != data:
+        atomic.write_stream(path, lambda fh: fh.write(b"".join(keep)))
+
+
+def config_digest(config: Config) -> str:
+    """The sha256 of a resolved config without the settings a resume may change."""
+    table = _resumable_table(tomllib.loads(config.to_toml()))
+    return hashlib.sha256(json.dumps(table, sort_keys=True).encode()).hexdigest()
+
+
+def _resumable_table(table: dict[str, Any]) -> dict[str, Any]:
+    train = {k: v for k, v in table.get("train", {}).items() if k not in _RESUMABLE_KEYS}
+    return {**table, "train": train}
+
+
+def _flat(table: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in table.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def _named(path: Path, fn: Callable[..., Any], *args: Any, **kwargs: Any) -> None:
+    """``fn(*args, **kwargs)``, an OSError without a file name getting ``path``."""
+    try:
+        fn(*args, **kwargs)
+    except OSError as exc:
+        if exc.filename is None:
+            raise OSError(exc.errno, exc.strerror, str(path)) from None
+        raise
+
+
+def _os_error(exc: OSError) -> str:
+    where = f"{exc.filename}: " if exc.filename else ""
+    return f"{where}{exc.strerror or exc}"
+
+
+def _short(exc: BaseException) -> str:
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return text if len(text) <= 200 else text[:197] + "..."
 
 
 def load_agents(run: Path) -> dict[str, DDPG]:
     """The final (or, if training did not finish, the last checkpoint's) learners of a run."""
     for sub in ("final", "checkpoint"):
         d = run / sub
-        found = {p.stem: DDPG.from_checkpoint(p) for p in sorted(d.glob("*.pt"))}
+        found = {p.stem: _read_agent(p) for p in sorted(d.glob("*.pt"))}
         if found:
             return found
     raise CrestrlError(f"{run} holds no trained networks (no final/ or checkpoint/ *.pt files)")
+
+
+def _read_agent(path: Path) -> DDPG:
+    try:
+        return DDPG.from_checkpoint(path)
+    except _READ_ERRORS as exc:
+        raise CrestrlError(f"{path} is not a readable crestrl network ({_short(exc)})") from None
 
 
 QUICK_EVAL_SEED = 777  # starts of the in-training evaluations (crestrl evaluate uses its own)

@@ -12,14 +12,22 @@ import csv
 import json
 import os
 import secrets
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 
-__all__ = ["atomic_path", "fsync_dir", "save_npz", "write_csv", "write_json", "write_text"]
+__all__ = [
+    "atomic_path",
+    "fsync_dir",
+    "save_npz",
+    "write_csv",
+    "write_json",
+    "write_stream",
+    "write_text",
+]
 
 StrPath = str | os.PathLike[str]
 
@@ -75,6 +83,39 @@ def atomic_path(path: StrPath) -> Iterator[Path]:
         tmp.unlink(missing_ok=True)
         raise
     fsync_dir(final.parent)
+
+
+class _Writes:
+    """A binary file whose every write goes through Python, a failure naming ``name``.
+
+    Writers such as ``torch.save`` that are handed a real file write to its descriptor
+    themselves and report a full disk as their own ``RuntimeError``; handed this object they
+    call :meth:`write`, and the ``OSError`` (with its errno) reaches the caller.
+    """
+
+    def __init__(self, fh: IO[bytes], name: Path) -> None:
+        self._fh = fh
+        self._name = name
+
+    def write(self, data: Any) -> int:
+        try:
+            return self._fh.write(data)
+        except OSError as exc:
+            raise OSError(exc.errno, exc.strerror, str(self._name)) from None
+
+    def flush(self) -> None:
+        self._fh.flush()
+
+
+def write_stream(path: StrPath, write: Callable[[Any], object]) -> None:
+    """Write ``path`` atomically by calling ``write(file)`` with a binary file object.
+
+    A failed write raises ``OSError`` naming ``path`` (ENOSPC, EROFS, ...), whatever the
+    writing library would have made of it.
+    """
+    final = Path(path)
+    with atomic_path(final) as tmp, open(tmp, "wb") as fh:
+        write(_Writes(fh, final))
 
 
 def write_text(path: StrPath, text: str, *, encoding: str = "utf-8") -> None:

@@ -4,6 +4,9 @@ A run writes all its outputs into a hidden staging directory beside the requeste
 directory and only renames it into place when everything succeeded. A crashed or interrupted
 run therefore never leaves a half-written run directory, and never damages the results of an
 earlier run at the same path.
+
+A process writing a run directory holds its lock (:mod:`crestrl.io.lock`) from before the
+work starts until the directory is in place, so a second writer is refused at once.
 """
 
 from __future__ import annotations
@@ -18,8 +21,9 @@ from pathlib import Path
 
 from crestrl.errors import OutputExistsError
 from crestrl.io.atomic import fsync_dir
+from crestrl.io.lock import hold_lock, locked, release_lock
 
-__all__ = ["check_can_write", "staged_run_dir"]
+__all__ = ["check_can_write", "claim_run_dir", "staged_run_dir"]
 
 StrPath = str | os.PathLike[str]
 
@@ -37,12 +41,18 @@ def _refusal(out: Path) -> str | None:
     return f"output path {out} already exists and is not a directory"
 
 
-def check_can_write(out: StrPath, force: bool = False) -> None:
+def check_can_write(out: StrPath, force: bool = False, *, hold: bool = False) -> None:
     """Raise :class:`~crestrl.errors.OutputExistsError` if a run may not write to ``out``.
 
     ``out`` may be written if it does not exist, is an empty directory, or ``force`` is true.
     Nothing is created or changed on disk, so a CLI can call this before starting long work.
+
+    ``hold``: first take the lock of ``out`` (creating its lock file beside it) and keep it
+    until :func:`staged_run_dir` of ``out`` finishes or the process exits; raises
+    :class:`~crestrl.io.lock.RunDirBusyError` if another process is writing ``out``.
     """
+    if hold:
+        hold_lock(out)
     if force:
         return
     reason = _refusal(Path(out))
@@ -111,6 +121,19 @@ def _commit(staging: Path, target: Path, force: bool) -> None:
 
 
 @contextmanager
+def claim_run_dir(out: StrPath, *, force: bool = False, check: bool = True) -> Iterator[None]:
+    """Hold the lock of ``out`` for the block, then (``check``) re-run :func:`check_can_write`.
+
+    The check runs under the lock, so a writer that finished between a caller's own early
+    check and this claim is not overwritten without ``force``. Re-entrant within a process.
+    """
+    with locked(out):
+        if check:
+            check_can_write(out, force)
+        yield
+
+
+@contextmanager
 def staged_run_dir(out: StrPath, *, force: bool = False) -> Iterator[Path]:
     """Yield a fresh, empty staging directory that becomes ``out`` when the block succeeds.
 
@@ -126,9 +149,19 @@ def staged_run_dir(out: StrPath, *, force: bool = False) -> Iterator[Path]:
       ``out``. If ``out`` exists (an empty directory, or anything with ``force``), it is renamed
       to a hidden backup, the staging directory is renamed to ``out`` and the backup is deleted.
     - If moving into place fails, the staging directory is kept and the error propagates.
+
+    The lock of ``out`` is held throughout and released at the end, also a lock taken earlier
+    with ``check_can_write(out, hold=True)``.
     """
     given = Path(out)
-    check_can_write(given, force)
+    try:
+        with claim_run_dir(given, force=force):
+            yield from _staged(given, force)
+    finally:
+        release_lock(given)
+
+
+def _staged(given: Path, force: bool) -> Iterator[Path]:
     # Work on an absolute path so that "." or "runs/x/.." still have a name and a parent.
     target = Path(os.path.abspath(given))
     if not target.name:
