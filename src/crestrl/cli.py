@@ -388,7 +388,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     from crestrl.experiments.demo import run_demo
     from crestrl.io.rundir import check_can_write
 
-    check_can_write(args.out, args.force)
+    check_can_write(args.out, args.force, hold=True)
     run_demo(
         args.out,
         episodes=args.episodes,

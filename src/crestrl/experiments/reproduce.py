@@ -1035,7 +1035,7 @@ def reproduce(
     targets = list(TARGETS) if "all" in targets else [t for t in TARGETS if t in targets]
     if not targets:
         raise ConfigError(f"choose targets from {', '.join((*TARGETS, 'all'))}")
-    check_can_write(out, force=force)
+    check_can_write(out, force=force, hold=True)  # out stays locked until the process exits
     out.mkdir(parents=True, exist_ok=True)
     budget = BUDGETS["quick" if quick else "full"]
     t0 = time.perf_counter()

@@ -546,7 +546,7 @@ class Trainer:
 
     def _write_checkpoint(self, tmp: Path, started: float | None) -> None:
         for name, agent in self.agents.items():
-            agent.save(tmp / f"{name}.pt", include_replay=True)
+            _named(tmp / f"{name}.pt", agent.save, tmp / f"{name}.pt", include_replay=True)
         c = self.c
         losses = list(c.losses)
         arrays = self._state_arrays()
@@ -588,9 +588,21 @@ class Trainer:
         )
 
     def checkpoint(self, started: float | None) -> None:
-        """Write a verified checkpoint (see the module docstring for the order of the steps)."""
+        """Write a verified checkpoint, keeping one complete checkpoint at every moment.
+
+        At most two exist at a time: before the new one is written, the older of the two on
+        disk goes (checkpoint.prev/, or a checkpoint/ that did not verify at resume); once the
+        new one is complete, checkpoint/ becomes checkpoint.prev/ and the new one checkpoint/.
+        """
         run = self.run_dir
         tmp, final, prev = run / STAGING_DIR, run / CHECKPOINT_DIR, run / PREVIOUS_DIR
+        try:
+            if final.exists():
+                shutil.rmtree(prev if self._checkpoint_sound else final, ignore_errors=False)
+        except FileNotFoundError:
+            pass
+        except OSError as exc:
+            raise CheckpointError(f"cannot remove an old checkpoint: {_os_error(exc)}") from None
         try:
             if tmp.exists():  # left by a killed run; never read, since it may be partial
                 shutil.rmtree(tmp)
@@ -598,18 +610,14 @@ class Trainer:
             self._write_checkpoint(tmp, started)
         except OSError as exc:
             shutil.rmtree(tmp, ignore_errors=True)
-            kept = f"{final} is kept" if final.exists() else "no earlier checkpoint exists"
+            kept = next((f"{d} is kept" for d in (final, prev) if d.exists()), "")
             raise CheckpointError(
-                f"cannot write the checkpoint: {_os_error(exc)}; {kept}"
+                f"cannot write the checkpoint: {_os_error(exc)}; "
+                + (kept or "no earlier checkpoint exists")
             ) from None
         try:
             if final.exists():
-                if self._checkpoint_sound:
-                    if prev.exists():
-                        shutil.rmtree(prev)
-                    os.replace(final, prev)  # killed here: prev/ is complete, resume uses it
-                else:  # damaged or missing at resume: prev/ holds the good one, keep it
-                    shutil.rmtree(final)
+                os.replace(final, prev)  # killed here: checkpoint.prev/ is complete
             os.replace(tmp, final)
             atomic.fsync_dir(run)
         except OSError as exc:

@@ -11,6 +11,7 @@ work starts until the directory is in place, so a second writer is refused at on
 
 from __future__ import annotations
 
+import atexit
 import os
 import secrets
 import shutil
@@ -52,7 +53,9 @@ def check_can_write(out: StrPath, force: bool = False, *, hold: bool = False) ->
     :class:`~crestrl.io.lock.RunDirBusyError` if another process is writing ``out``.
     """
     if hold:
-        hold_lock(out)
+        lock = hold_lock(out)
+        if lock is not None:
+            atexit.register(lock.release)  # deletes the lock file unless released before
     if force:
         return
     reason = _refusal(Path(out))
