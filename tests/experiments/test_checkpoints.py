@@ -358,3 +358,14 @@ def test_read_only_run_is_refused_in_one_line(small_disk, capsys):
     assert code == 2 and len(lines) == 1, lines
     assert "Read-only file system" in lines[0] and str(run) in lines[0]
     assert {p: _sha(p) for p in run.rglob("*") if p.is_file()} == before
+
+
+@pytest.mark.parametrize("case", ["truncated pt", "empty pt"])
+def test_damaged_final_network_is_one_line_for_evaluate(finished, capsys, case):
+    _, damage = DAMAGE[case]
+    damage(finished / "final" / "leader.pt")
+    code = cli.main(["evaluate", str(finished), "--episodes", "2", "--quiet"])
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert code == 2 and len(lines) == 1, lines
+    assert str(finished / "final" / "leader.pt") in lines[0]
+    assert not (finished / "eval").exists()

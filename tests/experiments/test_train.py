@@ -149,6 +149,8 @@ def test_resume_after_kill_continues_exactly(tmp_path):
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     assert not (killed / "final").exists()
+    if not state.exists():  # killed between the two renames of a checkpoint
+        state = killed / "checkpoint.prev" / "state.json"
     at_kill = json.loads(state.read_text())
     assert 0 < at_kill["env_steps"] < 400000
     out = subprocess.run(

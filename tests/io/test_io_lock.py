@@ -161,3 +161,29 @@ def test_resume_is_refused_while_the_run_trains(tmp_path):
         proc.wait()
     assert res.returncode == 2 and "being written by another" in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("command", ["simulate", "evaluate", "demo", "reproduce", "train"])
+def test_every_writer_is_refused_before_its_work(tmp_path, command):
+    out = tmp_path / "out"
+    run = tmp_path / "trained"
+    run.mkdir()
+    (run / "config.toml").write_text("seed = 0\n")
+    args = {
+        "simulate": ["simulate", "single_leader", "--episodes", "50", "--quiet"],
+        "evaluate": ["evaluate", str(run), "--episodes", "50", "--quiet"],
+        "demo": ["demo", "--episodes", "50", "--quiet"],
+        "reproduce": ["reproduce", "fig5", "--quick"],
+        "train": ["train", "single_leader", "--quiet"],
+    }[command]
+    proc = _holder(out)
+    try:
+        res = subprocess.run(
+            _cli(*args, "--out", str(out)), capture_output=True, text=True, timeout=120
+        )
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    lines = res.stderr.strip().splitlines()
+    assert res.returncode == 2 and len(lines) == 1 and "being written by another" in lines[0]
+    assert not out.exists()

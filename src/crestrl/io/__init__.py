@@ -7,7 +7,12 @@ half written:
   :func:`write_text`, :func:`write_json`, :func:`write_csv` and :func:`save_npz` (a generic
   dictionary of arrays).
 - :mod:`crestrl.io.rundir`: :func:`staged_run_dir`, a run directory that appears only when
-  the run succeeds, and :func:`check_can_write`, its up-front refusal check.
+  the run succeeds, :func:`check_can_write`, its up-front refusal check, and
+  :func:`claim_run_dir`, the lock and the check for writers that work before staging.
+- :mod:`crestrl.io.lock`: the one-writer lock of a run directory (``fcntl.flock`` on a file
+  beside it), taken by :func:`claim_run_dir` and :func:`staged_run_dir`.
+- :mod:`crestrl.io.manifest`: ``manifest.json``, the size and sha256 of every file of a
+  directory, written last and verified before reading (training checkpoints).
 - :mod:`crestrl.io.trajectory`: the :class:`Trajectory` container with its particle kinds and
   cell states, ``.npz`` storage (re-exported here as :func:`save_trajectory` and
   :func:`load_trajectory`, since ``save_npz`` names the generic helper) and
@@ -17,7 +22,7 @@ This package depends on nothing else in crestrl except :mod:`crestrl.errors`.
 """
 
 from crestrl.io.atomic import atomic_path, save_npz, write_csv, write_json, write_text
-from crestrl.io.rundir import check_can_write, staged_run_dir
+from crestrl.io.rundir import check_can_write, claim_run_dir, staged_run_dir
 from crestrl.io.trajectory import (
     ARRIVED,
     FOLLOWER,
@@ -43,6 +48,7 @@ __all__ = [
     "Trajectory",
     "atomic_path",
     "check_can_write",
+    "claim_run_dir",
     "load_trajectory",
     "save_npz",
     "save_trajectory",

@@ -1,0 +1,34 @@
+"""kill -9 at random moments of a short training run, each resumed: the result is the twin's."""
+
+import importlib.util
+import random
+from pathlib import Path
+
+import pytest
+
+SCRIPT = Path(__file__).parents[2] / "benchmarks" / "fault_injection.py"
+
+
+def _script():
+    spec = importlib.util.spec_from_file_location("fault_injection", SCRIPT)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.slow
+def test_ten_kills_and_resumes_end_like_the_uninterrupted_twin(tmp_path):
+    fi = _script()
+    settings = [s for s in fi.SETTINGS if not s.startswith("train.total_env_steps")]
+    settings.append("train.total_env_steps=12000")
+    seed = random.SystemRandom().randrange(2**32)
+    rng = random.Random(seed)
+    twin = fi.twin_run(tmp_path / "twin", settings)
+    kills, k = 0, 0
+    while kills < 10:
+        res = fi.cycle(tmp_path / f"cycle_{k}", twin, settings, 5, rng)
+        assert res.same, (seed, res.delays, res.differs, res.notes)
+        kills += len(res.delays)
+        k += 1
+        assert k <= 8, f"only {kills} kills landed in {k} cycles (seed {seed})"
