@@ -11,7 +11,7 @@ A run directory holds ``config.toml`` (resolved, with the seed), ``run.json``, `
 (scalars every ``train.log_every`` env steps), ``episodes.csv`` (one row per finished training
 episode), ``tb/`` (TensorBoard, same keys), ``checkpoint/`` (everything needed to continue:
 networks, optimisers, replay memories, noise and generator states, the worlds mid-episode,
-the loop's counters and the loss sums not yet logged; written every
+the loop's counters and the losses not yet logged; written every
 ``train.checkpoint_every`` episodes), ``checkpoint.prev/`` (the one before) and ``final/``
 (the networks at the end). ``crestrl train --resume RUN`` continues from ``checkpoint/`` and,
 the run being deterministic, ends exactly where the uninterrupted run would, networks and
@@ -572,7 +572,7 @@ class Trainer:
             "env_next_episode": self.env.seeds.next_episode,
             "env_episodes_finished": self.env.episodes_finished,
             "lr_scale": self._lr_scale,
-            "losses": losses,  # the sums since the last log row, arrays loss.<i> of state.npz
+            "losses": losses,  # values since the last log row: arrays loss.<i> of state.npz
         }
         _named(tmp / "state.json", atomic.write_json, tmp / "state.json", meta)
         _named(tmp / "config.toml", atomic.write_text, tmp / "config.toml", self.config.to_toml())
