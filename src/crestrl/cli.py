@@ -307,12 +307,15 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _check_out(out: Path, force: bool) -> None:
-    """Before any work: ``out`` may be replaced (or ``force``), and can be created and written."""
+def _check_out(out: Path, force: bool, *, hold: bool = False) -> None:
+    """Before any work: ``out`` may be replaced (or ``force``), and can be created and written.
+
+    ``hold``: also lock ``out`` until the process exits (for commands that work before they stage).
+    """
     from crestrl.io.rundir import check_can_write, check_writable
 
-    check_can_write(out, force)
-    check_writable(out)
+    check_writable(out)  # first: its message names why out cannot be made, before any lock
+    check_can_write(out, force, hold=hold)
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
@@ -426,7 +429,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         episodes=episodes,
         training=True,
     )
-    _check_out(args.out, args.force)
+    _check_out(args.out, args.force, hold=True)
     run_demo(
         args.out,
         episodes=args.episodes,
