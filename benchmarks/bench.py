@@ -1,4 +1,4 @@
-"""The benchmarks live in the package now: ``crestrl bench`` (:mod:`crestrl.experiments.bench`).
+"""The benchmarks live in the package now: ``crestrl bench`` (:mod:`crestrl.bench`).
 
 This wrapper forwards its arguments, e.g. ``python benchmarks/bench.py --quick --out runs/bench``
 (see ``crestrl bench --help``). The former bench_diffusion.py, bench_envs.py and bench_train.py

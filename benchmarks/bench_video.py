@@ -3,9 +3,9 @@
 Rows, measured in one run on a synthetic 3.3-sized episode (20 NC cells, 20 placodes, C3a
 stored every 5th frame on 51 x 51 nodes), so no simulation is needed:
 
-* ``frame c3a`` / ``frame sdf1``: :class:`crestrl.experiments.video.FrameRenderer` alone;
-* ``mp4`` / ``gif``: :func:`crestrl.experiments.video.render_video`, drawing and encoding;
-* ``matplotlib``: the Agg renderer of the environments (``crestrl.envs.render.Renderer``) on a
+* ``frame c3a`` / ``frame sdf1``: :class:`crestrl.drawing.video.FrameRenderer` alone;
+* ``mp4`` / ``gif``: :func:`crestrl.drawing.video.render_video`, drawing and encoding;
+* ``matplotlib``: the Agg renderer of the environments (``crestrl.drawing.render.Renderer``) on a
   world with the same particles, for comparison.
 
 Usage::
@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from crestrl.config import load_config
-from crestrl.experiments.video import FrameRenderer, render_video
+from crestrl.drawing.video import FrameRenderer, render_video
 from crestrl.io.trajectory import Trajectory
 from crestrl.kinds import ARRIVED, FOLLOWER, LEADER, MOVING, PLACODE
 from crestrl.world import World, sdf1_field
@@ -99,7 +99,7 @@ def main() -> None:
         size = (Path(tmp) / "b.gif").stat().st_size / 1e6
         print(f"gif          {rate(info.frames, info.seconds)}  {size:.1f} MB")
 
-    from crestrl.envs.render import Renderer
+    from crestrl.drawing.render import Renderer
 
     world = World(load_config("leaders_followers"))
     world.reset(positions=traj.positions[0, :20])

@@ -319,8 +319,8 @@ def _check_out(out: Path, force: bool, *, hold: bool = False) -> None:
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
+    from crestrl.commands.runs import write_simulation
     from crestrl.config import check_memory, load_config
-    from crestrl.experiments.runs import write_simulation
     from crestrl.experiments.simulate import DEFAULT_BATCH
 
     overrides = list(args.overrides)
@@ -366,7 +366,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    from crestrl.experiments.runs import train_command
+    from crestrl.commands.runs import train_command
 
     if args.resume is not None:
         if args.config or args.out or args.overrides or args.seed is not None or args.force:
@@ -391,8 +391,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from crestrl.commands.runs import evaluate_command
     from crestrl.config import check_memory, load_config
-    from crestrl.experiments.runs import evaluate_command
     from crestrl.experiments.simulate import DEFAULT_BATCH
 
     out = args.out = args.out if args.out is not None else args.run / "eval"
@@ -417,8 +417,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
+    from crestrl.commands.demo import run_demo
     from crestrl.config import check_memory, load_config
-    from crestrl.experiments.demo import run_demo
     from crestrl.experiments.simulate import DEFAULT_BATCH
 
     episodes = max(args.episodes, 2 * args.eval_episodes)
@@ -443,7 +443,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
-    from crestrl.experiments.runs import render_command
+    from crestrl.commands.runs import render_command
     from crestrl.io.rundir import check_writable
 
     check_writable(args.out)
@@ -488,7 +488,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from crestrl.experiments.bench import SECTIONS, write_bench
+    from crestrl.bench import SECTIONS, write_bench
 
     if args.quick and args.smoke:
         raise CrestrlError("--quick and --smoke exclude each other")

@@ -40,8 +40,8 @@ class WorkStarted(AssertionError):
 @pytest.fixture
 def no_work(monkeypatch):
     """Fail the test if a command gets past its checks into the work itself."""
-    import crestrl.experiments.demo as demo
-    import crestrl.experiments.runs as runs
+    import crestrl.commands.demo as demo
+    import crestrl.commands.runs as runs
 
     def started(*args, **kwargs):
         raise WorkStarted("the work started before the bad input was refused")

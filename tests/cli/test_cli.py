@@ -240,7 +240,7 @@ def test_train_usage_errors(tmp_path):
 
 
 def test_demo_end_to_end_on_a_tiny_budget(tmp_path, capsys):
-    from crestrl.experiments.runs import run_trajectory_files
+    from crestrl.commands.runs import run_trajectory_files
 
     out = tmp_path / "demo"
     args = ["demo", "--out", str(out), "--episodes", "5", "--train-steps", "20000"]

@@ -24,7 +24,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import crestrl.experiments.runs as runs
+import crestrl.commands.runs as runs
 from crestrl.cli import main
 from crestrl.config import MAX_PARTICLE_DT, Config, load_config
 from crestrl.experiments.simulate import simulate

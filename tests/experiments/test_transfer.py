@@ -8,8 +8,8 @@ from crestrl.agents.ddpg import DDPG
 from crestrl.config import load_config
 from crestrl.envs import task
 from crestrl.errors import CrestrlError
-from crestrl.experiments.runs import write_run_metadata
-from crestrl.experiments.train import Trainer, widen_inputs
+from crestrl.experiments.metadata import write_run_metadata
+from crestrl.training.trainer import Trainer, widen_inputs
 
 SMALL = [
     "train.n_worlds=2",

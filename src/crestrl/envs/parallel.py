@@ -12,9 +12,9 @@ from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
 from crestrl.config import Config
+from crestrl.drawing.render import LazyRenderer
 from crestrl.envs import task
 from crestrl.envs._common import EpisodeSeeds, advance, make_config
-from crestrl.envs.render import LazyRenderer
 from crestrl.world import Sensing, World
 
 __all__ = ["CellsParallelEnv", "parallel_env"]

@@ -11,9 +11,9 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from crestrl.config import Config
+from crestrl.drawing.render import LazyRenderer
 from crestrl.envs import task
 from crestrl.envs._common import EpisodeSeeds, advance, make_config
-from crestrl.envs.render import LazyRenderer
 from crestrl.errors import ConfigError
 from crestrl.world import Sensing, World
 

@@ -18,10 +18,10 @@ from gymnasium.vector.utils import batch_space
 from numpy.typing import NDArray
 
 from crestrl.config import Config
+from crestrl.drawing.render import Renderer
 from crestrl.envs import task
 from crestrl.envs._common import make_config
 from crestrl.envs.batch import BatchEnv
-from crestrl.envs.render import Renderer
 from crestrl.errors import ConfigError
 
 __all__ = ["SingleLeaderVectorEnv"]

@@ -1,4 +1,4 @@
-"""Experiments compose the world, policies and output: simulate, train, evaluate, bench."""
+"""The studies: simulate the agent-based model, evaluate learned agents, reproduce the paper."""
 
 from crestrl.experiments.simulate import EpisodeResult, SimulationResult, simulate
 

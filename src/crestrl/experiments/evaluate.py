@@ -9,21 +9,25 @@ a two-sided Mann-Whitney U test.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.stats import mannwhitneyu
 
 from crestrl.agents.ddpg import DDPG
-from crestrl.agents.policy import LearnedPolicy
 from crestrl.config import Config
 from crestrl.envs import task
 from crestrl.experiments.simulate import SimulationResult, simulate
 from crestrl.fields.gradient import unit
 from crestrl.policies import GradientPolicy
+from crestrl.policies.learned import LearnedPolicy
 from crestrl.world import World
+
+if TYPE_CHECKING:
+    from crestrl.training.trainer import Trainer
 
 __all__ = ["arrival_comparison", "direction_errors", "evaluate_agents", "grid_points"]
 
@@ -171,7 +175,7 @@ def write_evaluation_figures(
     result: dict[str, Any], out: Path, which: tuple[str, ...] = ("fig4", "figS1")
 ) -> list[Path]:
     """Fig. 4A/B (learned vs gradient directions) and Fig. S1 (arrival histograms) as PNGs."""
-    from crestrl.experiments import figures
+    from crestrl.drawing import figures
     from crestrl.io import atomic
 
     written = []
@@ -210,3 +214,28 @@ def write_evaluation_figures(
         fig.savefig(tmp, dpi=110, format="png")
     written.append(path)
     return written
+
+
+QUICK_EVAL_SEED = 777  # starts of the in-training evaluations (crestrl evaluate uses its own)
+
+
+def quick_evaluation(config: Config) -> Callable[[Trainer], dict[str, float]]:
+    """The periodic evaluation of ``train.eval_every``: direction error (single cell) and the
+    arrival statistics of ``train.eval_episodes`` fixed starts against the agent-based model."""
+
+    def run(trainer: Trainer) -> dict[str, float]:
+        target = config.train.use_target_actor
+        out: dict[str, float] = {}
+        if config.n_cells == 1 and "leader" in trainer.agents:
+            de = direction_errors(config, trainer.agents["leader"], target=target)
+            out["eval/direction_error_deg"] = de["direction_error_deg"]
+        ar = arrival_comparison(
+            config, trainer.agents, config.train.eval_episodes, QUICK_EVAL_SEED, target=target
+        )
+        for key in ("mean_arrival_steps", "baseline_mean_arrival_steps", "mannwhitney_p"):
+            value = ar[key]
+            out[f"eval/{key}"] = float("nan") if value is None else float(value)
+        out["eval/arrived_fraction"] = ar["arrived_fraction"]
+        return out
+
+    return run

@@ -31,7 +31,6 @@ from scipy.stats import mannwhitneyu, wilcoxon
 from tqdm import tqdm
 
 from crestrl import metrics
-from crestrl.agents.policy import LearnedPolicy
 from crestrl.config import Config, load_config
 from crestrl.errors import ConfigError, CrestrlError
 from crestrl.experiments.simulate import SimulationResult, simulate
@@ -39,6 +38,7 @@ from crestrl.io import atomic
 from crestrl.io.rundir import check_can_write
 from crestrl.kinds import FOLLOWER, LEADER
 from crestrl.policies import GradientPolicy
+from crestrl.policies.learned import LearnedPolicy
 
 __all__ = ["BUDGETS", "STAGES", "TARGETS", "Budget", "Stage", "reproduce"]
 
@@ -218,8 +218,8 @@ def train_stages(
     log: Callable[[str], None],
 ) -> dict[str, Path]:
     """Train (or reuse) every stage in ``names``; returns stage -> run directory."""
-    from crestrl.experiments.runs import write_run_metadata
-    from crestrl.experiments.train import train_run
+    from crestrl.experiments.metadata import write_run_metadata
+    from crestrl.training.trainer import train_run
 
     runs: dict[str, Path] = {}
     for name in names:
@@ -268,7 +268,7 @@ def _no_eval(trainer: Any) -> dict[str, float]:
 
 
 def _learned(config: Config, run: Path) -> Callable[[Any], LearnedPolicy]:
-    from crestrl.experiments.train import load_agents
+    from crestrl.training.trainer import load_agents
 
     agents = load_agents(run)
     target = load_config(run / "config.toml").train.use_target_actor
@@ -427,7 +427,7 @@ def fig4_and_s1(
         write_evaluation_figures,
         write_evaluation_tables,
     )
-    from crestrl.experiments.train import load_agents
+    from crestrl.training.trainer import load_agents
 
     cfg = load_config(run / "config.toml")
     agents = load_agents(run)
@@ -908,7 +908,7 @@ def _figure_6(
 
 def videos(runs: dict[str, Path] | None, out: Path, budget: Budget, seed: int) -> list[Path]:
     """S1-S2 (3.2 without / with CoA, same start), S3 (3.3), S4-S7 (four kinds of start)."""
-    from crestrl.experiments.video import render_many
+    from crestrl.drawing.video import render_many
 
     d = out / "videos"
     d.mkdir(parents=True, exist_ok=True)

@@ -1,6 +1,7 @@
 """Policies over the world's sensing: the agent-based model and baselines.
 
-Learned policies (``crestrl.agents``) implement the same :class:`Policy` protocol.
+Learned actors (:mod:`crestrl.policies.learned`, which needs torch) implement the same
+:class:`Policy` protocol.
 """
 
 import numpy as np

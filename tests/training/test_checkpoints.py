@@ -13,16 +13,16 @@ import pytest
 
 from crestrl import cli
 from crestrl.config import load_config
-from crestrl.experiments import train as train_mod
-from crestrl.experiments.train import (
+from crestrl.io import atomic
+from crestrl.io.manifest import verify_manifest
+from crestrl.training import trainer as train_mod
+from crestrl.training.trainer import (
     CHECKPOINT_DIR,
     PREVIOUS_DIR,
     STAGING_DIR,
     Trainer,
     _truncate_csv,
 )
-from crestrl.io import atomic
-from crestrl.io.manifest import verify_manifest
 
 # A run of a few seconds with many checkpoints, and log rows far enough apart that loss sums
 # are pending at most checkpoints.

@@ -12,7 +12,7 @@ What a frame shows:
   stored frame at or before the shown one; scaled linearly from the frame's minimum to its
   maximum, see :meth:`FrameRenderer._heat`), else Sdf1 (stored in the trajectory, or
   recomputed from a config; square-root stretch from 0 to its maximum, as in
-  :mod:`crestrl.envs.render`), or nothing; the field's name is written below the box;
+  :mod:`crestrl.drawing.render`), or nothing; the field's name is written below the box;
 - leaders red, followers blue, placodes green, each with a dark outline; an arrived cell that
   stays in the box (rules 'stay', 'chain') is drawn pale with a white outline; removed cells
   (rule 'remove') are not drawn;

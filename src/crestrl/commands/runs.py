@@ -1,10 +1,9 @@
-"""Run directories: what every run writes beside its results so it can be repeated exactly."""
+"""The bodies of ``crestrl simulate``, ``render``, ``train`` and ``evaluate``: run directories,
+their locks, what is written into them and what is printed."""
 
 from __future__ import annotations
 
 import os
-import platform
-import time
 import zipfile
 from contextlib import nullcontext
 from pathlib import Path
@@ -13,8 +12,8 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from crestrl import __version__
 from crestrl.config import Config
+from crestrl.experiments.metadata import write_run_metadata
 from crestrl.experiments.simulate import EpisodeResult, simulate
 from crestrl.io import atomic
 from crestrl.io.rundir import claim_run_dir, staged_run_dir
@@ -22,45 +21,15 @@ from crestrl.io.trajectory import Trajectory, save_npz, write_extxyz
 from crestrl.policies import make_policy
 
 __all__ = [
-    "environment_info",
     "render_command",
     "run_trajectory_files",
     "save_run_trajectory",
-    "write_run_metadata",
     "write_simulation",
 ]
 
 #: Where a run keeps its saved trajectories: RUN/trajectories/episode_0000.npz (and .extxyz).
 TRAJECTORY_DIR = "trajectories"
 _EPISODE_STEM = "episode_{:04d}"
-
-
-def environment_info() -> dict[str, str]:
-    """Versions recorded beside every run."""
-    import numba
-
-    return {
-        "crestrl": __version__,
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "numba": numba.__version__,
-        "platform": platform.platform(),
-    }
-
-
-def write_run_metadata(directory: Path, config: Config, **extra: Any) -> None:
-    """Write ``config.toml`` (resolved, seed included) and ``run.json``."""
-    atomic.write_text(directory / "config.toml", config.to_toml())
-    atomic.write_json(
-        directory / "run.json",
-        {
-            "seed": config.seed,
-            "scenario": config.scenario.name,
-            "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-            "environment": environment_info(),
-            **extra,
-        },
-    )
 
 
 def write_simulation(
@@ -228,8 +197,8 @@ def render_command(
     (its first saved episode, or those named in ``episodes``; ``"all"`` for every one). Every
     check happens before anything is written; the video is written atomically.
     """
+    from crestrl.drawing.video import render_many, video_format
     from crestrl.errors import CrestrlError, OutputExistsError
-    from crestrl.experiments.video import render_many, video_format
 
     video_format(out)
     if out.is_dir():
@@ -350,7 +319,8 @@ def _train_command(
 
     from crestrl.config import load_config
     from crestrl.errors import CrestrlError
-    from crestrl.experiments.train import train_run
+    from crestrl.experiments.evaluate import quick_evaluation
+    from crestrl.training.trainer import train_run
 
     if resume:
         if not (out / "config.toml").is_file():
@@ -381,7 +351,8 @@ def _train_command(
     with bar:
         if resume:
             print(f"resuming {out} from its last checkpoint")
-        trainer = train_run(config, out, resume=resume, progress=tick)
+        evaluate = quick_evaluation(config) if config.train.eval_every else None
+        trainer = train_run(config, out, resume=resume, progress=tick, evaluate=evaluate)
         bar.update(trainer.c.env_steps - seen[0])
     print(
         f"trained {config.scenario.name}: {trainer.c.env_steps} env steps, "
@@ -435,7 +406,7 @@ def _evaluate_command(
         write_evaluation_figures,
         write_evaluation_tables,
     )
-    from crestrl.experiments.train import load_agents
+    from crestrl.training.trainer import load_agents
 
     config = load_config(run / "config.toml")
     agents = load_agents(run)

@@ -6,8 +6,8 @@ import sys
 
 import pytest
 
+from crestrl import bench
 from crestrl.cli import main
-from crestrl.experiments import bench
 
 REQUIRED_KEYS = (
     "diffusion_speedup_f64",

@@ -896,32 +896,6 @@ def _read_agent(path: Path) -> DDPG:
         raise CrestrlError(f"{path} is not a readable crestrl network ({_short(exc)})") from None
 
 
-QUICK_EVAL_SEED = 777  # starts of the in-training evaluations (crestrl evaluate uses its own)
-
-
-def quick_evaluation(config: Config) -> Callable[[Trainer], dict[str, float]]:
-    """The periodic evaluation of ``train.eval_every``: direction error (single cell) and the
-    arrival statistics of ``train.eval_episodes`` fixed starts against the agent-based model."""
-    from crestrl.experiments.evaluate import arrival_comparison, direction_errors
-
-    def run(trainer: Trainer) -> dict[str, float]:
-        target = config.train.use_target_actor
-        out: dict[str, float] = {}
-        if config.n_cells == 1 and "leader" in trainer.agents:
-            de = direction_errors(config, trainer.agents["leader"], target=target)
-            out["eval/direction_error_deg"] = de["direction_error_deg"]
-        ar = arrival_comparison(
-            config, trainer.agents, config.train.eval_episodes, QUICK_EVAL_SEED, target=target
-        )
-        for key in ("mean_arrival_steps", "baseline_mean_arrival_steps", "mannwhitney_p"):
-            value = ar[key]
-            out[f"eval/{key}"] = float("nan") if value is None else float(value)
-        out["eval/arrived_fraction"] = ar["arrived_fraction"]
-        return out
-
-    return run
-
-
 def train_run(
     config: Config,
     run_dir: Path,
@@ -932,12 +906,11 @@ def train_run(
 ) -> Trainer:
     """Train into ``run_dir`` (created by the caller), or continue it with ``resume``.
 
-    Without ``evaluate``, ``train.eval_every`` runs :func:`quick_evaluation`.
+    ``evaluate``: the periodic evaluation every ``train.eval_every`` episodes (none without it;
+    :func:`crestrl.experiments.evaluate.quick_evaluation` is the one ``crestrl train`` uses).
     """
     if resume:
         config = load_config(run_dir / "config.toml")
-    if evaluate is None and config.train.eval_every:
-        evaluate = quick_evaluation(config)
     trainer = Trainer(config, run_dir, evaluate=evaluate)
     if resume:
         trainer.restore()

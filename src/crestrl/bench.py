@@ -511,7 +511,7 @@ def _sb3_missing() -> str | None:
 
 def _crestrl_runner(workdir: Path, settings: Sequence[str]) -> Callable[[int], float]:
     from crestrl.config import load_config
-    from crestrl.experiments.train import Trainer
+    from crestrl.training.trainer import Trainer
 
     cfg = load_config("single_leader", list(settings))
     workdir.mkdir(parents=True, exist_ok=True)

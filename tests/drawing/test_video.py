@@ -8,14 +8,14 @@ import numpy as np
 import pytest
 
 from crestrl.config import load_config
-from crestrl.errors import CrestrlError
-from crestrl.experiments.video import (
+from crestrl.drawing.video import (
     FrameRenderer,
     render_frame,
     render_many,
     render_video,
     video_format,
 )
+from crestrl.errors import CrestrlError
 from crestrl.io.trajectory import Trajectory
 from crestrl.kinds import ARRIVED, FOLLOWER, LEADER, MOVING, PLACODE, REMOVED
 

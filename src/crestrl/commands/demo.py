@@ -17,14 +17,14 @@ from pathlib import Path
 
 import numpy as np
 
-from crestrl.config import load_config
-from crestrl.experiments import figures
-from crestrl.experiments.runs import (
+from crestrl.commands.runs import (
     evaluate_command,
     save_run_trajectory,
     train_command,
-    write_run_metadata,
 )
+from crestrl.config import load_config
+from crestrl.drawing import figures
+from crestrl.experiments.metadata import write_run_metadata
 from crestrl.experiments.simulate import simulate
 from crestrl.fields.gradient import gradient_at, unit
 from crestrl.io import atomic

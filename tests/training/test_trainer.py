@@ -12,7 +12,7 @@ import torch
 
 from crestrl.config import load_config
 from crestrl.experiments.evaluate import direction_errors
-from crestrl.experiments.train import Trainer
+from crestrl.training.trainer import Trainer
 
 FAST = [
     "leader_agent.action=direction",
