@@ -200,3 +200,16 @@ def test_learns_the_single_leader_task_on_a_small_budget(tmp_path, backend):
     assert before > 45.0
     assert after["direction_error_deg"] < 15.0, after
     assert after["direction_error_interior_deg"] < 10.0, after
+
+
+def test_a_world_that_blows_up_stops_training_with_an_error(tmp_path):
+    """Training runs the same state check as simulate: a cell thrown out of the box (how an
+    unstable integration first shows, before it overflows) ends it in one error."""
+    from crestrl.errors import CrestrlError
+
+    t = _trainer(tmp_path, "train.total_env_steps=4000", "leader_agent.learning_starts=100000")
+    for _ in range(3):
+        t.step()
+    t.env.world.positions[2, 0] = 1e6
+    with pytest.raises(CrestrlError, match=r"episode \d+ blew up at step \d+: .*physics\.dt"):
+        t.step()

@@ -59,6 +59,7 @@ from crestrl.fields.gradient import unit
 from crestrl.io import atomic
 from crestrl.io.manifest import ManifestError, verify_manifest, write_manifest
 from crestrl.seeding import TRAIN
+from crestrl.world import check_state
 
 __all__ = [
     "CheckpointError",
@@ -306,6 +307,7 @@ class Trainer:
         self._act_frozen()
         # Truncation needs no case of its own: only arrival (termination) zeroes the bootstrap.
         obs, rewards, arrived, _truncated, info = self.env.step(self.directions)
+        check_state(self.env.world, lambda b: int(self.env.episode_index[b]))
         self.left -= 1
         ended = info["ended"]
         round_end = self.left <= 0

@@ -1,5 +1,6 @@
 """The RL-free simulation world: cells, placodes, fields, one ``step``, arrival."""
 
+from crestrl.world.checks import check_state
 from crestrl.world.world import (
     ARRIVED,
     FOLLOWER,
@@ -23,5 +24,6 @@ __all__ = [
     "Sensing",
     "StepResult",
     "World",
+    "check_state",
     "sdf1_field",
 ]
