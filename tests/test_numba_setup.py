@@ -1,4 +1,5 @@
-"""The opt-in of 512-bit vectors for numba (crestrl._numba_setup)."""
+"""numba settings of crestrl._numba_setup: the opt-in of 512-bit vectors, the fork-safe
+threading layer."""
 
 from __future__ import annotations
 
@@ -6,10 +7,11 @@ import os
 import subprocess
 import sys
 from collections.abc import Callable
+from functools import partial
 
 import pytest
 
-from crestrl._numba_setup import OPT_OUT, configure
+from crestrl._numba_setup import OPT_OUT, configure, configure_threading
 
 WIDE = "+sse2,+avx2,+avx512f,+fma"
 NARROW = "+sse2,+avx2,-avx512f,+fma"
@@ -81,3 +83,69 @@ def test_import_order_in_a_fresh_process() -> None:
     # Opted out, or numba imported first: numba keeps its own default (None).
     assert _features_after("import crestrl; " + READ, **{OPT_OUT: "0"}) == "None"
     assert _features_after("import numba; import crestrl; " + READ) == "None"
+
+
+# ------------------------------------------------------------------------------ threading layer
+
+
+class _Config:
+    def __init__(self, layer: str = "default") -> None:
+        self.THREADING_LAYER = layer
+
+
+class _Numba:
+    def __init__(self, layer: str = "default") -> None:
+        self.config = _Config(layer)
+
+
+class _Parallel:
+    def __init__(self, started: bool) -> None:
+        self._is_initialized = started
+
+
+def test_asks_for_the_forksafe_layer_before_numba_is_imported() -> None:
+    env: dict[str, str] = {}
+    assert configure_threading(env, {}) == "forksafe"
+    assert env == {"NUMBA_THREADING_LAYER": "forksafe"}
+
+
+@pytest.mark.parametrize("layer", ["omp", "default", "tbb", "workqueue"])
+def test_the_users_threading_layer_wins(layer: str) -> None:
+    env = {"NUMBA_THREADING_LAYER": layer}
+    numba = _Numba()
+    assert configure_threading(env, {"numba": numba}) is None
+    assert env == {"NUMBA_THREADING_LAYER": layer} and numba.config.THREADING_LAYER == "default"
+
+
+def test_numba_imported_first_is_set_until_its_layer_runs() -> None:
+    env: dict[str, str] = {}
+    numba = _Numba()
+    mods = {"numba": numba, "numba.np.ufunc.parallel": _Parallel(False)}
+    assert configure_threading(env, mods) == "forksafe"
+    assert numba.config.THREADING_LAYER == "forksafe" and env["NUMBA_THREADING_LAYER"] == "forksafe"
+    started = _Numba()
+    env = {}
+    assert (
+        configure_threading(env, {"numba": started, "numba.np.ufunc.parallel": _Parallel(True)})
+        is None
+    )
+    assert env == {} and started.config.THREADING_LAYER == "default"
+    chosen = _Numba("omp")  # set in code after importing numba
+    assert configure_threading(env, {"numba": chosen}) is None
+    assert env == {} and chosen.config.THREADING_LAYER == "omp"
+
+
+def test_threading_layer_in_a_fresh_process() -> None:
+    code = (
+        "import crestrl, numba, numpy as np\n"
+        "from crestrl.envs import BatchEnv\n"
+        "e = BatchEnv('single_leader', 2); e.reset(); e.step(np.zeros((2, 1, 1)))\n"
+        "print(numba.threading_layer())"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_THREADING_LAYER"}
+    run = partial(subprocess.run, [sys.executable, "-c", code], capture_output=True, text=True)
+    assert run(env=env, check=True).stdout.split()[-1] in ("tbb", "workqueue")
+    assert (
+        run(env={**env, "NUMBA_THREADING_LAYER": "workqueue"}, check=True).stdout.split()[-1]
+        == "workqueue"
+    )

@@ -1,4 +1,7 @@
-"""Let numba use 512-bit vectors on hosts with AVX-512, before numba is first imported.
+"""numba settings made before numba is first imported: 512-bit vectors, a fork-safe threading
+layer.
+
+**Vectors.** Let numba use 512-bit vectors on hosts with AVX-512.
 
 LLVM compiles for the host CPU, but on CPUs with AVX-512 it prefers 256-bit vectors
 (``prefer-256-bit``). The C3a diffusion sweep (:mod:`crestrl.fields.kernels`) is bound by its
@@ -16,6 +19,16 @@ changes nothing unless all of these hold:
 The results do not change: the kernels allow no reassociation, so the vector width changes
 only how many nodes one instruction updates. numba keys its cache on the CPU features, so code
 compiled with and without the setting is kept apart.
+
+**Threading layer.** numba's default picks TBB if installed, else OpenMP: on Linux that is GNU
+OpenMP, which cannot survive ``fork()`` once a parallel kernel has run; a process forked after
+one env step (Gymnasium's ``AsyncVectorEnv``, ``multiprocessing`` pools) prints ``Terminating:
+fork() called from a process already using GNU OpenMP`` and dies. :func:`configure_threading`
+asks for numba's ``'forksafe'`` layer instead (TBB if installed, else numba's own
+``workqueue``), unless the user chose a layer: ``NUMBA_THREADING_LAYER`` set (e.g. ``omp`` for
+the previous behaviour), or ``numba.config.THREADING_LAYER`` changed after importing numba
+first. ``workqueue`` allows no concurrent launches from several Python threads (TBB does);
+``crestrl bench --only threading`` measures what the layer costs.
 """
 
 from __future__ import annotations
@@ -23,10 +36,13 @@ from __future__ import annotations
 import os
 import sys
 from collections.abc import Callable, Mapping, MutableMapping
+from typing import Any
 
-__all__ = ["OPT_OUT", "configure"]
+__all__ = ["FORKSAFE", "OPT_OUT", "configure", "configure_threading"]
 
 OPT_OUT = "CRESTRL_WIDE_VECTORS"
+FORKSAFE = "forksafe"
+LAYER_VAR = "NUMBA_THREADING_LAYER"
 _OFF = ("0", "false", "no", "off")
 
 
@@ -62,3 +78,35 @@ def configure(
         return False
     env["NUMBA_CPU_FEATURES"] = features + ",-prefer-256-bit"
     return True
+
+
+def configure_threading(
+    environ: MutableMapping[str, str] | None = None,
+    modules: Mapping[str, object] | None = None,
+) -> str | None:
+    """Ask numba for its fork-safe threading layer unless the user chose one; return the
+    setting made (``'forksafe'``) or None.
+
+    ``NUMBA_THREADING_LAYER`` is set for this process and the ones it starts. When numba is
+    imported already, its ``config.THREADING_LAYER`` is set too, provided it is still numba's
+    ``'default'`` and no parallel kernel has run yet (the layer is then fixed).
+
+    Args:
+        environ: the environment to read and update (default ``os.environ``).
+        modules: the imported modules (default ``sys.modules``).
+    """
+    env = os.environ if environ is None else environ
+    mods = sys.modules if modules is None else modules
+    if LAYER_VAR in env:
+        return None
+    numba = mods.get("numba")
+    if numba is not None:
+        config: Any = getattr(numba, "config", None)
+        if config is None or str(getattr(config, "THREADING_LAYER", "default")) != "default":
+            return None
+        parallel = mods.get("numba.np.ufunc.parallel")
+        if parallel is not None and getattr(parallel, "_is_initialized", False):
+            return None  # the layer is running: too late to change it
+        config.THREADING_LAYER = FORKSAFE
+    env[LAYER_VAR] = FORKSAFE
+    return FORKSAFE

@@ -8,7 +8,11 @@ Sections (each can be selected on its own with ``--only``):
   to the single-world cost.
 * ``envs``: env steps per second of ``single_leader``, ``leaders_coa`` and
   ``leaders_followers`` through the single env (Gymnasium for the one-cell task, PettingZoo
-  otherwise) and through :class:`~crestrl.envs.BatchEnv`; numba on one thread.
+  otherwise) and through :class:`~crestrl.envs.BatchEnv`; numba on one thread. Its
+  ``threading_layer`` part times the compiled batched kernels under numba's default threading
+  layer (GNU OpenMP where TBB is missing) and under the fork-safe layer crestrl now asks for
+  (:func:`crestrl._numba_setup.configure_threading`), one fresh process per sample, and
+  checks that a process forked after the kernels ran survives.
 * ``train``: training steps per second of crestrl's DDPG loop against Stable-Baselines3 DDPG
   (one env step plus one update of batch 64 on 64-128-64 networks, one torch thread); SB3 is
   the optional ``bench`` extra, and without it the comparison is recorded as skipped.
@@ -143,6 +147,9 @@ class BenchSettings:
     scaling_fit_from: int
     scaling_steps: int
     grid_sizes: tuple[int, ...]
+    layer_rounds: int = 5
+    layer_steps: int = 400
+    layer_calls: int = 5
 
 
 def _env_steps(single_leader: tuple[int, int], coa: tuple[int, int], lf: tuple[int, int]) -> Any:
@@ -202,6 +209,9 @@ LEVELS: dict[str, BenchSettings] = {
         scaling_fit_from=10,
         scaling_steps=5,
         grid_sizes=(51, 101, 201),
+        layer_rounds=1,
+        layer_steps=5,
+        layer_calls=1,
     ),
 }
 
@@ -483,14 +493,129 @@ def bench_envs(s: BenchSettings, progress: Progress) -> dict[str, Any]:
                 single_name: statistics.median(a),
                 "BatchEnv": statistics.median(b),
             }
+    layer = bench_threading_layer(s, progress)
+    layer_cost = layer.pop("summary", {}).get("forksafe_layer_cost")
     return {
         "status": "ok",
+        "threading_layer": layer,
         "unit": "env steps per second: one particle step of one world (a batched call over W "
         "worlds counts W); random actions drawn before timing; ended episodes are reset inside "
         "the timed loop; numba on one thread",
         "rows": rows,
         "ratios": ratios,
-        "summary": {"env_steps_per_second": summary},
+        "summary": {
+            "env_steps_per_second": summary,
+            "forksafe_layer_cost": layer_cost,
+        },
+    }
+
+
+# ------------------------------------------------------------------------------ threading layer
+
+#: numba's own choice (what crestrl used before) against the one crestrl asks for now.
+THREADING_LAYERS = ("default", "forksafe")
+
+# Run in a fresh process per sample: numba fixes its threading layer at the first parallel
+# kernel. Prints one JSON line: the layer, seconds per BatchEnv step and per batched C3a step
+# for each thread count, and whether a child forked after those kernels ran exited cleanly.
+_LAYER_PROBE = """
+import json, os, sys, time
+import numpy as np
+import crestrl, numba
+from crestrl.envs import BatchEnv
+from crestrl.experiments.bench import C3A_SUBSTEPS, _c3a_case
+from crestrl.fields import diffuse_batch
+steps, calls, worlds = (int(x) for x in sys.argv[1:4])
+env = BatchEnv("single_leader", worlds, seed=0, keep_finished=False, action="direction")
+env.reset()
+acts = np.random.default_rng(0).normal(size=(steps, worlds, 1, 2))
+_, r, _, field, table = _c3a_case(101, worlds=worlds)
+stack = np.repeat(field[None], worlds, axis=0)
+work = np.empty_like(stack)
+out = {"layer": None, "env": {}, "c3a": {}}
+for t in sorted({1, numba.config.NUMBA_NUM_THREADS}):
+    numba.set_num_threads(t)
+    env.step(acts[0])
+    diffuse_batch(stack, table, 1.0, r, 0.0, False, C3A_SUBSTEPS, work)
+    t0 = time.perf_counter()
+    for a in acts:
+        env.step(a)
+    out["env"][t] = (time.perf_counter() - t0) / steps
+    t0 = time.perf_counter()
+    for _ in range(calls):
+        diffuse_batch(stack, table, 1.0, r, 0.0, False, C3A_SUBSTEPS, work)
+    out["c3a"][t] = (time.perf_counter() - t0) / calls
+out["layer"] = numba.threading_layer()
+sys.stdout.flush()
+pid = os.fork()
+if pid == 0:
+    env.step(acts[0])
+    os._exit(0)
+_, status = os.waitpid(pid, 0)
+out["fork_ok"] = os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0
+print(json.dumps(out))
+"""
+
+
+def bench_threading_layer(s: BenchSettings, progress: Progress) -> dict[str, Any]:
+    """numba's default threading layer against the fork-safe one, in alternating processes."""
+    import json
+    import subprocess
+
+    if not hasattr(os, "fork"):
+        return _skipped("os.fork is not available on this platform")
+    samples: dict[str, list[dict[str, Any]]] = {layer: [] for layer in THREADING_LAYERS}
+    args = [str(s.layer_steps), str(s.layer_calls), str(s.batch_worlds)]
+    for k in range(s.layer_rounds):
+        for layer in THREADING_LAYERS:
+            progress(f"envs: threading layer {layer} {k + 1}/{s.layer_rounds}")
+            env = {**os.environ, "NUMBA_THREADING_LAYER": layer}
+            done = subprocess.run(
+                [sys.executable, "-c", _LAYER_PROBE, *args],
+                env=env,
+                capture_output=True,
+                text=True,
+                check=False,
+            )
+            if done.returncode != 0:
+                tail = (done.stderr.strip().splitlines() or ["no output"])[-1]
+                return _skipped(f"the {layer!r} probe failed: {tail}")
+            samples[layer].append(json.loads(done.stdout.strip().splitlines()[-1]))
+    names = {layer: samples[layer][0]["layer"] for layer in THREADING_LAYERS}
+    rows: list[dict[str, Any]] = []
+    ratios: list[dict[str, Any]] = []
+    cost: dict[str, float] = {}
+    threads = sorted(samples[THREADING_LAYERS[0]][0]["env"], key=int)
+    for kind, what, scale in (
+        ("env", f"BatchEnv step, single_leader, {s.batch_worlds} worlds", 1e3),
+        ("c3a", f"batched C3a step ({C3A_SUBSTEPS} substeps), {s.batch_worlds} worlds", 1e3),
+    ):
+        for t in threads:
+            series = {
+                layer: [scale * x[kind][t] for x in samples[layer]] for layer in THREADING_LAYERS
+            }
+            for layer in THREADING_LAYERS:
+                rows.append(
+                    _row(f"{what}, {t} thread(s), {layer} ({names[layer]})", "ms", series[layer])
+                )
+            ratio = _ratio(
+                f"{what}, {t} thread(s): {THREADING_LAYERS[1]} / {THREADING_LAYERS[0]} (time)",
+                series[THREADING_LAYERS[1]],
+                series[THREADING_LAYERS[0]],
+            )
+            ratios.append(ratio)
+            cost[f"{kind}, {t} thread(s)"] = ratio["median"]
+    return {
+        "status": "ok",
+        "unit": f"milliseconds per call, each sample a fresh process with NUMBA_THREADING_LAYER "
+        f"set ({', '.join(f'{k} = {v}' for k, v in names.items())}), layers alternating",
+        "layers": names,
+        "fork_after_step_ok": {
+            layer: all(x["fork_ok"] for x in samples[layer]) for layer in THREADING_LAYERS
+        },
+        "rows": rows,
+        "ratios": ratios,
+        "summary": {"forksafe_layer_cost": cost},
     }
 
 
@@ -732,7 +857,7 @@ SUMMARY_KEYS: dict[str, tuple[str, ...]] = {
         "batched_per_world_ratio",
         "batched_per_world_ratio_f32",
     ),
-    "envs": ("env_steps_per_second",),
+    "envs": ("env_steps_per_second", "forksafe_layer_cost"),
     "train": ("train_speedup_vs_sb3", "train_speedup_vs_sb3_numba", "train_speedup_vs_sb3_torch"),
     "scaling": ("scaling_exponent_cells", "c3a_grid_exponent_nodes", "c3a_step_ms_by_grid"),
 }
@@ -938,6 +1063,17 @@ def render_markdown(result: dict[str, Any]) -> str:
                 lines += [sec[key][0].upper() + sec[key][1:] + ".", ""]
         lines += _table(sec["rows"])
         lines += _ratio_table(sec.get("ratios", []))
+        layer = sec.get("threading_layer")
+        if name == "envs" and layer is not None:
+            lines += ["", "### numba threading layer: default against fork-safe", ""]
+            if layer.get("status") == "skipped":
+                lines.append(f"Skipped: {layer['reason']}.")
+            else:
+                forks = ", ".join(f"{k}: {v}" for k, v in layer["fork_after_step_ok"].items())
+                lines += [layer["unit"][0].upper() + layer["unit"][1:] + ".", ""]
+                lines += _table(layer["rows"])
+                lines += _ratio_table(layer["ratios"])
+                lines += ["", f"A child forked after the kernels ran exits cleanly: {forks}."]
         if name == "scaling":
             lines += [
                 "",
