@@ -472,6 +472,13 @@ class EnvConfig:
     )
     step_reward: float = _f(-0.1, "R_step for every step that does not arrive (paper: -0.1).")
     arrival_reward: float = _f(0.0, "R_step on the step a cell arrives (paper: 0).")
+    action_repeat: int = _f(
+        1,
+        "World steps each env step holds its action for, rewards summed (paper: 1). For "
+        "learners brought from outside; the trainer's own hold is train.action_repeat.",
+        min=1,
+        max=1000,
+    )
 
 
 @dataclass(frozen=True)

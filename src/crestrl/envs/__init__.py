@@ -37,12 +37,15 @@ __all__ = [
 SINGLE_LEADER_ID = "crestrl/SingleLeader-v0"
 
 # No max_episode_steps: the env truncates at episode.max_steps itself, and a TimeLimit wrapper
-# on top would truncate a second, differently configured way.
+# on top would truncate a second, differently configured way. No OrderEnforcing either: the env
+# refuses step() before reset() itself, and render() before reset() draws the empty box (as
+# Gymnasium's benchmark_render asks of a fresh env).
 if SINGLE_LEADER_ID not in gymnasium.registry:
     gymnasium.register(
         id=SINGLE_LEADER_ID,
         entry_point="crestrl.envs.single:SingleLeaderEnv",
         vector_entry_point="crestrl.envs.vector:SingleLeaderVectorEnv",
+        order_enforce=False,
     )
 
 _LAZY = {

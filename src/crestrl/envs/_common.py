@@ -6,7 +6,7 @@ task functions of :mod:`crestrl.envs.task` around it, so no env re-implements an
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -19,26 +19,30 @@ from crestrl.envs import task
 from crestrl.seeding import episode_generators
 from crestrl.world import Sensing, StepResult, World
 
-__all__ = ["EpisodeSeeds", "Transition", "advance", "make_config"]
+__all__ = ["EpisodeSeeds", "Transition", "advance", "check_render_mode", "make_config"]
 
 # Keyword shortcuts of the env constructors and the config key each one sets.
 SHORTCUTS: dict[str, tuple[str, str]] = {
     "max_steps": ("episode", "max_steps"),
     "observation": ("env", "observation"),
     "action": ("env", "action"),
+    "action_repeat": ("env", "action_repeat"),
 }
 
 
 def make_config(
-    config: Config | str | Path,
+    config: Config | Mapping[str, Any] | str | Path,
     overrides: Sequence[str] = (),
     **shortcuts: Any,
 ) -> Config:
-    """A validated config from a :class:`Config`, a TOML path or a bundled scenario name.
+    """A validated config from a :class:`Config`, a mapping of its sections, a TOML path or a
+    bundled scenario name.
 
+    A mapping is what ``dataclasses.asdict`` makes of a Config, which is how Gymnasium's
+    ``EnvSpec.to_json`` writes a ``config=Config(...)`` argument; it is read like a TOML file.
     ``overrides`` are ``section.key=value`` strings (as ``crestrl --set``); ``shortcuts`` are
-    ``max_steps``, ``observation`` and ``action`` (None = keep the config's value), applied
-    after the overrides. The result is validated like a loaded file.
+    ``max_steps``, ``observation``, ``action`` and ``action_repeat`` (None = keep the config's
+    value), applied after the overrides. The result is validated like a loaded file.
     """
     unknown = sorted(set(shortcuts) - set(SHORTCUTS))
     if unknown:
@@ -47,6 +51,8 @@ def make_config(
             f"{', '.join(SHORTCUTS)} (use overrides=['section.key=value'] for the rest)"
         )
     given = {k: v for k, v in shortcuts.items() if v is not None}
+    if isinstance(config, Mapping):
+        config = resolve_config(_plain(config), label="config mapping")
     if isinstance(config, Config):
         if not overrides and not given:
             return config
@@ -63,6 +69,23 @@ def make_config(
             value = [value] if isinstance(value, str) else list(value)
         raw.setdefault(section, {})[key] = value
     return resolve_config(raw, label=label)
+
+
+def _plain(value: Any) -> Any:
+    """A mapping as plain dicts and lists (JSON gives lists where a Config holds tuples)."""
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    return value
+
+
+def check_render_mode(mode: str | None, modes: Sequence[str]) -> None:
+    """Raise ValueError naming the supported modes unless ``mode`` is None or one of them."""
+    if mode is not None and mode not in modes:
+        raise ValueError(
+            f"render_mode {mode!r} is not supported; use None or one of {', '.join(modes)}"
+        )
 
 
 class EpisodeSeeds:
@@ -118,10 +141,13 @@ class Transition:
 
 
 def advance(world: World, sensing: Sensing, actions: NDArray[np.floating]) -> Transition:
-    """Map ``actions`` (B, N, A) to directions, step ``world`` and pay every cell.
+    """Map ``actions`` (B, N, A) to directions, hold them for ``env.action_repeat`` world
+    steps and pay every cell the sum of its rewards over those steps.
 
     ``sensing`` must be the world's current sensing: the observation the actions were chosen
-    on, whose C3a gradient the local reward scores.
+    on, whose C3a gradient the local reward of the first step scores (each later step scores
+    the sensing before it). A world that ends inside the hold is not stepped again (the
+    world's own rule), so a cell is paid only for the steps it acted in.
     """
     cfg = world.config
     nb, nc = world.n_worlds, world.n_cells
@@ -130,13 +156,29 @@ def advance(world: World, sensing: Sensing, actions: NDArray[np.floating]) -> Tr
     if a.shape != (nb, nc, dim):
         raise ValueError(f"actions must have shape ({nb}, {nc}, {dim}), got {np.shape(actions)}")
     directions = task.action_to_direction(a, cfg.env.action)
-    acted = sensing.moving & ~world.ended[:, None]
-    result = world.step(directions, sensing)
-    r = task.rewards(directions, sensing.c3a, result.arrived, world.w_local, cfg)
+    acted_first = sensing.moving & ~world.ended[:, None]
+    total = np.zeros((nb, nc))
+    arrived = np.zeros((nb, nc), dtype=bool)
+    terminated = np.zeros(nb, dtype=bool)
+    truncated = np.zeros(nb, dtype=bool)
+    stepped = ~world.ended
+    for k in range(cfg.env.action_repeat):
+        if k and world.ended.all():
+            break
+        acted = sensing.moving & ~world.ended[:, None]
+        result = world.step(directions, sensing)
+        r = task.rewards(directions, sensing.c3a, result.arrived, world.w_local, cfg)
+        total += np.where(acted, r, 0.0)
+        arrived |= result.arrived
+        terminated |= result.terminated
+        truncated |= result.truncated
+        sensing = world.sense()
     return Transition(
-        result=result,
+        result=StepResult(
+            arrived=arrived, terminated=terminated, truncated=truncated, stepped=stepped
+        ),
         directions=directions,
-        rewards=np.where(acted, r, 0.0),
-        acted=acted,
-        sensing=world.sense(),
+        rewards=total,
+        acted=acted_first,
+        sensing=sensing,
     )

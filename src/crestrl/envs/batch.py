@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from gymnasium.vector import AutoresetMode
 from numpy.typing import NDArray
 
 from crestrl.config import Config
@@ -19,9 +20,25 @@ from crestrl.envs import task
 from crestrl.envs._common import EpisodeSeeds, advance, make_config
 from crestrl.world import Sensing, World
 
-__all__ = ["BatchEnv", "FinishedEpisode"]
+__all__ = ["BatchEnv", "FinishedEpisode", "autoreset_mode_of"]
 
 Obs = dict[str, NDArray[np.float32]]
+
+
+def autoreset_mode_of(mode: AutoresetMode | str) -> AutoresetMode:
+    """``mode`` as an :class:`~gymnasium.vector.AutoresetMode` of the two supported ones."""
+    supported = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP)
+    if isinstance(mode, str) and not isinstance(mode, AutoresetMode):
+        by_text = {m.value.lower(): m for m in supported} | {m.name.lower(): m for m in supported}
+        found = by_text.get(mode.lower())
+        if found is not None:
+            mode = found
+    if mode not in supported:
+        raise ValueError(
+            f"autoreset_mode {mode!r} is not supported; use AutoresetMode.NEXT_STEP or "
+            "AutoresetMode.SAME_STEP"
+        )
+    return AutoresetMode(mode)
 
 
 @dataclass(frozen=True)
@@ -37,7 +54,7 @@ class FinishedEpisode:
 
 
 class BatchEnv:
-    """B independent boxes of one scenario with same-step auto-reset.
+    """B independent boxes of one scenario with same-step (default) or next-step auto-reset.
 
     Observations are a dict ``{group: (B, n_g, D_g) float32}``, one entry per cell type
     present (``'leader'``, ``'follower'``; see :func:`crestrl.envs.task.feature_groups` and
@@ -48,7 +65,14 @@ class BatchEnv:
     step: the returned observation is the first one of its next episode, and
     ``info['final_obs']`` holds the last observation of the ended one (for every world; it
     equals the returned observation where ``info['ended']`` is False). No step is ever
-    wasted on a finished world, and there is no "reset step" without an action.
+    wasted on a finished world, and there is no "reset step" without an action. This is what
+    the trainer uses.
+
+    **Auto-reset (next step)**, ``autoreset_mode=AutoresetMode.NEXT_STEP`` (Gymnasium's
+    default for vector envs): a world whose episode ends returns its last observation; the
+    next :meth:`step` resets it instead of stepping it (its action is ignored, its reward is
+    0, it is neither terminated nor truncated) and returns its first observation of the next
+    episode; ``info['reset']`` marks those worlds.
 
     **Seeding.** Episode k of root seed S starts from ``episode_generators(S, k)[0]``
     (:mod:`crestrl.seeding`), exactly as ``crestrl simulate --seed S``. Indices are handed out
@@ -63,7 +87,10 @@ class BatchEnv:
         overrides: ``section.key=value`` strings applied to ``config``.
         keep_finished: record every ended episode for :meth:`pop_finished` (switch off in
             long runs that read ``info`` instead and never pop).
-        shortcuts: ``max_steps``, ``observation``, ``action`` (as the Gymnasium env).
+        autoreset_mode: ``AutoresetMode.SAME_STEP`` (default) or ``NEXT_STEP`` (or their
+            values ``'SameStep'``, ``'NextStep'``).
+        shortcuts: ``max_steps``, ``observation``, ``action``, ``action_repeat`` (as the
+            Gymnasium env).
     """
 
     def __init__(
@@ -74,8 +101,10 @@ class BatchEnv:
         overrides: tuple[str, ...] | list[str] = (),
         *,
         keep_finished: bool = True,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.SAME_STEP,
         **shortcuts: Any,
     ) -> None:
+        self.autoreset_mode = autoreset_mode_of(autoreset_mode)
         self.config = cfg = make_config(config, overrides, **shortcuts)
         self.n_worlds = n_worlds
         self.world = World(cfg, n_worlds)
@@ -87,6 +116,7 @@ class BatchEnv:
         self.keep_finished = keep_finished
         self._finished: list[FinishedEpisode] = []
         self._sensing: Sensing | None = None
+        self._pending = np.zeros(n_worlds, dtype=bool)  # next-step mode: reset on next step
 
     @property
     def n_cells(self) -> int:
@@ -112,6 +142,7 @@ class BatchEnv:
         """Start new episodes in every world; ``seed`` restarts the episode count at 0."""
         if seed is not None:
             self.seeds.seed(seed)
+        self._pending[:] = False
         self._sensing = self._start(np.arange(self.n_worlds))
         return self.observe(self._sensing)
 
@@ -129,7 +160,9 @@ class BatchEnv:
         """Apply ``actions`` (B, N, A) to every world.
 
         Returns:
-            obs: ``{group: (B, n_g, D_g)}``; for worlds that ended, the next episode's first.
+            obs: ``{group: (B, n_g, D_g)}``; for worlds that ended, the next episode's first
+                (same step) or their last (next step; worlds reset in this call give their
+                first).
             rewards: (B, N) per cell (:func:`crestrl.envs.task.rewards`); 0 for cells that had
                 arrived before the step.
             cell_terminated: (B, N) the cell arrived in this step.
@@ -138,9 +171,12 @@ class BatchEnv:
             info: ``terminated`` (B,) every required cell has arrived; ``ended`` (B,);
                 ``final_obs`` the observation before any reset; ``episode_index`` (B,) index of
                 episode that was stepped; ``arrival_step`` (B, N) its arrival steps (-1 =
-                not arrived) and ``steps`` (B,) its length, both taken before the reset.
+                not arrived) and ``steps`` (B,) its length, both taken before the reset;
+                ``reset`` (B,) worlds reset instead of stepped (next-step mode; else False).
         """
-        tr = advance(self.world, self.sensing, actions)
+        sensing = self.sensing
+        pending = self._pending.copy()
+        tr = advance(self.world, sensing, actions)
         res = tr.result
         ended = res.terminated | res.truncated
         final_obs = self.observe(tr.sensing)
@@ -151,7 +187,19 @@ class BatchEnv:
             "episode_index": self.episode_index.copy(),
             "arrival_step": self.world.arrival_step.copy(),
             "steps": self.world.step_count.copy(),
+            "reset": pending,
         }
+        if self.autoreset_mode is AutoresetMode.NEXT_STEP:
+            for b in np.flatnonzero(ended).tolist():
+                self._record(b, bool(res.terminated[b]))
+            self._pending = ended.copy()
+            if pending.any():
+                self._sensing = self._start(np.flatnonzero(pending))
+                obs = self.observe(self._sensing)
+            else:
+                self._sensing = tr.sensing
+                obs = {k: v.copy() for k, v in final_obs.items()}
+            return obs, tr.rewards, res.arrived, res.truncated, info
         if ended.any():
             idx = np.flatnonzero(ended)
             for b in idx.tolist():

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -13,8 +14,8 @@ from pettingzoo import ParallelEnv
 
 from crestrl.config import Config
 from crestrl.envs import task
-from crestrl.envs._common import EpisodeSeeds, advance, make_config
-from crestrl.envs.render import LazyRenderer
+from crestrl.envs._common import EpisodeSeeds, advance, check_render_mode, make_config
+from crestrl.envs.render import HumanWindow, LazyRenderer
 from crestrl.world import Sensing, World
 
 __all__ = ["CellsParallelEnv", "parallel_env"]
@@ -39,6 +40,13 @@ class CellsParallelEnv(ParallelEnv[str, ObsType, ActType]):
     the cells still moving are truncated: their own task was cut off, not completed. An agent
     is never both terminated and truncated.
 
+    ``keep_arrived=True`` (our own "black death", for parameter-shared training that needs a
+    fixed agent list, e.g. SuperSuit's ``pettingzoo_env_to_vec_env_v1``): an arrived agent
+    stays in ``agents`` until the episode ends, with reward 0, its observation held at the one
+    of its arrival step and ``infos[agent]['arrived'] = True``; it is neither terminated nor
+    truncated before then. When the episode ends every agent leaves: the arrived ones
+    terminated, the others truncated.
+
     ## Observations, actions, rewards
 
     Per agent, from :mod:`crestrl.envs.task`: the features of its type
@@ -46,9 +54,17 @@ class CellsParallelEnv(ParallelEnv[str, ObsType, ActType]):
     followers (x, y, C3a)) as a float32 ``Box``; the action ``Box(-1, 1, (A,))`` of
     ``env.action`` ('angle': psi = pi (a + 1), 'direction': a 2-D vector); the reward
     R = w_l R_local + (1 - w_l) R_step with the cell type's w_l (leaders 0 without CoA, 0.3 with,
-    followers 1). Every live agent must be given an action each step.
+    followers 1). Every agent whose cell still moves must be given an action each step;
+    actions for agents that are no longer live (arrived, or kept by ``keep_arrived``) are
+    ignored, as PettingZoo's own conversion wrappers do, so a client that sends an action for
+    every possible agent (TorchRL's ``PettingZooWrapper(use_mask=True, done_on_any=False)``)
+    runs whole episodes. A name that is not a possible agent is an error.
 
-    ``infos[agent]``: ``episode``, ``step``, ``arrival_step`` (-1 until arrived).
+    ``env.action_repeat`` = K holds each action for K world steps and sums the rewards
+    (default 1, the paper; see :class:`~crestrl.envs.SingleLeaderEnv`).
+
+    ``infos[agent]``: ``episode_index`` (the episode's index under the root seed), ``step``
+    (world steps so far), ``arrival_step`` (-1 until arrived), ``arrived`` (bool).
 
     ## Seeding
 
@@ -60,28 +76,32 @@ class CellsParallelEnv(ParallelEnv[str, ObsType, ActType]):
     ## Arguments
 
     As :func:`parallel_env`: ``config`` (a Config, TOML path or scenario name), ``overrides``
-    (``section.key=value``), ``render_mode`` (None or ``"rgb_array"``) and the shortcuts
-    ``max_steps``, ``observation``, ``action``.
+    (``section.key=value``), ``render_mode`` (None, ``"rgb_array"`` or ``"human"``: the
+    frame in a matplotlib window on every reset and step, Agg with no display; as
+    :class:`~crestrl.envs.SingleLeaderEnv`), ``keep_arrived`` and the shortcuts ``max_steps``,
+    ``observation``, ``action``, ``action_repeat``.
     """
 
     metadata: dict[str, Any] = {  # noqa: RUF012
         "name": "crestrl_cells_v0",
-        "render_modes": ["rgb_array"],
+        "render_modes": ["human", "rgb_array"],
         "render_fps": 10,
         "is_parallelizable": True,
     }
 
     def __init__(
         self,
-        config: Config | str | Path = "leaders_coa",
+        config: Config | Mapping[str, Any] | str | Path = "leaders_coa",
         overrides: tuple[str, ...] | list[str] = (),
         render_mode: str | None = None,
+        *,
+        keep_arrived: bool = False,
         **shortcuts: Any,
     ) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode {render_mode!r} is not supported; use 'rgb_array'")
+        check_render_mode(render_mode, self.metadata["render_modes"])
         self.config = cfg = make_config(config, overrides, **shortcuts)
         self.render_mode = render_mode
+        self.keep_arrived = bool(keep_arrived)
         self.world = World(cfg, 1)
         self.groups = task.feature_groups(cfg)
         dim = task.action_dim(cfg.env.action)
@@ -107,6 +127,8 @@ class CellsParallelEnv(ParallelEnv[str, ObsType, ActType]):
         self._np_random: np.random.Generator | None = None
         self._sensing: Sensing | None = None
         self._renderer = LazyRenderer()
+        self._window: HumanWindow | None = None
+        self._held: dict[str, ObsType] = {}  # keep_arrived: observations at arrival
 
     def observation_space(self, agent: str) -> spaces.Box:
         return self._obs_spaces[agent]
@@ -130,6 +152,7 @@ class CellsParallelEnv(ParallelEnv[str, ObsType, ActType]):
                 "episode_index": self.episode,
                 "step": step,
                 "arrival_step": int(w.arrival_step[0, self._index[a]]),
+                "arrived": bool(w.arrival_step[0, self._index[a]] >= 0),
             }
             for a in agents
         }
@@ -147,6 +170,9 @@ class CellsParallelEnv(ParallelEnv[str, ObsType, ActType]):
         self.episode, rng = self.seeds.take(self._np_random)
         self._sensing = self.world.reset([rng])
         self.agents = list(self.possible_agents)
+        self._held = {}
+        if self.render_mode == "human":
+            self._show()
         return self._observations(self._sensing, self.agents), self._infos(self.agents)
 
     def step(
@@ -160,49 +186,81 @@ class CellsParallelEnv(ParallelEnv[str, ObsType, ActType]):
     ]:
         if self._sensing is None or not self.agents:
             raise RuntimeError("no live agents: call reset()")
-        live_set = set(self.agents)
-        missing = [a for a in self.agents if a not in actions]
-        extra = [a for a in actions if a not in live_set]
-        if missing or extra:
+        moving = self._sensing.moving[0]
+        unknown = [n for n in actions if n not in self._index]
+        missing = [n for n in self.agents if moving[self._index[n]] and n not in actions]
+        if unknown or missing:
             raise ValueError(
-                f"actions must be given for exactly the live agents; missing {missing}, "
-                f"not live {extra}"
+                f"actions must be given for every agent whose cell still moves; missing "
+                f"{missing}, not agents of this env {unknown}"
             )
         a = np.zeros((1, self.world.n_cells, self._dim))
         for name, act in actions.items():
-            a[0, self._index[name]] = np.asarray(act, dtype=np.float64).reshape(self._dim)
+            i = self._index[name]
+            if moving[i]:
+                a[0, i] = np.asarray(act, dtype=np.float64).reshape(self._dim)
         live = self.agents
         tr = advance(self.world, self._sensing, a)
         self._sensing = tr.sensing
         res = tr.result
         episode_over = bool(res.terminated[0] or res.truncated[0])
-        terminations = {n: bool(res.arrived[0, self._index[n]]) for n in live}
+        arrived = {n: bool(self.world.arrival_step[0, self._index[n]] >= 0) for n in live}
+        if self.keep_arrived:
+            terminations = {n: episode_over and arrived[n] for n in live}
+        else:
+            terminations = {n: bool(res.arrived[0, self._index[n]]) for n in live}
         truncations = {n: episode_over and not terminations[n] for n in live}
         rewards = {n: float(tr.rewards[0, self._index[n]]) for n in live}
         obs = self._observations(tr.sensing, live)
+        if self.keep_arrived:
+            for n in live:
+                if arrived[n]:
+                    obs[n] = self._held.setdefault(n, obs[n])
         infos = self._infos(live)
         self.agents = [n for n in live if not (terminations[n] or truncations[n])]
+        if self.render_mode == "human":
+            self._show()
         return obs, rewards, terminations, truncations, infos
 
+    def _frame(self) -> NDArray[np.uint8]:
+        return self._renderer.draw(self.world, 0, cells=self._sensing is not None)
+
+    def _show(self) -> None:
+        if self._window is None:
+            self._window = HumanWindow(self.metadata["render_fps"])
+        self._window.show(self._frame())
+
     def render(self) -> NDArray[np.uint8] | None:
+        """The frame in ``"rgb_array"`` mode; in ``"human"`` mode show it and return None."""
         if self.render_mode is None:
             return None
-        return self._renderer.draw(self.world, 0)
+        if self.render_mode == "human":
+            self._show()
+            return None
+        return self._frame()
 
     def close(self) -> None:
         self._renderer.close()
+        if self._window is not None:
+            self._window.close()
+            self._window = None
 
 
 def parallel_env(
-    scenario_or_config: Config | str | Path = "leaders_coa",
+    scenario_or_config: Config | Mapping[str, Any] | str | Path = "leaders_coa",
     overrides: tuple[str, ...] | list[str] = (),
     render_mode: str | None = None,
+    *,
+    keep_arrived: bool = False,
     **shortcuts: Any,
 ) -> CellsParallelEnv:
     """The PettingZoo env of a scenario (``leaders_cil``, ``leaders_coa``,
     ``leaders_followers`` or any config/TOML path).
 
-    ``overrides`` are ``section.key=value`` strings; ``shortcuts`` are ``max_steps``,
-    ``observation`` and ``action`` (see :class:`CellsParallelEnv`).
+    ``overrides`` are ``section.key=value`` strings; ``keep_arrived`` keeps arrived agents in
+    the agent list until the episode ends (black death); ``shortcuts`` are ``max_steps``,
+    ``observation``, ``action`` and ``action_repeat`` (see :class:`CellsParallelEnv`).
     """
-    return CellsParallelEnv(scenario_or_config, overrides, render_mode, **shortcuts)
+    return CellsParallelEnv(
+        scenario_or_config, overrides, render_mode, keep_arrived=keep_arrived, **shortcuts
+    )

@@ -1,12 +1,16 @@
-"""``rgb_array`` frames of one box of a world, drawn with matplotlib's Agg canvas.
+"""``rgb_array`` frames of one box of a world, drawn with matplotlib's Agg canvas, and the
+window of ``render_mode="human"``.
 
 matplotlib is imported when the first renderer is built, not with the package, so importing
-crestrl (which registers the Gymnasium env) stays cheap. No pyplot: a private ``Figure`` per
-renderer keeps rendering free of global state and safe without a display.
+crestrl (which registers the Gymnasium env) stays cheap. Frames need no pyplot: a private
+``Figure`` per renderer keeps them free of global state and safe without a display. Only the
+human window (:class:`HumanWindow`) uses pyplot, with whatever backend matplotlib chose; with
+no display that is Agg, which draws but shows nothing, and the window says so once.
 """
 
 from __future__ import annotations
 
+import logging
 from typing import Any
 
 import numpy as np
@@ -15,7 +19,9 @@ from numpy.typing import NDArray
 from crestrl.kinds import KIND_COLOURS, PLACODE
 from crestrl.world import ARRIVED, FOLLOWER, LEADER, REMOVED, World
 
-__all__ = ["LazyRenderer", "Renderer"]
+__all__ = ["HumanWindow", "LazyRenderer", "Renderer", "interactive_backend"]
+
+_log = logging.getLogger("crestrl.envs")
 
 COLORS = {LEADER: KIND_COLOURS[LEADER], FOLLOWER: KIND_COLOURS[FOLLOWER]}
 PLACODE_COLOR = KIND_COLOURS[PLACODE]
@@ -43,8 +49,9 @@ class Renderer:
         self._collections: list[Any] = []
         self._text: Any = None
 
-    def draw(self, world: World, b: int = 0) -> NDArray[np.uint8]:
-        """The frame of box ``b``, (H, W, 3) uint8."""
+    def draw(self, world: World, b: int = 0, *, cells: bool = True) -> NDArray[np.uint8]:
+        """The frame of box ``b``, (H, W, 3) uint8; ``cells=False`` draws the field and the
+        placodes only (a world before its first reset has no cells to show)."""
         from matplotlib.collections import EllipseCollection
 
         cfg = world.config
@@ -73,7 +80,7 @@ class Renderer:
         nc = world.n_cells
         pos = world.positions[b]
         states = world.states[b]
-        shown = np.flatnonzero(states[:nc] != REMOVED)
+        shown = np.flatnonzero(states[:nc] != REMOVED) if cells else np.zeros(0, dtype=np.int64)
         colors = [COLORS[int(world.kinds[i])] for i in shown]
         alpha = np.where(states[shown] == ARRIVED, 0.45, 1.0)
         rgba = [_rgba(c, a) for c, a in zip(colors, alpha, strict=True)]
@@ -97,7 +104,9 @@ class Renderer:
             ax.add_collection(coll)
             self._collections.append(coll)
         arrived = int((world.arrival_step[b] >= 0).sum())
-        self._text.set_text(f"step {int(world.step_count[b])}  arrived {arrived}/{nc}")
+        self._text.set_text(
+            f"step {int(world.step_count[b])}  arrived {arrived}/{nc}" if cells else "no episode"
+        )
 
         self.canvas.draw()
         return np.asarray(self.canvas.buffer_rgba())[..., :3].copy()
@@ -115,15 +124,84 @@ class LazyRenderer:
     def __init__(self) -> None:
         self._renderer: Renderer | None = None
 
-    def draw(self, world: World, b: int = 0) -> NDArray[np.uint8]:
+    def draw(self, world: World, b: int = 0, *, cells: bool = True) -> NDArray[np.uint8]:
         if self._renderer is None:
             self._renderer = Renderer()
-        return self._renderer.draw(world, b)
+        return self._renderer.draw(world, b, cells=cells)
 
     def close(self) -> None:
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+def interactive_backend() -> bool:
+    """Whether matplotlib's current backend can show a window (not Agg, PDF, SVG, ...)."""
+    import matplotlib
+
+    backend = str(matplotlib.get_backend()).lower()
+    try:
+        from matplotlib.backends import BackendFilter, backend_registry
+    except ImportError:  # matplotlib < 3.9
+        from matplotlib import rcsetup
+
+        batch = [b.lower() for b in getattr(rcsetup, "non_interactive_bk", [])]
+    else:
+        batch = backend_registry.list_builtin(BackendFilter.NON_INTERACTIVE)
+    return backend not in batch
+
+
+class HumanWindow:
+    """The window of ``render_mode="human"``: each :meth:`show` puts a frame on screen and
+    waits 1 / fps seconds, as Gymnasium's human mode does.
+
+    Without an interactive backend (no display) the frame is drawn to the Agg canvas of a
+    pyplot figure and not shown; the first such window of the process says so (a warning on
+    the ``crestrl.envs`` logger, which Python prints to stderr when logging is not set up).
+    """
+
+    warned = False  # once per process, not once per env
+
+    def __init__(self, fps: float) -> None:
+        self.fps = float(fps)
+        self._fig: Any = None
+        self._image: Any = None
+        self._shown = True
+
+    def show(self, frame: NDArray[np.uint8]) -> None:
+        import matplotlib.pyplot as plt
+
+        if self._fig is None:
+            self._shown = interactive_backend()
+            if not self._shown and not HumanWindow.warned:
+                HumanWindow.warned = True
+                import matplotlib
+
+                _log.warning(
+                    "render_mode='human': matplotlib's backend is %r (no display), so frames "
+                    "are drawn to the Agg canvas and not shown; use render_mode='rgb_array' to "
+                    "get them as arrays",
+                    matplotlib.get_backend(),
+                )
+            h, w = frame.shape[:2]
+            self._fig = plt.figure("crestrl", figsize=(w / 100, h / 100), dpi=100)
+            ax = self._fig.add_axes((0.0, 0.0, 1.0, 1.0))
+            ax.set_axis_off()
+            self._image = ax.imshow(frame)
+        else:
+            self._image.set_data(frame)
+        if self._shown:
+            plt.pause(1.0 / self.fps)
+        else:
+            self._fig.canvas.draw()
+
+    def close(self) -> None:
+        if self._fig is not None:
+            import matplotlib.pyplot as plt
+
+            plt.close(self._fig)
+            self._fig = None
+            self._image = None
 
 
 def _rgba(color: str, alpha: float) -> tuple[float, float, float, float]:

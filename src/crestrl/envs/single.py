@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, SupportsFloat
 
@@ -12,8 +13,8 @@ from numpy.typing import NDArray
 
 from crestrl.config import Config
 from crestrl.envs import task
-from crestrl.envs._common import EpisodeSeeds, advance, make_config
-from crestrl.envs.render import LazyRenderer
+from crestrl.envs._common import EpisodeSeeds, advance, check_render_mode, make_config
+from crestrl.envs.render import HumanWindow, LazyRenderer
 from crestrl.errors import ConfigError
 from crestrl.world import Sensing, World
 
@@ -61,6 +62,14 @@ class SingleLeaderEnv(gymnasium.Env[ObsType, ActType]):
     the placode (paper section 2.3), so the return is -0.1 (steps - 1). With ``leaders.w_local
     > 0`` the local C3a reward is mixed in as for every cell (:func:`crestrl.envs.task.rewards`).
 
+    ## Action repeat
+
+    ``env.action_repeat`` = K (default 1, the paper) holds each action for K world steps and
+    returns the sum of their rewards; the episode can end inside the hold, and then the step
+    returns at once. A generic learner (TD3, SAC, PPO, ...) gets a usable signal from about
+    K = 10: at K = 1 a random policy almost never reaches the placode, so every return looks
+    the same. ``info['step']`` counts world steps, ``episode.max_steps`` too.
+
     ## Starting State
 
     Uniform over the box, not touching the placode (config ``start``). Episode k of root
@@ -74,7 +83,8 @@ class SingleLeaderEnv(gymnasium.Env[ObsType, ActType]):
 
     ``terminated``: the cell touched the placode (arrival, config ``arrival``).
     ``truncated``: ``episode.max_steps`` steps (paper: 10,000) without arrival. Never both.
-    ``info``: ``episode`` (index), ``step`` (steps so far), ``arrival_step`` (-1 until arrival).
+    ``info``: ``episode_index`` (the episode's index under the root seed), ``step`` (world
+    steps so far), ``arrival_step`` (-1 until arrival).
 
     ## Arguments
 
@@ -83,34 +93,47 @@ class SingleLeaderEnv(gymnasium.Env[ObsType, ActType]):
     * ``config``: a :class:`~crestrl.config.Config`, a TOML path or a scenario name
       (default ``"single_leader"``); it must have exactly one NC cell.
     * ``overrides``: ``section.key=value`` strings, as ``crestrl --set``.
-    * ``render_mode``: None or ``"rgb_array"`` (the Sdf1 heat map -- C3a when enabled -- the
-      placode and the cell, (400, 400, 3) uint8).
-    * ``max_steps``, ``observation``, ``action``: shortcuts for ``episode.max_steps``,
-      ``env.observation`` and ``env.action``.
+      A dict of a config's sections (what ``EnvSpec.to_json`` writes for a Config) is read
+      like a TOML file, so ``gym.make(EnvSpec.from_json(env.spec.to_json()))`` rebuilds it.
+    * ``overrides``: ``section.key=value`` strings, as ``crestrl --set``.
+    * ``render_mode``: None, ``"rgb_array"`` (the Sdf1 heat map -- C3a when enabled -- the
+      placode and the cell, (400, 400, 3) uint8) or ``"human"`` (that frame in a matplotlib
+      window, drawn on every reset and step; with no display it goes to the Agg backend, and
+      the first such window says so). Before the first reset a frame shows the field only.
+    * ``max_steps``, ``observation``, ``action``, ``action_repeat``: shortcuts for
+      ``episode.max_steps``, ``env.observation``, ``env.action`` and ``env.action_repeat``.
     """
 
-    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 10}  # noqa: RUF012
+    metadata: dict[str, Any] = {  # noqa: RUF012
+        "render_modes": ["human", "rgb_array"],
+        "render_fps": 10,
+    }
 
     def __init__(
         self,
-        config: Config | str | Path = "single_leader",
+        config: Config | Mapping[str, Any] | str | Path = "single_leader",
         overrides: tuple[str, ...] | list[str] = (),
         render_mode: str | None = None,
         *,
         max_steps: int | None = None,
         observation: tuple[str, ...] | list[str] | str | None = None,
         action: str | None = None,
+        action_repeat: int | None = None,
     ) -> None:
         self.config = cfg = make_config(
-            config, overrides, max_steps=max_steps, observation=observation, action=action
+            config,
+            overrides,
+            max_steps=max_steps,
+            observation=observation,
+            action=action,
+            action_repeat=action_repeat,
         )
         if cfg.n_cells != 1:
             raise ConfigError(
                 f"SingleLeaderEnv needs exactly one NC cell, the scenario has {cfg.n_cells}; "
                 "use crestrl.envs.parallel_env for several cells"
             )
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode {render_mode!r} is not supported; use 'rgb_array'")
+        check_render_mode(render_mode, self.metadata["render_modes"])
         self.render_mode = render_mode
         self.world = World(cfg, 1)
         (self.group,) = task.feature_groups(cfg)
@@ -122,6 +145,7 @@ class SingleLeaderEnv(gymnasium.Env[ObsType, ActType]):
         self.episode = -1
         self._sensing: Sensing | None = None
         self._renderer = LazyRenderer()
+        self._window: HumanWindow | None = None
 
     def _obs(self, sensing: Sensing) -> ObsType:
         return task.observe(sensing, self.group.features, self.config.box.size)[0, 0]
@@ -143,6 +167,8 @@ class SingleLeaderEnv(gymnasium.Env[ObsType, ActType]):
             self.seeds.jump(options["episode"])
         self.episode, rng = self.seeds.take(self.np_random)
         self._sensing = self.world.reset([rng])
+        if self.render_mode == "human":
+            self._show()
         return self._obs(self._sensing), self._info()
 
     def step(self, action: ActType) -> tuple[ObsType, SupportsFloat, bool, bool, dict[str, Any]]:
@@ -155,6 +181,8 @@ class SingleLeaderEnv(gymnasium.Env[ObsType, ActType]):
             raise ValueError(f"action must have shape ({self._action_dim},), got {a.shape}")
         tr = advance(self.world, self._sensing, a.reshape(1, 1, -1))
         self._sensing = tr.sensing
+        if self.render_mode == "human":
+            self._show()
         return (
             self._obs(tr.sensing),
             float(tr.rewards[0, 0]),
@@ -163,13 +191,28 @@ class SingleLeaderEnv(gymnasium.Env[ObsType, ActType]):
             self._info(),
         )
 
+    def _frame(self) -> NDArray[np.uint8]:
+        return self._renderer.draw(self.world, 0, cells=self._sensing is not None)
+
+    def _show(self) -> None:
+        if self._window is None:
+            self._window = HumanWindow(self.metadata["render_fps"])
+        self._window.show(self._frame())
+
     def render(self) -> NDArray[np.uint8] | None:
+        """The frame in ``"rgb_array"`` mode; in ``"human"`` mode show it and return None."""
         if self.render_mode is None:
             gymnasium.logger.warn(
                 "render() without a render_mode; create the env with render_mode='rgb_array'"
             )
             return None
-        return self._renderer.draw(self.world, 0)
+        if self.render_mode == "human":
+            self._show()
+            return None
+        return self._frame()
 
     def close(self) -> None:
         self._renderer.close()
+        if self._window is not None:
+            self._window.close()
+            self._window = None

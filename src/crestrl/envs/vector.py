@@ -7,6 +7,7 @@ stepped by the compiled kernels, not 64 Python envs.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -19,8 +20,8 @@ from numpy.typing import NDArray
 
 from crestrl.config import Config
 from crestrl.envs import task
-from crestrl.envs._common import make_config
-from crestrl.envs.batch import BatchEnv
+from crestrl.envs._common import check_render_mode, make_config
+from crestrl.envs.batch import BatchEnv, autoreset_mode_of
 from crestrl.envs.render import Renderer
 from crestrl.errors import ConfigError
 
@@ -36,10 +37,17 @@ class SingleLeaderVectorEnv(gymnasium.vector.VectorEnv[ObsType, ActType, NDArray
     Spaces: ``single_observation_space`` / ``single_action_space`` are those of the single env;
     observations come as (num_envs, D) float32, actions as (num_envs, A).
 
-    **Auto-reset: same step** (``metadata['autoreset_mode'] = AutoresetMode.SAME_STEP``). A box
-    whose episode ends is reset in the same ``step``: the returned observation starts its next
-    episode, ``infos['final_obs']`` (object array, set where ``infos['_final_obs']``) holds
-    the last observation and ``infos['final_info']`` the last info of the ended episode.
+    **Auto-reset** (``autoreset_mode``, also in ``metadata['autoreset_mode']``):
+
+    * ``AutoresetMode.NEXT_STEP`` (default, as Gymnasium's own vector envs): a box whose
+      episode ends returns its last observation; the next ``step`` resets it instead of
+      stepping it (its action is ignored; reward 0, not terminated, not truncated) and returns
+      the first observation of its next episode. Gymnasium's vector wrappers
+      (``NormalizeObservation``, ``RecordEpisodeStatistics``, ...) expect this mode.
+    * ``AutoresetMode.SAME_STEP``: a box whose episode ends is reset in the same ``step``:
+      the returned observation starts its next episode, ``infos['final_obs']`` (object
+      array, set where ``infos['_final_obs']``) holds the last observation and
+      ``infos['final_info']`` the last info of the ended episode. No step is spent on a reset.
 
     **Seeding.** One episode counter for the whole vector env: ``reset(seed=S)`` hands out
     episodes 0..num_envs-1 of root seed S to boxes 0..num_envs-1, and every later reset of a
@@ -50,11 +58,16 @@ class SingleLeaderVectorEnv(gymnasium.vector.VectorEnv[ObsType, ActType, NDArray
     ``reset()`` without a seed continues the count (new episodes in every box); with no seed
     ever given, the root is drawn once from ``self.np_random``.
 
-    Args: ``num_envs`` and those of :class:`~crestrl.envs.SingleLeaderEnv`.
+    ``env.action_repeat`` = K holds each action for K world steps, rewards summed (default 1,
+    the paper; see :class:`~crestrl.envs.SingleLeaderEnv`).
+
+    Args: ``num_envs``, ``autoreset_mode`` (an ``AutoresetMode`` or its value, ``'NextStep'``
+    or ``'SameStep'``) and those of :class:`~crestrl.envs.SingleLeaderEnv` (``render_mode``
+    None or ``"rgb_array"``).
     """
 
     metadata: dict[str, Any] = {  # noqa: RUF012
-        "autoreset_mode": AutoresetMode.SAME_STEP,
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
         "render_modes": ["rgb_array"],
         "render_fps": 10,
     }
@@ -62,28 +75,38 @@ class SingleLeaderVectorEnv(gymnasium.vector.VectorEnv[ObsType, ActType, NDArray
     def __init__(
         self,
         num_envs: int = 1,
-        config: Config | str | Path = "single_leader",
+        config: Config | Mapping[str, Any] | str | Path = "single_leader",
         overrides: tuple[str, ...] | list[str] = (),
         render_mode: str | None = None,
         *,
         max_steps: int | None = None,
         observation: tuple[str, ...] | list[str] | str | None = None,
         action: str | None = None,
+        action_repeat: int | None = None,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
     ) -> None:
+        mode = autoreset_mode_of(autoreset_mode)
         cfg = make_config(
-            config, overrides, max_steps=max_steps, observation=observation, action=action
+            config,
+            overrides,
+            max_steps=max_steps,
+            observation=observation,
+            action=action,
+            action_repeat=action_repeat,
         )
         if cfg.n_cells != 1:
             raise ConfigError(
                 f"SingleLeaderVectorEnv needs exactly one NC cell, the scenario has "
                 f"{cfg.n_cells}; use crestrl.envs.BatchEnv for several cells"
             )
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode {render_mode!r} is not supported; use 'rgb_array'")
+        check_render_mode(render_mode, self.metadata["render_modes"])
+        # Per instance: wrappers read the mode from metadata.
+        self.metadata = {**type(self).metadata, "autoreset_mode": mode}
+        self.autoreset_mode = mode
         self.config = cfg
         self.num_envs = num_envs
         self.render_mode = render_mode
-        self.batch = BatchEnv(cfg, num_envs)
+        self.batch = BatchEnv(cfg, num_envs, autoreset_mode=mode)
         self._seeded = False  # the root comes from reset(seed=...) or, once, from np_random
         (self.group,) = self.batch.groups
         low, high = task.feature_bounds(self.group.features)
@@ -97,7 +120,7 @@ class SingleLeaderVectorEnv(gymnasium.vector.VectorEnv[ObsType, ActType, NDArray
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[ObsType, dict[str, Any]]:
         super().reset(seed=seed)
-        del options  # every box is reset: there is no partial reset in same-step mode
+        del options  # every box is reset: no partial resets (no DISABLED mode)
         if seed is None and not self._seeded:
             seed = int(self.np_random.integers(0, 2**63 - 1))
         self._seeded = True
@@ -123,7 +146,7 @@ class SingleLeaderVectorEnv(gymnasium.vector.VectorEnv[ObsType, ActType, NDArray
         terminated = info["terminated"]
         infos = self._infos()
         ended = np.flatnonzero(info["ended"])
-        if ended.size:
+        if ended.size and self.autoreset_mode is AutoresetMode.SAME_STEP:
             final_obs = info["final_obs"][self.group.name][:, 0]
             for b in ended.tolist():
                 last = {

@@ -32,6 +32,7 @@ from typing import Any
 
 import numba
 import numpy as np
+from gymnasium.vector import AutoresetMode
 from numpy.typing import NDArray
 
 from crestrl.agents.ddpg import DDPG
@@ -153,6 +154,7 @@ class Trainer:
             tc.n_worlds,
             seed=_derived_seed(config.seed, 99),
             keep_finished=False,
+            autoreset_mode=AutoresetMode.SAME_STEP,
         )
         self.groups: tuple[FeatureGroup, ...] = self.env.groups
         self.agents: dict[str, DDPG] = {}
