@@ -11,7 +11,7 @@ from functools import partial
 
 import pytest
 
-from crestrl._numba_setup import OPT_OUT, configure, configure_threading
+from crestrl._numba_setup import OPT_OUT, configure, configure_threading, preload_pip_tbb
 
 WIDE = "+sse2,+avx2,+avx512f,+fma"
 NARROW = "+sse2,+avx2,-avx512f,+fma"
@@ -149,3 +149,10 @@ def test_threading_layer_in_a_fresh_process() -> None:
         run(env={**env, "NUMBA_THREADING_LAYER": "workqueue"}, check=True).stdout.split()[-1]
         == "workqueue"
     )
+
+
+def test_preload_of_a_pip_tbb_only_where_its_library_is(tmp_path) -> None:
+    assert preload_pip_tbb(str(tmp_path)) is None  # no lib/libtbb.so.12 there
+    (tmp_path / "lib").mkdir()
+    (tmp_path / "lib" / "libtbb.so.12").write_bytes(b"not a library")
+    assert preload_pip_tbb(str(tmp_path)) is None  # present but does not load: no error

@@ -27,8 +27,11 @@ fork() called from a process already using GNU OpenMP`` and dies. :func:`configu
 asks for numba's ``'forksafe'`` layer instead (TBB if installed, else numba's own
 ``workqueue``), unless the user chose a layer: ``NUMBA_THREADING_LAYER`` set (e.g. ``omp`` for
 the previous behaviour), or ``numba.config.THREADING_LAYER`` changed after importing numba
-first. ``workqueue`` allows no concurrent launches from several Python threads (TBB does);
-``crestrl bench --only threading`` measures what the layer costs.
+first. ``workqueue`` allows no concurrent launches from several Python threads and costs about
+0.1 ms per parallel launch; TBB neither. The ``tbb`` wheel from PyPI (the ``tbb`` extra) puts
+``libtbb.so.12`` in the environment's ``lib`` folder, where the loader does not look, so numba
+cannot use it as installed; :func:`configure_threading` loads it first when it is there.
+``crestrl bench --only envs`` measures what the layer costs (``forksafe_layer_cost``).
 """
 
 from __future__ import annotations
@@ -38,7 +41,7 @@ import sys
 from collections.abc import Callable, Mapping, MutableMapping
 from typing import Any
 
-__all__ = ["FORKSAFE", "OPT_OUT", "configure", "configure_threading"]
+__all__ = ["FORKSAFE", "OPT_OUT", "configure", "configure_threading", "preload_pip_tbb"]
 
 OPT_OUT = "CRESTRL_WIDE_VECTORS"
 FORKSAFE = "forksafe"
@@ -98,6 +101,8 @@ def configure_threading(
     env = os.environ if environ is None else environ
     mods = sys.modules if modules is None else modules
     if LAYER_VAR in env:
+        if env[LAYER_VAR].strip().lower() in _WANT_TBB and environ is None:
+            preload_pip_tbb()
         return None
     numba = mods.get("numba")
     if numba is not None:
@@ -109,4 +114,31 @@ def configure_threading(
             return None  # the layer is running: too late to change it
         config.THREADING_LAYER = FORKSAFE
     env[LAYER_VAR] = FORKSAFE
+    if environ is None:
+        preload_pip_tbb()
     return FORKSAFE
+
+
+# Layer requests that take TBB when numba can load it.
+_WANT_TBB = ("tbb", "safe", "forksafe", "threadsafe")
+
+
+def preload_pip_tbb(prefix: str | None = None) -> str | None:
+    """Load the ``libtbb.so.12`` of a PyPI ``tbb`` wheel from ``prefix/lib`` (default
+    ``sys.prefix``), so that numba's TBB layer finds it; return its path or None.
+
+    Linux only; nothing happens when the library is not there or does not load, and numba then
+    falls back (``forksafe``: to ``workqueue``).
+    """
+    if not sys.platform.startswith("linux"):
+        return None
+    path = os.path.join(sys.prefix if prefix is None else prefix, "lib", "libtbb.so.12")
+    if not os.path.exists(path):
+        return None
+    import ctypes
+
+    try:
+        ctypes.CDLL(path, mode=ctypes.RTLD_GLOBAL)
+    except OSError:
+        return None
+    return path
