@@ -33,4 +33,5 @@ def test_ten_kills_and_resumes_end_like_the_uninterrupted_twin(tmp_path):
         assert res.same, (seed, res.delays, res.differs, res.notes)
         kills += len(res.delays)
         k += 1
-        assert k <= 8, f"only {kills} kills landed in {k} cycles (seed {seed})"
+        # a resume often finishes before its drawn delay, so a cycle may land a single kill
+        assert k <= 20, f"only {kills} kills landed in {k} cycles (seed {seed})"
