@@ -342,6 +342,24 @@ def _actor_raw(actor: F32, sizes: I64, woff: I64, obs: F32, tape: F32, angle: bo
 
 
 @_jit
+def _critic_backward(critic: Net, w: Work, want_grad: bool, want_dx: bool) -> None:
+    """:func:`_backward` of the critic's last forward pass (``w.x_critic``) for ``w.d_q``."""
+    _backward(
+        critic.theta,
+        critic.sizes,
+        critic.woff,
+        w.x_critic,
+        w.tape_critic,
+        w.dtape_critic,
+        w.d_q,
+        critic.grad,
+        want_grad,
+        w.dx_critic,
+        want_dx,
+    )
+
+
+@_jit
 def ddpg_update(
     actor: Net, critic: Net, hyper: Hyper, batch: Batch, w: Work
 ) -> tuple[float, float, float, float]:
@@ -388,19 +406,7 @@ def ddpg_update(
         q_sum += q[i, 0]
         y_sum += w.y[i]
         w.d_q[i, 0] = scale * diff
-    _backward(
-        critic.theta,
-        critic.sizes,
-        critic.woff,
-        w.x_critic,
-        w.tape_critic,
-        w.dtape_critic,
-        w.d_q,
-        critic.grad,
-        True,
-        w.dx_critic,
-        False,
-    )
+    _critic_backward(critic, w, want_grad=True, want_dx=False)
     _adam_step(critic, h.critic_lr, h)
 
     # Actor: minimise -mean Q(s, mu(s)) through the updated, frozen critic.
@@ -414,19 +420,7 @@ def ddpg_update(
         actor_loss -= q_pi[i, 0]
         w.d_q[i, 0] = -inv_b
     actor_loss /= b
-    _backward(
-        critic.theta,
-        critic.sizes,
-        critic.woff,
-        w.x_critic,
-        w.tape_critic,
-        w.dtape_critic,
-        w.d_q,
-        critic.grad,
-        False,
-        w.dx_critic,
-        True,
-    )
+    _critic_backward(critic, w, want_grad=False, want_dx=True)
     # dL/d(raw output of the actor's last linear layer)
     use_penalty = (not h.angle) and h.direction_norm_penalty > 0.0
     pen = np.float32(h.direction_norm_penalty)
