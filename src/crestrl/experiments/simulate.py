@@ -132,6 +132,7 @@ def simulate(
     batch: int = DEFAULT_BATCH,
     first_episode: int = 0,
     progress: Callable[[int, EpisodeResult], None] | None = None,
+    edit_start: Callable[[World, list[int]], None] | None = None,
 ) -> SimulationResult:
     """Run ``episodes`` episodes (indices ``first_episode ..``) and return them in order.
 
@@ -141,6 +142,8 @@ def simulate(
             and the last frame (``k = c3a_every``; 0: no C3a frames). Needs ``c3a.enabled``.
         field_stride: store the fields (Sdf1 always, C3a when asked) on every this-many-th
             grid node (see the module docstring).
+        edit_start: called with the world and the worlds just reset, before their frame 0 is
+            recorded (e.g. to remove cells from the same starts).
     """
     if c3a_every < 0 or field_stride < 1:
         raise ValueError(
@@ -176,6 +179,8 @@ def simulate(
             policy.reset(b, policy_rng)
         if use:
             world.reset(rngs, worlds=use)
+            if edit_start is not None:
+                edit_start(world, use)
             for b in use:
                 if slot_episode[b] < save_trajectories:
                     recorders[b] = _Recorder(c3a_every, field_stride)

@@ -230,6 +230,20 @@ class World:
             self.c3a_leaders[idx] = 0.0
         return self.sense()
 
+    def remove_cells(self, worlds: Sequence[int], cells: Sequence[int] | NDArray[np.int64]) -> None:
+        """Take NC cells ``cells`` out of worlds ``worlds`` (state ``REMOVED``), e.g. before step 0.
+
+        A removed cell neither moves, touches, secretes C3a nor counts as a target, as after
+        arrival under ``arrival.rule = "remove"``; it never arrives.
+        """
+        idx = np.asarray(worlds, dtype=np.int64)
+        cols = np.asarray(cells, dtype=np.int64)
+        if np.any((cols < 0) | (cols >= self.n_cells)):
+            raise ValueError(f"cells must be NC cells 0 .. {self.n_cells - 1}, got {cols.tolist()}")
+        self.states[np.ix_(idx, cols)] = REMOVED
+        self.velocities[np.ix_(idx, cols)] = 0.0
+        self._accel_contact[idx] = self._contact(idx)
+
     def _draw_start(self, rng: np.random.Generator) -> Array:
         """Uniform random non-overlapping centres by rejection, (N, 2)."""
         cfg = self.config
