@@ -462,8 +462,8 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
-    from crestrl.experiments.reproduce import parse_runs, reproduce
     from crestrl.io.rundir import check_writable
+    from crestrl.reproduce import parse_runs, reproduce
 
     runs = parse_runs(args.runs)
     check_writable(args.out)

@@ -7,7 +7,7 @@ import sys
 import pytest
 
 from crestrl.errors import ConfigError
-from crestrl.experiments.reproduce import STAGES, parse_runs, stages_for
+from crestrl.reproduce import STAGES, parse_runs, stages_for
 
 
 def test_stages_come_after_the_stages_they_start_from():

@@ -29,7 +29,7 @@ from crestrl.world import World
 if TYPE_CHECKING:
     from crestrl.training.trainer import Trainer
 
-__all__ = ["arrival_comparison", "direction_errors", "evaluate_agents", "grid_points"]
+__all__ = ["angle_deg", "arrival_comparison", "direction_errors", "evaluate_agents", "grid_points"]
 
 
 def grid_points(size: float, n: int = 20) -> NDArray[np.float64]:
@@ -38,7 +38,7 @@ def grid_points(size: float, n: int = 20) -> NDArray[np.float64]:
     return np.array([(x, y) for y in g for x in g])
 
 
-def _angle_deg(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+def angle_deg(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
     cos = np.clip((unit(a) * unit(b)).sum(-1), -1.0, 1.0)
     return np.degrees(np.arccos(cos))
 
@@ -62,8 +62,8 @@ def direction_errors(
     to_placode = world.placode_positions[None, :, :] - pts[:, None, :]
     nearest = np.argmin(np.hypot(to_placode[..., 0], to_placode[..., 1]), axis=1)
     straight = unit(to_placode[np.arange(len(pts)), nearest])
-    err_g = _angle_deg(learned, gradient)
-    err_s = _angle_deg(learned, straight)
+    err_g = angle_deg(learned, gradient)
+    err_s = angle_deg(learned, straight)
     wall = np.minimum(pts, config.box.size - pts).min(axis=1) < config.cells.diameter
     return {
         "direction_error_deg": float(err_g.mean()),
@@ -72,7 +72,7 @@ def direction_errors(
         "direction_error_straight_deg": float(err_s.mean()),
         "direction_error_straight_interior_deg": float(err_s[~wall].mean()),
         "direction_error_straight_near_wall_deg": float(err_s[wall].mean()),
-        "gradient_vs_straight_deg": float(_angle_deg(gradient, straight).mean()),
+        "gradient_vs_straight_deg": float(angle_deg(gradient, straight).mean()),
         "grid_points": pts,
         "learned_directions": learned,
         "gradient_directions": gradient,

@@ -1,0 +1,32 @@
+"""``crestrl reproduce``: the paper's figures and claims, trained, measured and reported.
+
+The rooms: :mod:`~crestrl.reproduce.planning` (targets, training stages, budgets),
+:mod:`~crestrl.reproduce.cases` (simulate and return per-episode rows),
+:mod:`~crestrl.reproduce.stats` (the tests, from SciPy), :mod:`~crestrl.reproduce.claims` (each
+claim a pure function of rows), :mod:`~crestrl.reproduce.figures`,
+:mod:`~crestrl.reproduce.videos`, :mod:`~crestrl.reproduce.report`, and
+:mod:`~crestrl.reproduce.run`, which ties them together. It sits where ``experiments`` sits,
+above training, policies and envs, and imports nothing from ``commands`` or ``cli``.
+"""
+
+from crestrl.reproduce.planning import (
+    BUDGETS,
+    STAGES,
+    TARGETS,
+    Budget,
+    Stage,
+    parse_runs,
+    stages_for,
+)
+from crestrl.reproduce.run import reproduce
+
+__all__ = [
+    "BUDGETS",
+    "STAGES",
+    "TARGETS",
+    "Budget",
+    "Stage",
+    "parse_runs",
+    "reproduce",
+    "stages_for",
+]

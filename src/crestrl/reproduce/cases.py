@@ -1,0 +1,180 @@
+"""Cases: simulate a policy on a scenario and return one row of metrics per episode.
+
+Episode ``k`` of a case starts from the same generator in every case compared
+(``crestrl.seeding.episode_generators(seed, k)``), so CIL and CoA, the learned policy and the
+rule, and a start with and without its leaders, begin from identical configurations.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from crestrl import metrics
+from crestrl.config import Config, load_config
+from crestrl.experiments.simulate import SimulationResult, simulate
+from crestrl.kinds import FOLLOWER, LEADER, PLACODE
+from crestrl.policies import GradientPolicy
+from crestrl.policies.learned import LearnedPolicy
+from crestrl.world import World
+
+__all__ = [
+    "CONTACT_FACTOR",
+    "PolicyFactory",
+    "arrival_rows",
+    "direction_rows",
+    "episode_rows",
+    "follower_progress",
+    "leaderless_rows",
+    "learned_factory",
+    "remove_leaders",
+    "rule_factory",
+    "run_episodes",
+]
+
+#: Two cells are in contact for the cluster counts when their centres are closer than this
+#: many mean diameters. Cells pressed together by their drives sit at 0.48-0.52 apart (the
+#: contact force vanishes at exactly one diameter), so a factor of 1.0 splits every cluster;
+#: 1.1 (gaps under 0.05) counts them as the clusters they are (docs/model.md 2.13).
+CONTACT_FACTOR = 1.1
+
+PolicyFactory = Callable[[Any], Any]
+
+
+def learned_factory(config: Config, run: Path) -> PolicyFactory:
+    """The trained actors of ``run`` acting in worlds of ``config``."""
+    from crestrl.training.trainer import load_agents
+
+    agents = load_agents(run)
+    target = load_config(run / "config.toml").train.use_target_actor
+    return lambda world: LearnedPolicy(config, agents, target=target)
+
+
+def rule_factory(world: Any) -> GradientPolicy:
+    """The agent-based model: every cell follows its gradient rule."""
+    return GradientPolicy(world.w_local)
+
+
+def remove_leaders(world: World, worlds: list[int]) -> None:
+    """Delete every leader from the just-reset ``worlds`` before step 0 (the 3.3 control)."""
+    world.remove_cells(worlds, np.flatnonzero(world.kinds[: world.n_cells] == LEADER))
+
+
+def run_episodes(
+    config: Config,
+    factory: PolicyFactory,
+    episodes: int,
+    seed: int,
+    desc: str,
+    *,
+    c3a_every: int = 0,
+    keep: int | None = None,
+    edit_start: Callable[[World, list[int]], None] | None = None,
+) -> SimulationResult:
+    """``episodes`` episodes of ``seed`` with a progress bar, keeping their trajectories."""
+    bar = tqdm(total=episodes, desc=desc, unit="ep")
+    with bar:
+        return simulate(
+            config,
+            factory,
+            episodes,
+            seed,
+            save_trajectories=episodes if keep is None else keep,
+            c3a_every=c3a_every,
+            batch=min(episodes, 32),
+            progress=lambda k, ep: bar.update(1),
+            edit_start=edit_start,
+        )
+
+
+def _v0(config: Config) -> float:
+    p = config.physics
+    return metrics.terminal_speed(p.force_gain, p.mass, p.tau)
+
+
+def _reference(config: Config) -> metrics.ProgressReference:
+    return "row" if config.placodes.layout == "top_row" else "nearest_placode"
+
+
+def follower_progress(traj: Any, arrival: np.ndarray, config: Config) -> dict[str, float]:
+    """``follower_distance_closed``: mean over followers of the distance toward the placodes
+    (:func:`crestrl.metrics.cell_progress`) closed by the last frame (an arrived follower
+    keeps what it closed until it arrived); ``follower_arrived_fraction``: followers arrived."""
+    kinds = traj.kinds[traj.kinds != PLACODE]
+    followers = kinds == FOLLOWER
+    progress = metrics.cell_progress(traj, reference=_reference(config))[-1]
+    return {
+        "follower_distance_closed": float(progress[followers].mean()),
+        "follower_arrived_fraction": float((arrival[followers] >= 0).mean()),
+    }
+
+
+def episode_rows(res: SimulationResult, config: Config, **labels: Any) -> list[dict[str, Any]]:
+    """One row per episode: ``labels``, ``episode``, ``steps`` and the collective metrics."""
+    rows = []
+    for k, ep in enumerate(res.episodes):
+        traj = ep.trajectory
+        assert traj is not None
+        summary = metrics.summarize(
+            traj, v0=_v0(config), reference=_reference(config), contact_factor=CONTACT_FACTOR
+        )
+        row: dict[str, Any] = {**labels, "episode": k, "steps": ep.steps, **summary}
+        kinds = traj.kinds[: config.n_cells]
+        arr = np.array([-1 if s is None else s for s in ep.arrival_steps])
+        row["leaders_all_arrived"] = bool(np.all(arr[kinds == LEADER] >= 0))
+        row["all_arrived"] = bool(np.all(arr >= 0))
+        if config.followers.count:
+            clusters = metrics.cluster_count(traj, contact_factor=CONTACT_FACTOR, select=FOLLOWER)
+            every = metrics.cluster_count(traj, contact_factor=CONTACT_FACTOR)
+            for t in (100, 500):
+                row[f"follower_clusters_at_{t}"] = int(clusters[min(t, len(clusters) - 1)])
+            for t in (100, 500):
+                row[f"nc_clusters_at_{t}"] = int(every[min(t, len(every) - 1)])
+            row.update(follower_progress(traj, arr[: config.n_cells], config))
+        rows.append(row)
+    return rows
+
+
+def leaderless_rows(res: SimulationResult, config: Config, **labels: Any) -> list[dict[str, Any]]:
+    """Rows of the episodes run with the leaders removed: the followers' progress only."""
+    rows = []
+    for k, ep in enumerate(res.episodes):
+        assert ep.trajectory is not None
+        arr = np.array([-1 if s is None else s for s in ep.arrival_steps])
+        rows.append(
+            {
+                **labels,
+                "episode": k,
+                "steps": ep.steps,
+                **follower_progress(ep.trajectory, arr, config),
+            }
+        )
+    return rows
+
+
+def direction_rows(result: dict[str, Any]) -> list[dict[str, Any]]:
+    """One row per grid point of :func:`crestrl.experiments.evaluate.direction_errors`."""
+    from crestrl.experiments.evaluate import angle_deg
+
+    errors = angle_deg(
+        np.asarray(result["learned_directions"]), np.asarray(result["gradient_directions"])
+    )
+    pts = np.asarray(result["grid_points"])
+    return [
+        {"point": i, "x": float(p[0]), "y": float(p[1]), "error_deg": float(e)}
+        for i, (p, e) in enumerate(zip(pts, errors, strict=True))
+    ]
+
+
+def arrival_rows(result: dict[str, Any]) -> list[dict[str, Any]]:
+    """One row per shared start of :func:`crestrl.experiments.evaluate.arrival_comparison`."""
+    return [
+        {"episode": k, "learned": a, "rule": b}
+        for k, (a, b) in enumerate(
+            zip(result["arrival_steps"], result["baseline_arrival_steps"], strict=True)
+        )
+    ]

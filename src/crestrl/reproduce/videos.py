@@ -1,0 +1,67 @@
+"""Videos S1-S7 of ``crestrl reproduce``: 3.2 without / with CoA, 3.3 from four kinds of start."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from crestrl.config import Config, load_config
+from crestrl.reproduce.cases import learned_factory, rule_factory, run_episodes
+from crestrl.reproduce.planning import START_KINDS, Budget
+
+__all__ = ["videos"]
+
+
+def videos(runs: dict[str, Path] | None, out: Path, budget: Budget, seed: int) -> list[Path]:
+    """S1-S2 (3.2 without / with CoA, same start), S3 (3.3), S4-S7 (four kinds of start)."""
+    from crestrl.drawing.video import render_many
+
+    d = out / "videos"
+    d.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+
+    def one(scen: str, sets: Sequence[str], max_steps: int) -> tuple[Any, Config]:
+        cfg = load_config(scen, [*sets, f"episode.max_steps={max_steps}"]).replace(seed=seed)
+        factory = learned_factory(cfg, runs[scen]) if runs is not None else rule_factory
+        every = 1 if cfg.c3a.enabled else 0
+        res = run_episodes(cfg, factory, 1, seed, f"video {scen}", c3a_every=every)
+        return res.episodes[0].trajectory, cfg
+
+    who = "learned" if runs is not None else "agent-based"
+    t1, c1 = one("leaders_cil", (), budget.max_steps_32)
+    t2, c2 = one("leaders_coa", (), budget.max_steps_32)
+    for name, traj, cfg, title in (
+        ("S1_leaders_cil", t1, c1, f"S1: CIL, no CoA ({who})"),
+        ("S2_leaders_coa", t2, c2, f"S2: CIL + CoA ({who})"),
+    ):
+        for ext in (".mp4", ".gif"):
+            path = d / f"{name}{ext}"
+            render_many([traj], path, titles=[title], configs=[cfg], stride=budget.video_stride)
+            written.append(path)
+    path = d / "S1_S2_side_by_side.mp4"
+    render_many(
+        [t1, t2],
+        path,
+        titles=["CIL only", "CIL + CoA"],
+        configs=[c1, c2],
+        stride=budget.video_stride,
+    )
+    written.append(path)
+    for i, (kind, sets) in enumerate(START_KINDS.items()):
+        traj, cfg = one("leaders_followers", sets, budget.max_steps_33)
+        names = [f"S{4 + i}_leaders_followers_{kind}"]
+        if kind == "mixed":
+            names.insert(0, "S3_leaders_followers")
+        for name in names:
+            for ext in (".mp4", ".gif"):
+                path = d / f"{name}{ext}"
+                render_many(
+                    [traj],
+                    path,
+                    titles=[f"{name.split('_')[0]}: leaders and followers, {kind} ({who})"],
+                    configs=[cfg],
+                    stride=budget.video_stride,
+                )
+                written.append(path)
+    return written
