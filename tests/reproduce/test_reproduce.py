@@ -51,7 +51,8 @@ def test_reproduce_all_quick_writes_report_figures_and_videos(tmp_path):
     assert proc.returncode == 0, proc.stderr[-3000:]
     report = json.loads((out / "report.json").read_text())
     ids = {c["id"] for c in report["claims"]}
-    assert {"3.1-directions", "3.1-arrival", "3.2-slower", "3.2-cluster", "3.2-arrive"} <= ids
+    assert {"3.1-directions", "3.1-arrival", "3.1-arrival-paired"} <= ids
+    assert {"3.2-slower", "3.2-cluster", "3.2-arrive"} <= ids
     assert {"3.3-lead", "3.3-group", "3.3-leaders-arrive", "3.3-all-arrive"} <= ids
     policies = {c["policy"].split(",")[0] for c in report["claims"]}
     assert {"learned", "rule"} <= policies
@@ -74,6 +75,7 @@ def test_reproduce_all_quick_writes_report_figures_and_videos(tmp_path):
         "figS1/arrivals.csv",
         "fig5/episodes.csv",
         "fig6/episodes.csv",
+        "fig6/leaders_removed.csv",
         "fig5/claims.json",
         "fig6/claims.json",
     ):
