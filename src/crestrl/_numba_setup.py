@@ -28,9 +28,9 @@ asks for numba's ``'forksafe'`` layer instead (TBB if installed, else numba's ow
 ``workqueue``), unless the user chose a layer: ``NUMBA_THREADING_LAYER`` set (e.g. ``omp`` for
 the previous behaviour), or ``numba.config.THREADING_LAYER`` changed after importing numba
 first. ``workqueue`` allows no concurrent launches from several Python threads and costs about
-0.1 ms per parallel launch; TBB neither. The ``tbb`` wheel from PyPI (a requirement on Linux x86_64) puts
-``libtbb.so.12`` in the environment's ``lib`` folder, where the loader does not look, so numba
-cannot use it as installed; :func:`configure_threading` loads it first when it is there.
+0.1 ms per parallel launch; TBB neither. The ``tbb`` wheel from PyPI (a requirement on Linux
+x86_64) puts ``libtbb.so.12`` in the environment's ``lib`` folder, where the loader does not
+look, so numba cannot use it as installed; :func:`configure_threading` loads it first.
 ``crestrl bench --only envs`` measures what the layer costs (``forksafe_layer_cost``).
 """
 
