@@ -286,18 +286,16 @@ def bench_diffusion(s: BenchSettings, progress: Progress) -> dict[str, Any]:
     threads = _all_threads()
     dtypes = (np.float64, np.float32)
     fields = {dt: start.astype(dt) for dt in dtypes}
-    works = {dt: np.empty_like(fields[dt]) for dt in dtypes}
     stacks = {dt: np.repeat(start[None], s.batch_worlds, axis=0).astype(dt) for dt in dtypes}
-    stack_work = {dt: np.empty_like(stacks[dt]) for dt in dtypes}
 
     def ref(dt: Any) -> None:
         diffuse_reference(fields[dt], held, 1.0, r, 0.0, "zero_flux", C3A_SUBSTEPS)
 
     def one(dt: Any) -> None:
-        diffuse(fields[dt], held, 1.0, r, 0.0, False, C3A_SUBSTEPS, works[dt])
+        diffuse(fields[dt], held, 1.0, r, 0.0, False, C3A_SUBSTEPS)
 
     def batch(dt: Any) -> None:
-        diffuse_batch(stacks[dt], table, 1.0, r, 0.0, False, C3A_SUBSTEPS, stack_work[dt])
+        diffuse_batch(stacks[dt], table, 1.0, r, 0.0, False, C3A_SUBSTEPS)
 
     for dt in dtypes:  # compile, fill caches
         ref(dt)
@@ -665,12 +663,11 @@ def bench_scaling(s: BenchSettings, progress: Progress) -> dict[str, Any]:
             run()  # warm-up
         cells: dict[int, list[float]] = {n: [] for n in s.scaling_cells}
         grids = {n: _c3a_case(n) for n in s.grid_sizes}
-        works = {n: np.empty_like(g[3]) for n, g in grids.items()}
         fields = {n: g[3].copy() for n, g in grids.items()}
 
         def c3a(n: int) -> None:
             _, r, held, _, _ = grids[n]
-            diffuse(fields[n], held, 1.0, r, 0.0, False, C3A_SUBSTEPS, works[n])
+            diffuse(fields[n], held, 1.0, r, 0.0, False, C3A_SUBSTEPS)
 
         for n in s.grid_sizes:
             c3a(n)

@@ -96,7 +96,7 @@ def test_mass_is_conserved_with_zero_flux_walls() -> None:
     none = np.empty(0, dtype=np.int64)
     ref = diffuse_reference(C0, none, 1.0, R, 0.0, "zero_flux", 2000)
     compiled = C0.copy()
-    diffuse(compiled, none, 1.0, R, 0.0, False, 2000, np.empty_like(compiled))
+    diffuse(compiled, none, 1.0, R, 0.0, False, 2000)
     assert abs(GRID.integrate(ref) - mass0) / mass0 < 1e-10
     assert abs(GRID.integrate(compiled) - mass0) / mass0 < 1e-10
     # The field really did diffuse: the random field has almost flattened.
@@ -110,7 +110,7 @@ def test_point_pulse_matches_the_heat_kernel() -> None:
     C0[N // 2, N // 2] = 1.0 / dx**2  # unit mass at the centre node (5, 5)
     r = check_stability(D, dt, dx)
     C = C0.copy()
-    diffuse(C, np.empty(0, dtype=np.int64), 1.0, r, 0.0, False, round(t / dt), np.empty_like(C))
+    diffuse(C, np.empty(0, dtype=np.int64), 1.0, r, 0.0, False, round(t / dt))
     x = GRID.coords
     r2 = (x[None, :] - 5.0) ** 2 + (x[:, None] - 5.0) ** 2
     exact = np.exp(-r2 / (4.0 * D * t)) / (4.0 * np.pi * D * t)
@@ -123,7 +123,7 @@ def test_absorbing_walls_are_zero_except_held_nodes() -> None:
     centres = np.array([(0.0, 5.0), (5.0, 5.0)])
     held = _held(centres)
     C = np.random.default_rng(1).random(GRID.shape)
-    diffuse(C, held, 1.0, R, 0.0, True, 7, np.empty_like(C))
+    diffuse(C, held, 1.0, R, 0.0, True, 7)
     edge = np.zeros(GRID.shape, dtype=bool)
     edge[0, :] = edge[-1, :] = edge[:, 0] = edge[:, -1] = True
     on_source = np.zeros(N * N, dtype=bool)
@@ -137,7 +137,7 @@ def test_absorbing_walls_are_zero_except_held_nodes() -> None:
 def test_zero_substeps_only_holds() -> None:
     held = np.array([3, -1, 7], dtype=np.int64)
     C = np.zeros(GRID.shape)
-    diffuse(C, held, 2.5, R, 0.0, False, 0, np.empty_like(C))
+    diffuse(C, held, 2.5, R, 0.0, False, 0)
     assert C.sum() == 5.0
     assert C.flat[3] == 2.5
 
@@ -151,11 +151,10 @@ def test_diffuse_equals_reference_with_moving_sources(boundary: str, decay_dt: f
     centres = _centres(rng, 4)
     ref = rng.random(GRID.shape)
     compiled = ref.copy()
-    work = np.empty_like(compiled)
     for substeps in (17, 100, 1, 0, 10):  # odd counts end in the scratch buffer
         held = _held(centres)
         ref = diffuse_reference(ref, held, 1.0, R, decay_dt, boundary, substeps)
-        diffuse(compiled, held, 1.0, R, decay_dt, boundary == "absorbing", substeps, work)
+        diffuse(compiled, held, 1.0, R, decay_dt, boundary == "absorbing", substeps)
         centres = centres + rng.normal(0.0, 0.3, size=centres.shape)
     assert np.abs(compiled - ref).max() <= 1e-12
     assert ref.max() > 0.5  # not a trivially empty field
@@ -169,14 +168,11 @@ def test_diffuse_others_equals_separate_reference_runs(boundary: str, decay_dt: 
     exclude = np.array([0, 1, 2, 3, -1, 1], dtype=np.int64)
     fields = rng.random((F, N, N))
     refs = [f.copy() for f in fields]
-    work = np.empty_like(fields)
     for step, substeps in enumerate((13, 100)):
         table = GRID.source_table(centres, RADIUS)
         if step == 1:
             table[2] = -1  # source 2 holds nothing this step
-        diffuse_others(
-            fields, table, exclude, 1.0, R, decay_dt, boundary == "absorbing", substeps, work
-        )
+        diffuse_others(fields, table, exclude, 1.0, R, decay_dt, boundary == "absorbing", substeps)
         for f in range(F):
             held = np.concatenate([table[s] for s in range(S) if s != exclude[f]])
             refs[f] = diffuse_reference(refs[f], held, 1.0, R, decay_dt, boundary, substeps)
@@ -199,9 +195,7 @@ def test_diffuse_batch_equals_reference_per_world(boundary: str, decay_dt: float
     for f, r in enumerate(rows):
         held[f, : len(r)] = r
     refs = [diffuse_reference(fields[f], held[f], 1.0, R, decay_dt, boundary, 31) for f in range(F)]
-    diffuse_batch(
-        fields, held, 1.0, R, decay_dt, boundary == "absorbing", 31, np.empty_like(fields)
-    )
+    diffuse_batch(fields, held, 1.0, R, decay_dt, boundary == "absorbing", 31)
     assert np.abs(fields - np.stack(refs)).max() <= 1e-12
 
 
@@ -213,7 +207,7 @@ def test_float32_stays_float32_and_close_to_float64(boundary: str) -> None:
     ref64 = diffuse_reference(C64, held, 1.0, R, 0.002, boundary, 100)
     ref32 = diffuse_reference(C64.astype(np.float32), held, 1.0, R, 0.002, boundary, 100)
     C32 = C64.astype(np.float32)
-    diffuse(C32, held, 1.0, R, 0.002, boundary == "absorbing", 100, np.empty_like(C32))
+    diffuse(C32, held, 1.0, R, 0.002, boundary == "absorbing", 100)
     assert C32.dtype == np.float32
     assert ref32.dtype == np.float32
     assert np.abs(C32 - ref64).max() <= 1e-5
@@ -227,25 +221,16 @@ def test_tiny_and_rectangular_fields_equal_reference(shape: tuple[int, int]) -> 
     for boundary in ("zero_flux", "absorbing"):
         C = rng.random(shape)
         ref = diffuse_reference(C, held, 1.0, 0.2, 0.01, boundary, 9)
-        diffuse(C, held, 1.0, 0.2, 0.01, boundary == "absorbing", 9, np.empty_like(C))
+        diffuse(C, held, 1.0, 0.2, 0.01, boundary == "absorbing", 9)
         assert np.abs(C - ref).max() <= 1e-12
 
 
-def test_kernels_refuse_mismatched_scratch() -> None:
+def test_kernels_refuse_fields_smaller_than_two_by_two() -> None:
     one = np.zeros(1, dtype=np.int64)
-    with pytest.raises(ValueError, match="work must have"):
-        diffuse(np.zeros((5, 5)), one, 1.0, R, 0.0, False, 3, np.zeros((4, 4)))
-    with pytest.raises(ValueError, match="work must have"):
-        diffuse_batch(
-            np.zeros((3, 5, 5)),
-            one.reshape(1, 1).repeat(3, 0),
-            1.0,
-            R,
-            0.0,
-            False,
-            3,
-            np.zeros((3, 4, 4)),
-        )
+    with pytest.raises(ValueError, match="at least 2 x 2"):
+        diffuse(np.zeros((1, 5)), one, 1.0, R, 0.0, False, 3)
+    with pytest.raises(ValueError, match="n >= 2"):
+        diffuse_batch(np.zeros((3, 5, 1)), one.reshape(1, 1).repeat(3, 0), 1.0, R, 0.0, False, 3)
 
 
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
@@ -264,7 +249,7 @@ def test_small_fields_with_wall_sources_equal_reference(
         for substeps in (0, 1, 2, 3, 8):
             C = rng.random(shape).astype(dtype)
             ref = diffuse_reference(C, held, 1.0, 0.2, 0.01, boundary, substeps)
-            diffuse(C, held, 1.0, 0.2, 0.01, boundary == "absorbing", substeps, np.empty_like(C))
+            diffuse(C, held, 1.0, 0.2, 0.01, boundary == "absorbing", substeps)
             assert C.dtype == dtype
             assert np.abs(C.astype(np.float64) - ref).max() <= tol
 

@@ -38,7 +38,7 @@ def _field_of(world: World, sources: list[int], steps: int) -> np.ndarray:
     c = np.zeros(world.grid.shape)
     r = cfg.c3a.diffusivity * cfg.c3a.dt / cfg.grid.spacing**2
     for _ in range(steps):
-        fk.diffuse(c, held, 1.0, r, 0.0, False, cfg.c3a_substeps, np.empty_like(c))
+        fk.diffuse(c, held, 1.0, r, 0.0, False, cfg.c3a_substeps)
     return c
 
 

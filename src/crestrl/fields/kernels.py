@@ -254,20 +254,17 @@ def _run(
 
 
 @njit(cache=True)
-def _check_one(C: Array, work: Array) -> None:
+def _check_one(C: Array) -> None:
     ny, nx = C.shape
-    if ny < 2 or nx < 2 or work.shape[0] != ny or work.shape[1] != nx:
-        raise ValueError("diffuse: C must be at least 2 x 2 and work must have C's shape")
+    if ny < 2 or nx < 2:
+        raise ValueError("diffuse: C must be at least 2 x 2")
 
 
 @njit(cache=True)
-def _check_stack(fields: Array, work: Array) -> None:
+def _check_stack(fields: Array) -> None:
     """Refuse ``(F, ny, nx)`` stacks that the per-field kernel would refuse."""
     if fields.shape[1] < 2 or fields.shape[2] < 2:
         raise ValueError("fields must be (F, n, n) with n >= 2")
-    for a in range(3):
-        if work.shape[a] != fields.shape[a]:
-            raise ValueError("work must have the shape of fields")
 
 
 @njit(cache=True)
@@ -279,7 +276,6 @@ def diffuse(
     decay_dt: float,
     absorbing: bool,
     substeps: int,
-    work: Array,
 ) -> None:
     """``substeps`` substeps of eq. 9 on one field, in place.
 
@@ -295,10 +291,10 @@ def diffuse(
         decay_dt: ``k dt`` of the linear decay.
         absorbing: ``True`` for absorbing walls, ``False`` for zero-flux (mirror) walls.
         substeps: number of substeps, >= 0.
-        work: an array with the shape and dtype of ``C``, checked but no longer used (the
-            kernel keeps its own padded scratch); kept so that callers need not change.
+
+    The kernel keeps its own padded scratch; callers pass no work buffer.
     """
-    _check_one(C, work)
+    _check_one(C)
     ny, nx = C.shape
     p, lo, _, need = _layout(ny, nx, C.itemsize)
     nodes = np.empty(held.shape[0], dtype=np.uint64)
@@ -316,7 +312,6 @@ def _diffuse_others_nb(
     decay_dt: float,
     absorbing: bool,
     substeps: int,
-    work: Array,
     chunks: int,
 ) -> None:
     F = fields.shape[0]
@@ -324,7 +319,7 @@ def _diffuse_others_nb(
     if exclude.shape[0] != F:
         raise ValueError("diffuse_others: exclude must have one entry per field")
     # Checked here because an exception raised inside prange does not propagate cleanly.
-    _check_stack(fields, work)
+    _check_stack(fields)
     ny, nx = fields.shape[1], fields.shape[2]
     p, lo, _, need = _layout(ny, nx, fields.itemsize)
     # One scratch per chunk of fields, allocated here rather than per field in the loop.
@@ -353,7 +348,6 @@ def diffuse_others(
     decay_dt: float,
     absorbing: bool,
     substeps: int,
-    work: Array,
 ) -> None:
     """Diffuse ``F`` fields in parallel; field ``f`` is held at every source except ``exclude[f]``.
 
@@ -367,7 +361,6 @@ def diffuse_others(
             (``-1`` padded); a row of all ``-1`` is a source that holds nothing this step.
         exclude: ``(F,)`` int64 source index each field ignores; ``-1`` holds all sources.
         value, r, decay_dt, absorbing, substeps: as in :func:`diffuse`.
-        work: ``(F, n, n)`` array with the dtype of ``fields``, checked but not used.
     """
     # The thread count is read here: numba.get_num_threads() inside a compiled function
     # would stop numba from caching it.
@@ -380,7 +373,6 @@ def diffuse_others(
         decay_dt,
         absorbing,
         substeps,
-        work,
         numba.get_num_threads(),
     )
 
@@ -394,13 +386,12 @@ def _diffuse_batch_nb(
     decay_dt: float,
     absorbing: bool,
     substeps: int,
-    work: Array,
     chunks: int,
 ) -> None:
     F = fields.shape[0]
     if held_per_field.shape[0] != F:
         raise ValueError("diffuse_batch: held_per_field must have one row per field")
-    _check_stack(fields, work)  # here, not inside prange, where exceptions do not propagate
+    _check_stack(fields)  # here, not inside prange, where exceptions do not propagate
     ny, nx = fields.shape[1], fields.shape[2]
     p, lo, _, need = _layout(ny, nx, fields.itemsize)
     chunks = max(1, min(chunks, F))
@@ -420,7 +411,6 @@ def diffuse_batch(
     decay_dt: float,
     absorbing: bool,
     substeps: int,
-    work: Array,
 ) -> None:
     """Diffuse ``F`` independent worlds in parallel, one field per world.
 
@@ -430,7 +420,6 @@ def diffuse_batch(
         fields: ``(F, n, n)`` C-contiguous fields; updated in place.
         held_per_field: ``(F, K)`` int64 held nodes of each world, ``-1`` padded.
         value, r, decay_dt, absorbing, substeps: as in :func:`diffuse`.
-        work: ``(F, n, n)`` array with the dtype of ``fields``, checked but not used.
     """
     _diffuse_batch_nb(
         fields,
@@ -440,7 +429,6 @@ def diffuse_batch(
         decay_dt,
         absorbing,
         substeps,
-        work,
         numba.get_num_threads(),
     )
 

@@ -101,7 +101,6 @@ def sdf1_field(cfg: Config) -> Array:
         s.decay * s.dt,
         s.boundary == "absorbing",
         cfg.sdf1_substeps,
-        np.empty_like(c),
     )
     c.setflags(write=False)
     return c
@@ -174,10 +173,8 @@ class World:
             self._own_groups.append((slice(nl, nc), None))
         if cfg.c3a.enabled:
             self.c3a = np.zeros((b, *self.grid.shape))
-            self._work = np.empty(self.grid.shape)
             if cfg.c3a.sensing == "others" and self.n_own_c3a:
                 self.c3a_others = np.zeros((b, self.n_own_c3a, *self.grid.shape))
-                self._work_many = np.empty((self.n_own_c3a, *self.grid.shape))
             if leader_sourced:
                 self.c3a_leaders = np.zeros((b, *self.grid.shape))
 
@@ -436,7 +433,6 @@ class World:
                 decay_dt,
                 absorbing,
                 substeps,
-                self._work,
             )
             if self.c3a_leaders is not None:
                 lead = table[:nl]
@@ -448,7 +444,6 @@ class World:
                     decay_dt,
                     absorbing,
                     substeps,
-                    self._work,
                 )
             if self.c3a_others is None:
                 continue
@@ -471,7 +466,6 @@ class World:
                     decay_dt,
                     absorbing,
                     substeps,
-                    self._work_many[: own.size],
                 )
                 if not whole:
                     self.c3a_others[b, own] = sub
