@@ -15,8 +15,8 @@ from numpy.typing import NDArray
 from crestrl.agents.ddpg import DDPG
 from crestrl.config import Config
 from crestrl.envs import task
-from crestrl.fields.gradient import unit
-from crestrl.world import Sensing
+from crestrl.policies.rules import gradient_directions
+from crestrl.world import Sensing, cell_weights
 
 __all__ = ["LearnedPolicy"]
 
@@ -38,12 +38,7 @@ class LearnedPolicy:
         self.groups = task.feature_groups(config)
         self.agents = dict(agents)
         self.target = target
-        w = np.where(
-            np.arange(config.n_cells) < config.leaders.count,
-            config.leaders.w_local,
-            config.followers.w_local,
-        )
-        self.w_local = w.astype(np.float64)
+        self.w_local = cell_weights(config)
 
     def reset(self, world: int, rng: np.random.Generator) -> None:
         del world, rng  # deterministic
@@ -57,8 +52,7 @@ class LearnedPolicy:
 
     def act(self, observations: Sensing) -> NDArray[np.float64]:
         s = observations
-        w = self.w_local[:, None]
-        out = unit((1.0 - w) * s.sdf1 + w * s.c3a)
+        out = gradient_directions(s.sdf1, s.c3a, self.w_local)
         obs = task.observe_groups(s, self.groups, self.config.box.size)
         for g in self.groups:
             if g.name in self.agents:

@@ -8,7 +8,20 @@ from numpy.typing import NDArray
 from crestrl.fields.gradient import unit
 from crestrl.world import Sensing
 
-__all__ = ["GradientPolicy", "RandomPolicy"]
+__all__ = ["GradientPolicy", "RandomPolicy", "gradient_directions"]
+
+
+def gradient_directions(
+    sdf1: NDArray[np.float64], c3a: NDArray[np.float64], w_local: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """The agent-based rule unit((1 - w) g_sdf1 + w g_c3a) for cells (..., N).
+
+    Args:
+        sdf1, c3a: the unit gradient directions the cells sense, (..., N, 2).
+        w_local: the cells' weights (N,), as in ``World.w_local``.
+    """
+    w = np.asarray(w_local, dtype=np.float64)[:, None]
+    return unit((1.0 - w) * sdf1 + w * c3a)
 
 
 class GradientPolicy:
@@ -33,8 +46,7 @@ class GradientPolicy:
         del world, rng  # deterministic
 
     def act(self, observations: Sensing) -> NDArray[np.float64]:
-        w = self.w_local[:, None]
-        return unit((1.0 - w) * observations.sdf1 + w * observations.c3a)
+        return gradient_directions(observations.sdf1, observations.c3a, self.w_local)
 
 
 class RandomPolicy:

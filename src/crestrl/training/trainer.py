@@ -55,9 +55,9 @@ from crestrl.envs import task
 from crestrl.envs.batch import BatchEnv
 from crestrl.envs.task import FeatureGroup
 from crestrl.errors import CrestrlError
-from crestrl.fields.gradient import unit
 from crestrl.io import atomic
 from crestrl.io.manifest import ManifestError, verify_manifest, write_manifest
+from crestrl.policies.rules import gradient_directions
 from crestrl.seeding import TRAIN
 
 __all__ = [
@@ -354,9 +354,8 @@ class Trainer:
                 )
                 self.directions[:, g.cells] = dirs.reshape(nb, n, 2)
             else:
-                w = self.env.world.w_local[g.cells][None, :, None]
-                self.directions[:, g.cells] = unit(
-                    (1.0 - w) * s.sdf1[:, g.cells] + w * s.c3a[:, g.cells]
+                self.directions[:, g.cells] = gradient_directions(
+                    s.sdf1[:, g.cells], s.c3a[:, g.cells], self.env.world.w_local[g.cells]
                 )
 
     def _learn(self) -> None:

@@ -10,6 +10,7 @@ from crestrl.world.world import (
     Sensing,
     StepResult,
     World,
+    cell_weights,
     sdf1_field,
 )
 
@@ -23,5 +24,6 @@ __all__ = [
     "Sensing",
     "StepResult",
     "World",
+    "cell_weights",
     "sdf1_field",
 ]

@@ -42,6 +42,7 @@ __all__ = [
     "Sensing",
     "StepResult",
     "World",
+    "cell_weights",
     "sdf1_field",
 ]
 
@@ -81,6 +82,13 @@ class StepResult:
 
 
 @lru_cache(maxsize=16)
+def cell_weights(cfg: Config) -> Array:
+    """``w_local`` of every NC cell (N,), leaders first: the weight of the local C3a cue in
+    the agent-based direction and in the reward (paper 3.2)."""
+    leader = np.arange(cfg.n_cells) < cfg.leaders.count
+    return np.where(leader, cfg.leaders.w_local, cfg.followers.w_local).astype(np.float64)
+
+
 def sdf1_field(cfg: Config) -> Array:
     """The stationary Sdf1 field (MODEL_NOTES 3.3), computed once per scenario and cached.
 
@@ -130,9 +138,7 @@ class World:
         self.kinds[nc:] = PLACODE
         self.diameters = np.full(m, cfg.cells.diameter)
         self.diameters[nc:] = cfg.placodes.diameter
-        self.w_local = np.where(
-            self.kinds[:nc] == LEADER, cfg.leaders.w_local, cfg.followers.w_local
-        )
+        self.w_local = cell_weights(cfg)
         self.placode_positions = placodes
         self.sdf1 = sdf1_field(cfg)
         self._c3a_r = cfg.c3a.diffusivity * cfg.c3a.dt / cfg.grid.spacing**2
