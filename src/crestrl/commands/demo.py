@@ -98,8 +98,7 @@ def run_demo(
             progress=progress,
             shown_as=out / "single_leader" / "eval",
         )
-        with atomic.atomic_path(stage / "demo.png") as tmp:
-            fig.savefig(tmp, dpi=110, format="png")
+        figures.save_png(fig, stage / "demo.png")
         first = res.episodes[0].trajectory
         assert first is not None
         written = [save_run_trajectory(stage, 0, first)]

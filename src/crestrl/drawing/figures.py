@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from pathlib import Path
 
 import matplotlib
 
@@ -13,6 +14,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
+from crestrl.io.atomic import atomic_path
 from crestrl.io.trajectory import PLACODE, REMOVED, Trajectory
 from crestrl.kinds import KIND_COLOURS as COLOURS
 
@@ -76,3 +78,12 @@ def trajectory_paths(ax: Axes, traj: Trajectory, title: str = "") -> None:
 def new_figure(ncols: int, *, width: float = 5.0, height: float = 4.6) -> tuple[Figure, list[Axes]]:
     fig, axes = plt.subplots(1, ncols, figsize=(width * ncols, height), squeeze=False)
     return fig, list(axes[0])
+
+
+def save_png(fig: Figure, path: Path, *, dpi: int = 110) -> Path:
+    """Write ``fig`` to ``path`` as a PNG, atomically (a reader never sees half a file), and
+    close it."""
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=dpi, format="png")
+    plt.close(fig)
+    return path

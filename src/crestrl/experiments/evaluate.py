@@ -176,7 +176,6 @@ def write_evaluation_figures(
 ) -> list[Path]:
     """Fig. 4A/B (learned vs gradient directions) and Fig. S1 (arrival histograms) as PNGs."""
     from crestrl.drawing import figures
-    from crestrl.io import atomic
 
     written = []
     if "fig4" in which and "grid_points" in result:
@@ -195,10 +194,7 @@ def write_evaluation_figures(
             ax.set_xlim(0, 10)
             ax.set_ylim(0, 10)
         fig.tight_layout()
-        path = out / "fig4_directions.png"
-        with atomic.atomic_path(path) as tmp:
-            fig.savefig(tmp, dpi=110, format="png")
-        written.append(path)
+        written.append(figures.save_png(fig, out / "fig4_directions.png"))
     if "figS1" not in which:
         return written
     fig, axes = figures.new_figure(1, width=6.5)
@@ -209,10 +205,7 @@ def write_evaluation_figures(
     p_text = "n/a (no arrivals)" if p is None else f"{p:.3g}"
     axes[0].set_title(f"{result['episodes']} episodes, Mann-Whitney p = {p_text}")
     fig.tight_layout()
-    path = out / "figS1_arrival_steps.png"
-    with atomic.atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    written.append(path)
+    written.append(figures.save_png(fig, out / "figS1_arrival_steps.png"))
     return written
 
 

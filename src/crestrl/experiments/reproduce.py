@@ -819,12 +819,10 @@ def _pyplot() -> Any:
 
 
 def _save(fig: Any, path: Path) -> None:
-    plt = _pyplot()
+    from crestrl.drawing.figures import save_png
 
     fig.tight_layout()
-    with atomic.atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
+    save_png(fig, path)
 
 
 def _figure_5(
