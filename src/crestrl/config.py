@@ -252,7 +252,9 @@ class ArrivalConfig:
 
 @dataclass(frozen=True)
 class EpisodeConfig:
-    max_steps: int = _f(10000, "Particle steps before an episode is truncated (paper: 10,000).")
+    max_steps: int = _f(
+        10000, "Particle steps before an episode is truncated (paper: 10,000).", min=1
+    )
 
 
 @dataclass(frozen=True)
@@ -364,30 +366,11 @@ class DDPGConfig:
     )
 
     def __post_init__(self) -> None:
-        # The config loader checks the numeric limits before building; this repeats the check
-        # for direct construction and adds the checks that involve several fields.
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                continue
-            meta = f.metadata
-            bad = (
-                ("min" in meta and value < meta["min"], f">= {meta.get('min')}"),
-                ("max" in meta and value > meta["max"], f"<= {meta.get('max')}"),
-                ("gt" in meta and value <= meta["gt"], f"> {meta.get('gt')}"),
-                ("lt" in meta and value >= meta["lt"], f"< {meta.get('lt')}"),
-            )
-            for failed, rule in bad:
-                if failed:
-                    raise ConfigError(f"{f.name} = {value!r} is out of range; it must be {rule}")
+        # Learners are also built directly (not through the loader): the same per-field checks
+        # as the loader's, then the checks that involve several fields.
+        _check_fields(self)
         if any(isinstance(h, bool) or not isinstance(h, int) or h < 1 for h in self.hidden):
             raise ConfigError(f"hidden = {list(self.hidden)} must list positive integers")
-        if self.action not in ("angle", "direction"):
-            raise ConfigError(f"action = {self.action!r}; choose 'angle' or 'direction'")
-        if self.backend not in ("torch", "numba"):
-            raise ConfigError(f"backend = {self.backend!r}; choose 'torch' or 'numba'")
-        if self.noise not in ("ou", "gaussian_angle"):
-            raise ConfigError(f"noise = {self.noise!r}; choose 'ou' or 'gaussian_angle'")
         if self.learning_starts > self.memory_size:
             raise ConfigError(
                 f"learning_starts = {self.learning_starts} exceeds memory_size = "
@@ -497,8 +480,11 @@ class EnvConfig:
     )
     action: Literal["angle", "direction"] = _f(
         "angle",
-        "'angle': one value a in [-1, 1] mapped to psi = pi (a + 1) (paper); 'direction': a "
-        "2-D vector whose direction is the force direction (no wrap, no saturation).",
+        "Action of the Gymnasium and PettingZoo envs, for learners outside crestrl. 'angle': "
+        "one value a in [-1, 1] mapped to psi = pi (a + 1) (paper); 'direction': a 2-D vector "
+        "whose direction is the force direction (no wrap, no saturation). crestrl train does "
+        "not read it: each learner's [*_agent].action sets its actor's output, and the trainer "
+        "hands the worlds the unit directions that output maps to (docs/model.md 2.9).",
     )
     step_reward: float = _f(-0.1, "R_step for every step that does not arrive (paper: -0.1).")
     arrival_reward: float = _f(0.0, "R_step on the step a cell arrives (paper: 0).")
@@ -659,13 +645,18 @@ def _type_name(tp: Any) -> str:
     return str(tp)
 
 
+def _check_choice(tp: Any, value: Any, key: str) -> None:
+    """Refuse a value outside a ``Literal[...]`` type's choices."""
+    choices = typing.get_args(tp)
+    if value not in choices:
+        allowed = ", ".join(repr(c) for c in choices)
+        raise ConfigError(f"{key} = {value!r} is not allowed; choose one of {allowed}")
+
+
 def _convert(tp: Any, value: Any, key: str) -> Any:
     origin = typing.get_origin(tp)
     if origin is Literal:
-        choices = typing.get_args(tp)
-        if value not in choices:
-            allowed = ", ".join(repr(c) for c in choices)
-            raise ConfigError(f"{key} = {value!r} is not allowed; choose one of {allowed}")
+        _check_choice(tp, value, key)
         return value
     if origin is tuple:
         args = typing.get_args(tp)
@@ -708,6 +699,16 @@ def _check_limits(meta: Mapping[str, Any], value: Any, key: str) -> None:
         raise ConfigError(f"{key} = {value!r} is out of range; it must be > {gt}{why}")
     if lt is not None and value >= lt:
         raise ConfigError(f"{key} = {value!r} is out of range; it must be < {lt}{why}")
+
+
+def _check_fields(obj: Any) -> None:
+    """The loader's per-field checks (choices, numeric limits) on a built section."""
+    hints = typing.get_type_hints(type(obj))
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        if typing.get_origin(hints[f.name]) is Literal:
+            _check_choice(hints[f.name], value, f.name)
+        _check_limits(f.metadata, value, f.name)
 
 
 def _build(cls: Any, raw: Any, prefix: str) -> Any:
@@ -793,8 +794,6 @@ def _validate(cfg: Config) -> None:
                 f"{kind}.w_local = {t.w_local} needs c3a.enabled = true (C3a is what the local "
                 "cue reads); set it to 0 or enable C3a"
             )
-    if cfg.episode.max_steps < 1:
-        raise ConfigError(f"episode.max_steps = {cfg.episode.max_steps} must be >= 1")
     placodes = cfg.placode_positions()
     if not placodes:
         raise ConfigError("placodes.positions must list at least one placode")

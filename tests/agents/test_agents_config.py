@@ -65,3 +65,16 @@ def test_lazy_names_cover_all():
 
     assert set(agents.__all__) == {*agents._WHERE, "DDPGConfig"}
     assert agents.DDPG.__name__ == "DDPG"
+
+
+@pytest.mark.parametrize(
+    ("key", "value"), [("gamma", -0.1), ("batch_size", 0), ("action", "box"), ("noise", "pink")]
+)
+def test_direct_construction_refuses_as_the_loader_does(key, value):
+    from crestrl.config import load_config
+
+    with pytest.raises(ConfigError) as direct:
+        DDPGConfig(**{key: value})
+    with pytest.raises(ConfigError) as loaded:
+        load_config("single_leader_paper", [f"leader_agent.{key}={value}"])
+    assert str(loaded.value).endswith(f"leader_agent.{direct.value}")

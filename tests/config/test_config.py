@@ -93,3 +93,10 @@ def test_malformed_toml(tmp_path):
     path.write_text("[physics\ntau = 1\n")
     with pytest.raises(ConfigError, match="not valid TOML"):
         load_config(path)
+
+
+def test_episode_max_steps_is_checked_like_every_limit():
+    with pytest.raises(
+        ConfigError, match=r"episode.max_steps = 0 is out of range; it must be >= 1"
+    ):
+        load_config("single_leader", ["episode.max_steps=0"])

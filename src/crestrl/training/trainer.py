@@ -130,8 +130,9 @@ def _derived_seed(seed: int, *key: int) -> int:
 def train_config_for_env(config: Config) -> Config:
     """The scenario as the training env runs it: direction actions, the training step cap.
 
-    The learners always hand the env unit directions (each learner's own parameterisation,
-    angle or 2-D, is mapped to a direction by its actor), so the env takes directions.
+    The action the worlds take is derived from the learners, not read from ``env.action``
+    (the Gymnasium envs' action): each learner's ``[*_agent].action`` sets its actor's output,
+    which its actor maps to a unit direction, so the training env always takes directions.
     """
     cap = config.train.episode_max_steps or config.episode.max_steps
     return config.replace(
