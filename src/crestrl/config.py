@@ -158,7 +158,7 @@ class PhysicsConfig:
     tau: float = _f(0.5, "Damping relaxation time; drag force -(m/tau) v (paper: 0.5).", gt=0.0)
     force_law: Literal["constant", "proportional"] = _f(
         "constant",
-        "Self-driven force magnitude: 'constant' = force_gain (authors' code; MODEL_NOTES 3.1) "
+        "Self-driven force magnitude: 'constant' = force_gain (authors' code; docs/model.md 2.1) "
         "or 'proportional' = force_gain |grad C| (paper eq. 1 literally).",
     )
     force_gain: float = _f(0.4, "A0 in eq. 1 (paper: 0.4).", min=0.0)
@@ -168,7 +168,7 @@ class PhysicsConfig:
         80.0,
         "Inertia that contact forces act on: acceleration = F_contact / contact_mass. The paper's "
         "m = 1 makes a first contact throw cells apart at speed ~10; the authors' code uses 80 "
-        "(MODEL_NOTES 3.2). Set 1.0 for the literal paper.",
+        "(docs/model.md 2.2). Set 1.0 for the literal paper.",
         gt=0.0,
     )
     neighbors: Literal["cell_list", "dense"] = _f(
@@ -200,7 +200,7 @@ class Sdf1Config:
     source_value: float = _f(1.0, "Value held on the nodes a placode covers (paper: 1).", gt=0.0)
     warmup_time: float = _f(
         1.0,
-        "Diffusion time before the field is frozen (MODEL_NOTES 3.3; the code used 1). At "
+        "Diffusion time before the field is frozen (docs/model.md 2.3; the code used 1). At "
         "most 100 box.size^2 / diffusivity (1e4 for the default box): by then the field has "
         "reached its steady state, so a longer warm-up changes nothing and only costs time "
         "(warmup_time / dt grid passes before the first step).",
@@ -218,7 +218,7 @@ class C3aConfig:
     source_value: float = _f(1.0, "Value held on the nodes a cell covers (paper: 1).", gt=0.0)
     sensing: Literal["others", "ring"] = _f(
         "others",
-        "How a cell reads C3a without its own secretion (MODEL_NOTES 3.4): 'others' keeps one "
+        "How a cell reads C3a without its own secretion (docs/model.md 2.4): 'others' keeps one "
         "field per cell made by all other cells (exact, N fields); 'ring' averages the shared "
         "field on a ring around the cell (cheap, biased by the cell's own trail).",
     )
@@ -242,7 +242,7 @@ class C3aConfig:
 class ArrivalConfig:
     rule: Literal["remove", "stay", "chain"] = _f(
         "remove",
-        "What an arrived cell does (MODEL_NOTES 3.8): 'remove' leaves the box; 'stay' is frozen "
+        "What an arrived cell does (docs/model.md 2.5): 'remove' leaves the box; 'stay' is frozen "
         "where it touched; 'chain' is frozen and counts as a target for later cells.",
     )
     required: Literal["all", "leaders"] = _f(
@@ -269,7 +269,7 @@ class DDPGConfig:
         "angle",
         "Action parameterisation. 'angle' (paper): one tanh output a in [-1, 1], force angle "
         "psi = pi (a + 1); it wraps at psi = 0 / 2 pi, which a continuous actor cannot follow "
-        "(MODEL_NOTES 3.9). 'direction': two unbounded outputs u, the force points along "
+        "(docs/model.md 2.9). 'direction': two unbounded outputs u, the force points along "
         "u / |u|; the critic sees that unit vector.",
     )
     direction_norm_penalty: float = _f(
@@ -293,7 +293,7 @@ class DDPGConfig:
     gamma: float = _f(
         1.0,
         "Discount factor (paper: 1.0 for leaders, 0.0 for followers). gamma = 1 has no finite "
-        "value for states that never terminate; MODEL_NOTES 5 used 0.99-0.995.",
+        "value for states that never terminate; docs/model.md 2.16 used 0.99-0.995.",
         min=0.0,
         max=1.0,
     )
@@ -335,7 +335,7 @@ class DDPGConfig:
     angle_sigma: float = _f(
         0.5,
         "Standard deviation in radians of the rotation drawn by noise 'gaussian_angle' "
-        "(MODEL_NOTES 5 decayed 0.5 -> 0.05).",
+        "(docs/model.md 2.16 decayed it 0.5 -> 0.05).",
         min=0.0,
     )
     sigma_final: float = _f(
@@ -398,7 +398,7 @@ class TrainConfig:
 
     n_worlds: int = _f(
         1,
-        "Worlds stepped together to collect transitions (paper: 1; MODEL_NOTES 5: 32 worlds "
+        "Worlds stepped together to collect transitions (paper: 1; docs/model.md 2.16: 32 worlds "
         "through the compiled simulator gave far more data per minute).",
         min=1,
         max=4096,
@@ -406,7 +406,7 @@ class TrainConfig:
     action_repeat: int = _f(
         1,
         "Env steps each training decision is held for; its reward is the discounted sum over "
-        "those steps and it bootstraps with gamma^k (MODEL_NOTES 5: the decisive change). "
+        "those steps and it bootstraps with gamma^k (docs/model.md 2.16: the decisive change). "
         "Evaluation always decides every step.",
         min=1,
         max=1000,
@@ -431,7 +431,7 @@ class TrainConfig:
     finetune_fraction: float = _f(
         0.0,
         "Final fraction of total_env_steps trained with learning rates times "
-        "finetune_lr_factor (MODEL_NOTES 5 cut them 5x).",
+        "finetune_lr_factor (docs/model.md 2.16 cut them 5x).",
         min=0.0,
         max=1.0,
     )
@@ -473,7 +473,7 @@ class TrainConfig:
 class EnvConfig:
     observation: tuple[Literal["position", "sdf1", "c3a"], ...] = _flist(
         (),
-        "Observed features, in this order (MODEL_NOTES 3.5): 'position' (x, y rescaled to "
+        "Observed features, in this order (docs/model.md 2.6): 'position' (x, y rescaled to "
         "(-0.5, 0.5)), 'sdf1' and 'c3a' (unit gradient directions). Empty = per cell type: "
         "position, then sdf1 unless w_local = 1, then c3a when w_local > 0 (what the reward "
         "needs).",

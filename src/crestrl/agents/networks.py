@@ -126,7 +126,7 @@ class Critic(nn.Module):
     """Action-value Q(s, a) on the concatenated input [s, a]; returns shape (B,).
 
     Trained on the *replayed* actions (standard DDPG); the authors' code built it on the actor's
-    own output instead, so it never saw the stored actions (MODEL_NOTES 3.6).
+    own output instead, so it never saw the stored actions (docs/model.md 2.9).
     """
 
     def __init__(

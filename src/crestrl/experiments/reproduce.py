@@ -45,9 +45,7 @@ __all__ = ["BUDGETS", "STAGES", "TARGETS", "Budget", "Stage", "reproduce"]
 TARGETS = ("fig4", "figS1", "fig5", "fig6", "videos")
 
 #: Two cells are in contact for the cluster counts when their centres are closer than this
-#: many mean diameters. Cells pressed together by their drives sit at 0.48-0.52 apart (the
-#: contact force vanishes at exactly one diameter), so a factor of 1.0 splits every cluster;
-#: 1.1 (gaps under 0.05) counts them as the clusters they are (docs/model.md 2.13).
+#: many mean diameters: a little above one, as pressed cells sit just apart (docs/model.md 2.13).
 CONTACT_FACTOR = 1.1
 
 

@@ -1,4 +1,4 @@
-"""Training DDPG agents on the batched environment (paper Fig. 3, with the MODEL_NOTES 5 changes).
+"""Training DDPG agents on the batched environment (paper Fig. 3; docs/model.md 2.9).
 
 One :class:`Trainer` owns a :class:`~crestrl.envs.batch.BatchEnv` of ``train.n_worlds`` worlds
 and one DDPG learner per cell type (all cells of a type share its actor, critic and memory).
@@ -192,8 +192,8 @@ class Trainer:
         tc = config.train
         self.k = tc.action_repeat
         if tc.sim_threads:
-            # Parallel regions of the simulator stall behind torch and other processes on a
-            # shared 2-core machine (measured: a 32-world step went from 0.06 to 6 ms).
+            # Few simulator threads: its parallel regions stall behind torch and other
+            # processes on a shared machine (docs/model.md 2.9).
             numba.set_num_threads(min(tc.sim_threads, numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
         self.env = BatchEnv(
             train_config_for_env(config),

@@ -90,7 +90,7 @@ def cell_weights(cfg: Config) -> Array:
 
 
 def sdf1_field(cfg: Config) -> Array:
-    """The stationary Sdf1 field (MODEL_NOTES 3.3), computed once per scenario and cached.
+    """The stationary Sdf1 field (docs/model.md 2.3), computed once per scenario and cached.
 
     FTCS from zero with the placode nodes held at ``sdf1.source_value`` for
     ``sdf1.warmup_time``, then frozen; shape (n, n), read-only.
