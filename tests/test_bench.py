@@ -37,7 +37,7 @@ def test_smoke_bench_writes_every_key_and_the_table(tmp_path):
         for key in keys:
             assert key in result, key
     # Every section ran its real code path.
-    assert [result["sections"][s]["status"] for s in bench.SECTIONS] == ["ok"] * 4
+    assert [result["sections"][s]["status"] for s in bench.SECTIONS] == ["ok"] * 5
     for key in REQUIRED_KEYS[:5]:
         assert isinstance(result[key], float) and result[key] > 0, key
     assert isinstance(result["scaling_exponent_cells"], float)  # no bound: smoke samples are few
@@ -61,6 +61,9 @@ def test_smoke_bench_writes_every_key_and_the_table(tmp_path):
     assert env["cpu_count"] >= 1 and env["numpy"] and env["numba"]
     assert result["settings"]["level"] == "smoke"
     assert result["settings"]["train_settings"] == bench.TRAIN_SETTINGS
+    video = result["sections"]["video"]
+    assert [r["unit"] for r in video["rows"]] == ["frames/s"] * 5
+    assert result["video_frames_per_second"] > 0 and result["video_speedup_vs_matplotlib"] > 0
     md = (out / "bench.md").read_text()
     assert md.startswith("# crestrl bench (smoke)")
     for title in bench.TITLES.values():
@@ -84,6 +87,12 @@ def test_train_section_without_sb3_is_recorded_as_skipped(monkeypatch):
         "reason": "stable-baselines3 is not installed",
     }
     assert section["ratios"] == []
+
+
+def test_video_section_without_the_video_extra_is_recorded_as_skipped(monkeypatch):
+    monkeypatch.setattr(bench, "_video_missing", lambda: "the video extra is not installed")
+    section = bench.bench_video(bench.LEVELS["smoke"], lambda message: None)
+    assert section == {"status": "skipped", "reason": "the video extra is not installed"}
 
 
 def test_only_selected_sections_run(tmp_path):

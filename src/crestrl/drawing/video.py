@@ -1,10 +1,8 @@
 """Videos of trajectories: MP4 (H.264, yuv420p: plays in browsers and players) and GIF.
 
 Frames are drawn straight into RGB arrays with NumPy (a heat map of the chemical field, cells as
-anti-aliased disks); only the status text goes through Pillow. Measured with
-``benchmarks/bench_video.py`` (480 px, 40 particles, a shared 2-core machine): 330-680 frames/s
-drawn, against 40-90 for the matplotlib renderer of the environments, and about 150 frames/s
-with H.264 encoding, so a 1500-frame episode takes about 10 s.
+anti-aliased disks); only the status text goes through Pillow. ``crestrl bench --only video``
+times it against the matplotlib renderer of the environments (README, "Performance").
 
 What a frame shows:
 
