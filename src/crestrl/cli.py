@@ -78,7 +78,30 @@ def _add_config_args(p: argparse.ArgumentParser) -> None:
     _add_set_arg(p, "--set c3a.enabled=true --set leaders.count=5")
 
 
+_CONFIG_SEED = "root seed (default: the config's seed)"
+
+
+def _shared(
+    *,
+    force: str,
+    quiet: str | None = "no progress bar",
+    seed: tuple[int | None, str] | None = None,
+) -> _Parser:
+    """A parent parser with the options most commands share: ``--force`` (with what it
+    replaces), ``--quiet`` unless None, and ``--seed`` as ``(default, help)`` when given."""
+    p = _Parser(add_help=False)
+    if seed is not None:
+        p.add_argument("--seed", type=_nonneg_int, default=seed[0], help=seed[1])
+    p.add_argument("--force", action="store_true", help=force)
+    if quiet is not None:
+        p.add_argument("--quiet", action="store_true", help=quiet)
+    return p
+
+
 def build_parser() -> argparse.ArgumentParser:
+    from crestrl.bench import SECTIONS
+    from crestrl.experiments.plan import STAGES, TARGETS
+
     parser = _Parser(
         prog="crestrl",
         description="Collective neural crest cell migration: particle dynamics, diffusing "
@@ -89,6 +112,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     sim = sub.add_parser(
         "simulate",
+        parents=[
+            _shared(
+                force="replace OUT if it exists (only once the run is done)",
+                seed=(None, _CONFIG_SEED),
+            )
+        ],
         help="run a rule-based policy for many episodes and write arrivals and trajectories",
         description="Run the agent-based model (or a random policy) on a scenario. Writes "
         "OUT/config.toml (resolved, with the seed), OUT/run.json, OUT/summary.json, "
@@ -106,9 +135,6 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument(
         "--episodes", type=_positive_int, default=100, help="number of episodes (default 100)"
     )
-    sim.add_argument(
-        "--seed", type=_nonneg_int, default=None, help="root seed (default: the config's seed)"
-    )
     sim.add_argument("--out", type=Path, required=True, help="output directory (must not exist)")
     sim.add_argument(
         "--save-trajectories",
@@ -125,13 +151,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="store the C3a field in the saved trajectories every K frames, for videos "
         "(0 = none, default; 51 x 51 nodes, about 10 KB a stored frame)",
     )
-    sim.add_argument(
-        "--force", action="store_true", help="replace OUT if it exists (only once the run is done)"
-    )
-    sim.add_argument("--quiet", action="store_true", help="no progress bar")
 
     tr = sub.add_parser(
         "train",
+        parents=[_shared(force="replace an existing run directory", seed=(None, _CONFIG_SEED))],
         help="train DDPG agents on a scenario (checkpoints, CSV and TensorBoard logs)",
         description="Train one DDPG learner per cell type. RUN receives config.toml, run.json, "
         "progress.csv, episodes.csv, tb/ (TensorBoard), checkpoint/ (every "
@@ -147,14 +170,12 @@ def build_parser() -> argparse.ArgumentParser:
     _add_set_arg(tr, "--set train.total_env_steps=200000")
     tr.add_argument("--out", type=Path, help="run directory to create")
     tr.add_argument("--resume", type=Path, metavar="RUN", help="continue RUN from its checkpoint")
-    tr.add_argument(
-        "--seed", type=_nonneg_int, default=None, help="root seed (default: the config's seed)"
-    )
-    tr.add_argument("--force", action="store_true", help="replace an existing run directory")
-    tr.add_argument("--quiet", action="store_true", help="no progress bar")
 
     ev = sub.add_parser(
         "evaluate",
+        parents=[
+            _shared(force="replace an existing OUT", seed=(2020, "seed of the starts (2020)"))
+        ],
         help="evaluate a trained run against the agent-based model (Fig. 4 and S1)",
         description="Evaluate RUN's final networks: direction error against the Sdf1 gradient "
         "on a 20 x 20 grid, and arrival steps of the learned policy and of the agent-based "
@@ -163,13 +184,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ev.add_argument("run", metavar="RUN", type=Path, help="a run directory made by crestrl train")
     ev.add_argument("--episodes", type=_positive_int, default=10000, help="episodes (10000)")
-    ev.add_argument("--seed", type=_nonneg_int, default=2020, help="seed of the starts (2020)")
     ev.add_argument("--out", type=Path, default=None, help="output directory (RUN/eval)")
-    ev.add_argument("--force", action="store_true", help="replace an existing OUT")
-    ev.add_argument("--quiet", action="store_true", help="no progress bar")
 
     demo = sub.add_parser(
         "demo",
+        parents=[
+            _shared(
+                force="replace OUT if it exists",
+                quiet="no progress bars",
+                seed=(0, "root seed (default 0)"),
+            )
+        ],
         help="the main job of `make demo`: baseline, DDPG training and evaluation",
         description="Simulate the agent-based model (single_leader, and leaders_cil / "
         "leaders_coa from one start) with a figure, then train DDPG on single_leader for "
@@ -177,8 +202,6 @@ def build_parser() -> argparse.ArgumentParser:
     )
     demo.add_argument("--out", type=Path, default=Path("runs/demo"), help="output directory")
     demo.add_argument("--episodes", type=_positive_int, default=200, help="episodes (default 200)")
-    demo.add_argument("--seed", type=_nonneg_int, default=0, help="root seed (default 0)")
-    demo.add_argument("--force", action="store_true", help="replace OUT if it exists")
     demo.add_argument(
         "--train-steps",
         type=_positive_int,
@@ -188,10 +211,10 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument(
         "--eval-episodes", type=_positive_int, default=2000, help="evaluation episodes (2000)"
     )
-    demo.add_argument("--quiet", action="store_true", help="no progress bars")
 
     ren = sub.add_parser(
         "render",
+        parents=[_shared(force="replace FILE if it exists")],
         help="render trajectories as an MP4 or GIF video (side by side when several)",
         description="Render a trajectory .npz, or a run directory written by `crestrl simulate "
         "--save-trajectories K` (its first saved episode, or --episode K), as a video: the "
@@ -234,11 +257,17 @@ def build_parser() -> argparse.ArgumentParser:
     ren.add_argument(
         "--columns", type=_positive_int, default=None, help="panels per row (default: one row)"
     )
-    ren.add_argument("--force", action="store_true", help="replace FILE if it exists")
-    ren.add_argument("--quiet", action="store_true", help="no progress bar")
 
     rep = sub.add_parser(
         "reproduce",
+        parents=[
+            _shared(
+                force="write into an existing DIR (finished stages there with the same config "
+                "are reused)",
+                quiet=None,
+                seed=(2024, "root seed (default 2024)"),
+            )
+        ],
         help="train, evaluate and report the paper's figures and claims (Fig. 4, S1, 5, 6, videos)",
         description="Train the runs the chosen figures need (3.1 networks -> 3.2; 3.3 leaders, "
         "then followers), evaluate the learned policies and the agent-based model on the same "
@@ -249,9 +278,9 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument(
         "targets",
         nargs="+",
-        choices=("fig4", "figS1", "fig5", "fig6", "videos", "all"),
+        choices=(*TARGETS, "all"),
         metavar="TARGET",
-        help="fig4, figS1, fig5, fig6, videos or all",
+        help=f"{', '.join(TARGETS)} or all",
     )
     rep.add_argument("--out", type=Path, required=True, help="output directory")
     rep.add_argument("--quick", action="store_true", help="small budgets: a smoke run")
@@ -261,28 +290,22 @@ def build_parser() -> argparse.ArgumentParser:
         default=[],
         metavar="STAGE=RUN",
         help="reuse a finished training run for a stage (repeatable), e.g. "
-        "--runs single_leader=runs/sl_seed0; stages: single_leader, leaders_cil, leaders_coa, "
-        "single_leader_row, leaders_followers_leaders, leaders_followers, "
-        "leaders_followers_leader_c3a",
+        f"--runs single_leader=runs/sl_seed0; stages: {', '.join(STAGES)}",
     )
-    rep.add_argument("--seed", type=_nonneg_int, default=2024, help="root seed (default 2024)")
     rep.add_argument(
         "--rule-only",
         action="store_true",
         help="evaluate only the agent-based model (no training; not for fig4/figS1)",
     )
-    rep.add_argument(
-        "--force",
-        action="store_true",
-        help="write into an existing DIR (finished stages there with the same config are reused)",
-    )
 
     bench = sub.add_parser(
         "bench",
-        help="measure performance side by side (diffusion, envs, training, scaling)",
+        parents=[_shared(force="replace OUT if it exists", quiet="no progress lines")],
+        help="measure performance side by side (diffusion, envs, training, scaling, video)",
         description="Time the C3a diffusion kernel against its NumPy reference, the "
-        "environments, training against Stable-Baselines3 (if installed: the 'bench' extra) "
-        "and the cost against the cell count and grid size. Writes OUT/bench.json and "
+        "environments, training against Stable-Baselines3 (if installed: the 'bench' extra), "
+        "the cost against the cell count and grid size, and video rendering (the 'video' "
+        "extra). Writes OUT/bench.json and "
         "OUT/bench.md: every row with median, min and max over repeats, every comparison as "
         "a ratio of samples measured in alternation, the versions, CPUs and settings.",
     )
@@ -297,10 +320,8 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         default=[],
         metavar="SECTION",
-        help="run only this section (diffusion, envs, train, scaling); repeatable",
+        help=f"run only this section ({', '.join(SECTIONS)}); repeatable",
     )
-    bench.add_argument("--force", action="store_true", help="replace OUT if it exists")
-    bench.add_argument("--quiet", action="store_true", help="no progress lines")
 
     scen = sub.add_parser("scenarios", help="list the bundled scenarios")
     scen.add_argument("--show", metavar="NAME", help="print one scenario's resolved config")
@@ -516,7 +537,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         f"{fmt('c3a_step_ms_f64', '.3f', ' ms')} (f64), {fmt('c3a_step_ms_f32', '.3f', ' ms')} "
         f"(f32); batched per-world ratio {fmt('batched_per_world_ratio', '.2f')}; training vs "
         f"SB3 {fmt('train_speedup_vs_sb3', '.2f', 'x')}; scaling exponent "
-        f"{fmt('scaling_exponent_cells', '.2f')} -> {args.out}"
+        f"{fmt('scaling_exponent_cells', '.2f')}; video "
+        f"{fmt('video_frames_per_second', '.0f', ' frames/s')} -> {args.out}"
     )
     return 0
 

@@ -33,6 +33,7 @@ from tqdm import tqdm
 from crestrl import metrics
 from crestrl.config import Config, load_config
 from crestrl.errors import ConfigError, CrestrlError
+from crestrl.experiments.plan import NEEDS, STAGES, TARGETS, Stage
 from crestrl.experiments.simulate import SimulationResult, simulate
 from crestrl.io import atomic
 from crestrl.io.rundir import check_can_write
@@ -42,47 +43,10 @@ from crestrl.policies.learned import LearnedPolicy
 
 __all__ = ["BUDGETS", "STAGES", "TARGETS", "Budget", "Stage", "reproduce"]
 
-TARGETS = ("fig4", "figS1", "fig5", "fig6", "videos")
-
 #: Two cells are in contact for the cluster counts when their centres are closer than this
 #: many mean diameters: a little above one, as pressed cells sit just apart (docs/model.md 2.13).
 CONTACT_FACTOR = 1.1
 
-
-@dataclass(frozen=True)
-class Stage:
-    """One training run: a bundled scenario, overrides, and the stage it starts from."""
-
-    scenario: str
-    sets: tuple[str, ...] = ()
-    init: str | None = None
-
-
-STAGES: dict[str, Stage] = {
-    "single_leader": Stage("single_leader"),
-    "leaders_cil": Stage("leaders_cil", init="single_leader"),
-    "leaders_coa": Stage("leaders_coa", init="single_leader"),
-    "single_leader_row": Stage("single_leader_row"),
-    "leaders_followers_leaders": Stage(
-        "leaders_followers", ('train.learn=["leader"]',), init="single_leader_row"
-    ),
-    "leaders_followers": Stage(
-        "leaders_followers", ('train.learn=["follower"]',), init="leaders_followers_leaders"
-    ),
-    "leaders_followers_leader_c3a": Stage(
-        "leaders_followers_leader_c3a",
-        ('train.learn=["follower"]',),
-        init="leaders_followers_leaders",
-    ),
-}
-
-NEEDS: dict[str, tuple[str, ...]] = {
-    "fig4": ("single_leader",),
-    "figS1": ("single_leader",),
-    "fig5": ("leaders_cil", "leaders_coa"),
-    "fig6": ("leaders_followers", "leaders_followers_leader_c3a"),
-    "videos": ("leaders_cil", "leaders_coa", "leaders_followers"),
-}
 
 #: The four kinds of start of 3.3 (Videos S4-S7), as config overrides of leaders_followers.
 START_KINDS: dict[str, tuple[str, ...]] = {
