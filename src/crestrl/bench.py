@@ -246,6 +246,13 @@ def _skipped(reason: str) -> dict[str, Any]:
     return {"status": "skipped", "reason": reason}
 
 
+def _measured(
+    case: str, rows: list[dict[str, Any]], ratios: list[dict[str, Any]], **summary: Any
+) -> dict[str, Any]:
+    """A section's result: what was timed, its rows and ratios, and its summary keys."""
+    return {"status": "ok", "case": case, "rows": rows, "ratios": ratios, "summary": summary}
+
+
 @contextlib.contextmanager
 def _numba_threads(n: int) -> Iterator[None]:
     before = numba.get_num_threads()
@@ -352,21 +359,18 @@ def bench_diffusion(s: BenchSettings, progress: Progress) -> dict[str, Any]:
                 t[f"one{bits}"],
             )
         )
-    return {
-        "status": "ok",
-        "case": f"{C3A_SUBSTEPS} FTCS substeps on 101 x 101 nodes, {C3A_SOURCES} held sources "
+    return _measured(
+        f"{C3A_SUBSTEPS} FTCS substeps on 101 x 101 nodes, {C3A_SOURCES} held sources "
         f"of radius {C3A_RADIUS}, zero-flux walls, r = {r:g}",
-        "rows": rows,
-        "ratios": ratios,
-        "summary": {
-            "diffusion_speedup_f64": ratios[0]["median"],
-            "diffusion_speedup_f32": ratios[2]["median"],
-            "c3a_step_ms_f64": rows[1]["median"],
-            "c3a_step_ms_f32": rows[4]["median"],
-            "batched_per_world_ratio": ratios[1]["median"],
-            "batched_per_world_ratio_f32": ratios[3]["median"],
-        },
-    }
+        rows,
+        ratios,
+        diffusion_speedup_f64=ratios[0]["median"],
+        diffusion_speedup_f32=ratios[2]["median"],
+        c3a_step_ms_f64=rows[1]["median"],
+        c3a_step_ms_f32=rows[4]["median"],
+        batched_per_world_ratio=ratios[1]["median"],
+        batched_per_world_ratio_f32=ratios[3]["median"],
+    )
 
 
 # ------------------------------------------------------------------------------ envs
@@ -855,18 +859,15 @@ def bench_video(s: BenchSettings, progress: Progress) -> dict[str, Any]:
     }
     rows = [_row(labels[k], "frames/s", fps[k]) for k in names]
     ratios = [_ratio("NumPy frames / matplotlib renderer", fps["frame c3a"], fps["matplotlib"])]
-    return {
-        "status": "ok",
-        "case": f"a synthetic {n}-frame episode of 20 NC cells and 20 placodes at "
-        f"{VIDEO_PIXELS} px, C3a stored every 5th frame on 51 x 51 nodes",
-        "rows": rows,
-        "ratios": ratios,
-        "summary": {
-            "video_frames_per_second": rows[0]["median"],
-            "video_mp4_frames_per_second": rows[2]["median"],
-            "video_speedup_vs_matplotlib": ratios[0]["median"],
-        },
-    }
+    return _measured(
+        f"a synthetic {n}-frame episode of 20 NC cells and 20 placodes at {VIDEO_PIXELS} px, "
+        "C3a stored every 5th frame on 51 x 51 nodes",
+        rows,
+        ratios,
+        video_frames_per_second=rows[0]["median"],
+        video_mp4_frames_per_second=rows[2]["median"],
+        video_speedup_vs_matplotlib=ratios[0]["median"],
+    )
 
 
 # ------------------------------------------------------------------------------ the run
