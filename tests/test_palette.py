@@ -14,8 +14,7 @@ def test_kind_rgb_decodes_the_hex_palette() -> None:
 
 def test_figures_renderer_and_videos_share_the_palette() -> None:
     pytest.importorskip("matplotlib")
-    from crestrl.drawing import figures, video
-    from crestrl.envs import render
+    from crestrl.drawing import figures, render, video
 
     for kind in (LEADER, FOLLOWER, PLACODE):
         assert figures.COLOURS[kind] == KIND_COLOURS[kind]

@@ -293,7 +293,7 @@ class DDPGConfig:
     gamma: float = _f(
         1.0,
         "Discount factor (paper: 1.0 for leaders, 0.0 for followers). gamma = 1 has no finite "
-        "value for states that never terminate; docs/model.md 2.16 used 0.99-0.995.",
+        "value for states that never terminate (the trials of docs/model.md 2.16 used 0.99-0.995).",
         min=0.0,
         max=1.0,
     )
@@ -335,7 +335,7 @@ class DDPGConfig:
     angle_sigma: float = _f(
         0.5,
         "Standard deviation in radians of the rotation drawn by noise 'gaussian_angle' "
-        "(docs/model.md 2.16 decayed it 0.5 -> 0.05).",
+        "(the trials of docs/model.md 2.16 decayed it 0.5 -> 0.05).",
         min=0.0,
     )
     sigma_final: float = _f(
@@ -431,7 +431,7 @@ class TrainConfig:
     finetune_fraction: float = _f(
         0.0,
         "Final fraction of total_env_steps trained with learning rates times "
-        "finetune_lr_factor (docs/model.md 2.16 cut them 5x).",
+        "finetune_lr_factor (the trials of docs/model.md 2.16 cut them 5x).",
         min=0.0,
         max=1.0,
     )
