@@ -158,7 +158,7 @@ class PhysicsConfig:
     tau: float = _f(0.5, "Damping relaxation time; drag force -(m/tau) v (paper: 0.5).", gt=0.0)
     force_law: Literal["constant", "proportional"] = _f(
         "constant",
-        "Self-driven force magnitude: 'constant' = force_gain (authors' code; MODEL_NOTES 3.1) "
+        "Self-driven force magnitude: 'constant' = force_gain (authors' code; docs/model.md 2.1) "
         "or 'proportional' = force_gain |grad C| (paper eq. 1 literally).",
     )
     force_gain: float = _f(0.4, "A0 in eq. 1 (paper: 0.4).", min=0.0)
@@ -168,7 +168,7 @@ class PhysicsConfig:
         80.0,
         "Inertia that contact forces act on: acceleration = F_contact / contact_mass. The paper's "
         "m = 1 makes a first contact throw cells apart at speed ~10; the authors' code uses 80 "
-        "(MODEL_NOTES 3.2). Set 1.0 for the literal paper.",
+        "(docs/model.md 2.2). Set 1.0 for the literal paper.",
         gt=0.0,
     )
     neighbors: Literal["cell_list", "dense"] = _f(
@@ -200,7 +200,7 @@ class Sdf1Config:
     source_value: float = _f(1.0, "Value held on the nodes a placode covers (paper: 1).", gt=0.0)
     warmup_time: float = _f(
         1.0,
-        "Diffusion time before the field is frozen (MODEL_NOTES 3.3; the code used 1). At "
+        "Diffusion time before the field is frozen (docs/model.md 2.3; the code used 1). At "
         "most 100 box.size^2 / diffusivity (1e4 for the default box): by then the field has "
         "reached its steady state, so a longer warm-up changes nothing and only costs time "
         "(warmup_time / dt grid passes before the first step).",
@@ -218,7 +218,7 @@ class C3aConfig:
     source_value: float = _f(1.0, "Value held on the nodes a cell covers (paper: 1).", gt=0.0)
     sensing: Literal["others", "ring"] = _f(
         "others",
-        "How a cell reads C3a without its own secretion (MODEL_NOTES 3.4): 'others' keeps one "
+        "How a cell reads C3a without its own secretion (docs/model.md 2.4): 'others' keeps one "
         "field per cell made by all other cells (exact, N fields); 'ring' averages the shared "
         "field on a ring around the cell (cheap, biased by the cell's own trail).",
     )
@@ -242,7 +242,7 @@ class C3aConfig:
 class ArrivalConfig:
     rule: Literal["remove", "stay", "chain"] = _f(
         "remove",
-        "What an arrived cell does (MODEL_NOTES 3.8): 'remove' leaves the box; 'stay' is frozen "
+        "What an arrived cell does (docs/model.md 2.5): 'remove' leaves the box; 'stay' is frozen "
         "where it touched; 'chain' is frozen and counts as a target for later cells.",
     )
     required: Literal["all", "leaders"] = _f(
@@ -252,7 +252,9 @@ class ArrivalConfig:
 
 @dataclass(frozen=True)
 class EpisodeConfig:
-    max_steps: int = _f(10000, "Particle steps before an episode is truncated (paper: 10,000).")
+    max_steps: int = _f(
+        10000, "Particle steps before an episode is truncated (paper: 10,000).", min=1
+    )
 
 
 @dataclass(frozen=True)
@@ -267,7 +269,7 @@ class DDPGConfig:
         "angle",
         "Action parameterisation. 'angle' (paper): one tanh output a in [-1, 1], force angle "
         "psi = pi (a + 1); it wraps at psi = 0 / 2 pi, which a continuous actor cannot follow "
-        "(MODEL_NOTES 3.9). 'direction': two unbounded outputs u, the force points along "
+        "(docs/model.md 2.9). 'direction': two unbounded outputs u, the force points along "
         "u / |u|; the critic sees that unit vector.",
     )
     direction_norm_penalty: float = _f(
@@ -291,7 +293,7 @@ class DDPGConfig:
     gamma: float = _f(
         1.0,
         "Discount factor (paper: 1.0 for leaders, 0.0 for followers). gamma = 1 has no finite "
-        "value for states that never terminate; MODEL_NOTES 5 used 0.99-0.995.",
+        "value for states that never terminate (the trials of docs/model.md 2.16 used 0.99-0.995).",
         min=0.0,
         max=1.0,
     )
@@ -333,7 +335,7 @@ class DDPGConfig:
     angle_sigma: float = _f(
         0.5,
         "Standard deviation in radians of the rotation drawn by noise 'gaussian_angle' "
-        "(MODEL_NOTES 5 decayed 0.5 -> 0.05).",
+        "(the trials of docs/model.md 2.16 decayed it 0.5 -> 0.05).",
         min=0.0,
     )
     sigma_final: float = _f(
@@ -364,30 +366,11 @@ class DDPGConfig:
     )
 
     def __post_init__(self) -> None:
-        # The config loader checks the numeric limits before building; this repeats the check
-        # for direct construction and adds the checks that involve several fields.
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                continue
-            meta = f.metadata
-            bad = (
-                ("min" in meta and value < meta["min"], f">= {meta.get('min')}"),
-                ("max" in meta and value > meta["max"], f"<= {meta.get('max')}"),
-                ("gt" in meta and value <= meta["gt"], f"> {meta.get('gt')}"),
-                ("lt" in meta and value >= meta["lt"], f"< {meta.get('lt')}"),
-            )
-            for failed, rule in bad:
-                if failed:
-                    raise ConfigError(f"{f.name} = {value!r} is out of range; it must be {rule}")
+        # Learners are also built directly (not through the loader): the same per-field checks
+        # as the loader's, then the checks that involve several fields.
+        _check_fields(self)
         if any(isinstance(h, bool) or not isinstance(h, int) or h < 1 for h in self.hidden):
             raise ConfigError(f"hidden = {list(self.hidden)} must list positive integers")
-        if self.action not in ("angle", "direction"):
-            raise ConfigError(f"action = {self.action!r}; choose 'angle' or 'direction'")
-        if self.backend not in ("torch", "numba"):
-            raise ConfigError(f"backend = {self.backend!r}; choose 'torch' or 'numba'")
-        if self.noise not in ("ou", "gaussian_angle"):
-            raise ConfigError(f"noise = {self.noise!r}; choose 'ou' or 'gaussian_angle'")
         if self.learning_starts > self.memory_size:
             raise ConfigError(
                 f"learning_starts = {self.learning_starts} exceeds memory_size = "
@@ -415,7 +398,7 @@ class TrainConfig:
 
     n_worlds: int = _f(
         1,
-        "Worlds stepped together to collect transitions (paper: 1; MODEL_NOTES 5: 32 worlds "
+        "Worlds stepped together to collect transitions (paper: 1; docs/model.md 2.16: 32 worlds "
         "through the compiled simulator gave far more data per minute).",
         min=1,
         max=4096,
@@ -423,7 +406,7 @@ class TrainConfig:
     action_repeat: int = _f(
         1,
         "Env steps each training decision is held for; its reward is the discounted sum over "
-        "those steps and it bootstraps with gamma^k (MODEL_NOTES 5: the decisive change). "
+        "those steps and it bootstraps with gamma^k (docs/model.md 2.16: the decisive change). "
         "Evaluation always decides every step.",
         min=1,
         max=1000,
@@ -448,7 +431,7 @@ class TrainConfig:
     finetune_fraction: float = _f(
         0.0,
         "Final fraction of total_env_steps trained with learning rates times "
-        "finetune_lr_factor (MODEL_NOTES 5 cut them 5x).",
+        "finetune_lr_factor (the trials of docs/model.md 2.16 cut them 5x).",
         min=0.0,
         max=1.0,
     )
@@ -490,15 +473,18 @@ class TrainConfig:
 class EnvConfig:
     observation: tuple[Literal["position", "sdf1", "c3a"], ...] = _flist(
         (),
-        "Observed features, in this order (MODEL_NOTES 3.5): 'position' (x, y rescaled to "
+        "Observed features, in this order (docs/model.md 2.6): 'position' (x, y rescaled to "
         "(-0.5, 0.5)), 'sdf1' and 'c3a' (unit gradient directions). Empty = per cell type: "
         "position, then sdf1 unless w_local = 1, then c3a when w_local > 0 (what the reward "
         "needs).",
     )
     action: Literal["angle", "direction"] = _f(
         "angle",
-        "'angle': one value a in [-1, 1] mapped to psi = pi (a + 1) (paper); 'direction': a "
-        "2-D vector whose direction is the force direction (no wrap, no saturation).",
+        "Action of the Gymnasium and PettingZoo envs, for learners outside crestrl. 'angle': "
+        "one value a in [-1, 1] mapped to psi = pi (a + 1) (paper); 'direction': a 2-D vector "
+        "whose direction is the force direction (no wrap, no saturation). crestrl train does "
+        "not read it: each learner's [*_agent].action sets its actor's output, and the trainer "
+        "hands the worlds the unit directions that output maps to (docs/model.md 2.9).",
     )
     step_reward: float = _f(-0.1, "R_step for every step that does not arrive (paper: -0.1).")
     arrival_reward: float = _f(0.0, "R_step on the step a cell arrives (paper: 0).")
@@ -666,13 +652,18 @@ def _type_name(tp: Any) -> str:
     return str(tp)
 
 
+def _check_choice(tp: Any, value: Any, key: str) -> None:
+    """Refuse a value outside a ``Literal[...]`` type's choices."""
+    choices = typing.get_args(tp)
+    if value not in choices:
+        allowed = ", ".join(repr(c) for c in choices)
+        raise ConfigError(f"{key} = {value!r} is not allowed; choose one of {allowed}")
+
+
 def _convert(tp: Any, value: Any, key: str) -> Any:
     origin = typing.get_origin(tp)
     if origin is Literal:
-        choices = typing.get_args(tp)
-        if value not in choices:
-            allowed = ", ".join(repr(c) for c in choices)
-            raise ConfigError(f"{key} = {value!r} is not allowed; choose one of {allowed}")
+        _check_choice(tp, value, key)
         return value
     if origin is tuple:
         args = typing.get_args(tp)
@@ -715,6 +706,16 @@ def _check_limits(meta: Mapping[str, Any], value: Any, key: str) -> None:
         raise ConfigError(f"{key} = {value!r} is out of range; it must be > {gt}{why}")
     if lt is not None and value >= lt:
         raise ConfigError(f"{key} = {value!r} is out of range; it must be < {lt}{why}")
+
+
+def _check_fields(obj: Any) -> None:
+    """The loader's per-field checks (choices, numeric limits) on a built section."""
+    hints = typing.get_type_hints(type(obj))
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        if typing.get_origin(hints[f.name]) is Literal:
+            _check_choice(hints[f.name], value, f.name)
+        _check_limits(f.metadata, value, f.name)
 
 
 def _build(cls: Any, raw: Any, prefix: str) -> Any:
@@ -800,8 +801,6 @@ def _validate(cfg: Config) -> None:
                 f"{kind}.w_local = {t.w_local} needs c3a.enabled = true (C3a is what the local "
                 "cue reads); set it to 0 or enable C3a"
             )
-    if cfg.episode.max_steps < 1:
-        raise ConfigError(f"episode.max_steps = {cfg.episode.max_steps} must be >= 1")
     placodes = cfg.placode_positions()
     if not placodes:
         raise ConfigError("placodes.positions must list at least one placode")

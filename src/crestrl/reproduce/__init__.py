@@ -7,7 +7,11 @@ claim a pure function of rows), :mod:`~crestrl.reproduce.figures`,
 :mod:`~crestrl.reproduce.videos`, :mod:`~crestrl.reproduce.report`, and
 :mod:`~crestrl.reproduce.run`, which ties them together. It sits where ``experiments`` sits,
 above training, policies and envs, and imports nothing from ``commands`` or ``cli``.
+Importing this package loads the planning only (the CLI builds its choices from it); the rest,
+which needs torch, loads with the first use of :func:`reproduce`.
 """
+
+from typing import Any
 
 from crestrl.reproduce.planning import (
     BUDGETS,
@@ -18,7 +22,6 @@ from crestrl.reproduce.planning import (
     parse_runs,
     stages_for,
 )
-from crestrl.reproduce.run import reproduce
 
 __all__ = [
     "BUDGETS",
@@ -30,3 +33,11 @@ __all__ = [
     "reproduce",
     "stages_for",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    if name == "reproduce":
+        from crestrl.reproduce.run import reproduce
+
+        return reproduce
+    raise AttributeError(f"module 'crestrl.reproduce' has no attribute {name!r}")

@@ -9,7 +9,6 @@ from typing import Any
 import numpy as np
 
 from crestrl.experiments.simulate import SimulationResult
-from crestrl.io import atomic
 from crestrl.reproduce.planning import START_KINDS
 from crestrl.reproduce.stats import by_kind, column
 
@@ -54,12 +53,10 @@ def _pyplot() -> Any:
 
 
 def _save(fig: Any, path: Path) -> None:
-    plt = _pyplot()
+    from crestrl.drawing.figures import save_png
 
     fig.tight_layout()
-    with atomic.atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
+    save_png(fig, path)
 
 
 def figure_5(

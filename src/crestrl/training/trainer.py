@@ -1,4 +1,4 @@
-"""Training DDPG agents on the batched environment (paper Fig. 3, with the MODEL_NOTES 5 changes).
+"""Training DDPG agents on the batched environment (paper Fig. 3; docs/model.md 2.9).
 
 One :class:`Trainer` owns a :class:`~crestrl.envs.batch.BatchEnv` of ``train.n_worlds`` worlds
 and one DDPG learner per cell type (all cells of a type share its actor, critic and memory).
@@ -56,9 +56,9 @@ from crestrl.envs import task
 from crestrl.envs.batch import BatchEnv
 from crestrl.envs.task import FeatureGroup
 from crestrl.errors import CrestrlError
-from crestrl.fields.gradient import unit
 from crestrl.io import atomic
 from crestrl.io.manifest import ManifestError, verify_manifest, write_manifest
+from crestrl.policies.rules import gradient_directions
 from crestrl.seeding import TRAIN
 from crestrl.world import check_state
 
@@ -132,8 +132,9 @@ def _derived_seed(seed: int, *key: int) -> int:
 def train_config_for_env(config: Config) -> Config:
     """The scenario as the training env runs it: direction actions, the training step cap.
 
-    The learners always hand the env unit directions (each learner's own parameterisation,
-    angle or 2-D, is mapped to a direction by its actor), so the env takes directions.
+    The action the worlds take is derived from the learners, not read from ``env.action``
+    (the Gymnasium envs' action): each learner's ``[*_agent].action`` sets its actor's output,
+    which its actor maps to a unit direction, so the training env always takes directions.
     """
     cap = config.train.episode_max_steps or config.episode.max_steps
     return config.replace(
@@ -193,8 +194,8 @@ class Trainer:
         tc = config.train
         self.k = tc.action_repeat
         if tc.sim_threads:
-            # Parallel regions of the simulator stall behind torch and other processes on a
-            # shared 2-core machine (measured: a 32-world step went from 0.06 to 6 ms).
+            # Few simulator threads: its parallel regions stall behind torch and other
+            # processes on a shared machine (docs/model.md 2.9).
             numba.set_num_threads(min(tc.sim_threads, numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
         self.env = BatchEnv(
             train_config_for_env(config),
@@ -358,9 +359,8 @@ class Trainer:
                 )
                 self.directions[:, g.cells] = dirs.reshape(nb, n, 2)
             else:
-                w = self.env.world.w_local[g.cells][None, :, None]
-                self.directions[:, g.cells] = unit(
-                    (1.0 - w) * s.sdf1[:, g.cells] + w * s.c3a[:, g.cells]
+                self.directions[:, g.cells] = gradient_directions(
+                    s.sdf1[:, g.cells], s.c3a[:, g.cells], self.env.world.w_local[g.cells]
                 )
 
     def _learn(self) -> None:

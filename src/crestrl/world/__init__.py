@@ -11,6 +11,7 @@ from crestrl.world.world import (
     Sensing,
     StepResult,
     World,
+    cell_weights,
     sdf1_field,
 )
 
@@ -24,6 +25,7 @@ __all__ = [
     "Sensing",
     "StepResult",
     "World",
+    "cell_weights",
     "check_state",
     "sdf1_field",
 ]

@@ -42,6 +42,7 @@ __all__ = [
     "Sensing",
     "StepResult",
     "World",
+    "cell_weights",
     "sdf1_field",
 ]
 
@@ -81,8 +82,15 @@ class StepResult:
 
 
 @lru_cache(maxsize=16)
+def cell_weights(cfg: Config) -> Array:
+    """``w_local`` of every NC cell (N,), leaders first: the weight of the local C3a cue in
+    the agent-based direction and in the reward (paper 3.2)."""
+    leader = np.arange(cfg.n_cells) < cfg.leaders.count
+    return np.where(leader, cfg.leaders.w_local, cfg.followers.w_local).astype(np.float64)
+
+
 def sdf1_field(cfg: Config) -> Array:
-    """The stationary Sdf1 field (MODEL_NOTES 3.3), computed once per scenario and cached.
+    """The stationary Sdf1 field (docs/model.md 2.3), computed once per scenario and cached.
 
     FTCS from zero with the placode nodes held at ``sdf1.source_value`` for
     ``sdf1.warmup_time``, then frozen; shape (n, n), read-only.
@@ -101,7 +109,6 @@ def sdf1_field(cfg: Config) -> Array:
         s.decay * s.dt,
         s.boundary == "absorbing",
         cfg.sdf1_substeps,
-        np.empty_like(c),
     )
     c.setflags(write=False)
     return c
@@ -131,9 +138,7 @@ class World:
         self.kinds[nc:] = PLACODE
         self.diameters = np.full(m, cfg.cells.diameter)
         self.diameters[nc:] = cfg.placodes.diameter
-        self.w_local = np.where(
-            self.kinds[:nc] == LEADER, cfg.leaders.w_local, cfg.followers.w_local
-        )
+        self.w_local = cell_weights(cfg)
         self.placode_positions = placodes
         self.sdf1 = sdf1_field(cfg)
         self._c3a_r = cfg.c3a.diffusivity * cfg.c3a.dt / cfg.grid.spacing**2
@@ -174,10 +179,8 @@ class World:
             self._own_groups.append((slice(nl, nc), None))
         if cfg.c3a.enabled:
             self.c3a = np.zeros((b, *self.grid.shape))
-            self._work = np.empty(self.grid.shape)
             if cfg.c3a.sensing == "others" and self.n_own_c3a:
                 self.c3a_others = np.zeros((b, self.n_own_c3a, *self.grid.shape))
-                self._work_many = np.empty((self.n_own_c3a, *self.grid.shape))
             if leader_sourced:
                 self.c3a_leaders = np.zeros((b, *self.grid.shape))
 
@@ -450,7 +453,6 @@ class World:
                 decay_dt,
                 absorbing,
                 substeps,
-                self._work,
             )
             if self.c3a_leaders is not None:
                 lead = table[:nl]
@@ -462,7 +464,6 @@ class World:
                     decay_dt,
                     absorbing,
                     substeps,
-                    self._work,
                 )
             if self.c3a_others is None:
                 continue
@@ -485,7 +486,6 @@ class World:
                     decay_dt,
                     absorbing,
                     substeps,
-                    self._work_many[: own.size],
                 )
                 if not whole:
                     self.c3a_others[b, own] = sub
