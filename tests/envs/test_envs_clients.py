@@ -188,11 +188,11 @@ def test_human_mode_draws_on_reset_and_step_and_says_once_it_is_headless(headles
         assert other.render() is None
     notes = [r for r in caplog.records if "render_mode='human'" in r.getMessage()]
     assert len(notes) == 1 and "Agg" in notes[0].getMessage()
-    window = env.unwrapped._window
+    window = env.unwrapped._view.window
     assert window is not None and window._image.get_array().shape == (400, 400, 3)
     env.close()
     other.close()
-    assert env.unwrapped._window is None
+    assert env.unwrapped._view.window is None
 
 
 def test_benchmark_render_on_a_fresh_env_and_after_reset():

@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from crestrl.kinds import KIND_COLOURS, PLACODE
 from crestrl.world import ARRIVED, FOLLOWER, LEADER, REMOVED, World
 
-__all__ = ["HumanWindow", "LazyRenderer", "Renderer", "interactive_backend"]
+__all__ = ["EnvView", "HumanWindow", "LazyRenderer", "Renderer", "interactive_backend"]
 
 _log = logging.getLogger("crestrl.envs")
 
@@ -209,3 +209,35 @@ def _rgba(color: str, alpha: float) -> tuple[float, float, float, float]:
 
     r, g, bl, _ = to_rgba(color)
     return (r, g, bl, float(alpha))
+
+
+class EnvView:
+    """What an env's ``render()`` draws of its world (world 0): the frame as an RGB array, or,
+    in ``"human"`` mode, the frame in a :class:`HumanWindow`. matplotlib loads with the first
+    frame, so an env that never renders never imports it."""
+
+    def __init__(self, fps: float) -> None:
+        self.fps = fps
+        self._renderer = LazyRenderer()
+        self.window: HumanWindow | None = None
+
+    def frame(self, world: World, *, cells: bool) -> NDArray[np.uint8]:
+        return self._renderer.draw(world, 0, cells=cells)
+
+    def show(self, world: World, *, cells: bool) -> None:
+        if self.window is None:
+            self.window = HumanWindow(self.fps)
+        self.window.show(self.frame(world, cells=cells))
+
+    def render(self, world: World, mode: str, *, cells: bool) -> NDArray[np.uint8] | None:
+        """The frame in ``"rgb_array"`` mode; in ``"human"`` mode show it and return None."""
+        if mode == "human":
+            self.show(world, cells=cells)
+            return None
+        return self.frame(world, cells=cells)
+
+    def close(self) -> None:
+        self._renderer.close()
+        if self.window is not None:
+            self.window.close()
+            self.window = None

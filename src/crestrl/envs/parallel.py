@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
 from crestrl.config import Config
-from crestrl.drawing.render import HumanWindow, LazyRenderer
+from crestrl.drawing.render import EnvView
 from crestrl.envs import task
 from crestrl.envs._common import EpisodeSeeds, advance, check_render_mode, make_config
 from crestrl.world import Sensing, World
@@ -126,8 +126,7 @@ class CellsParallelEnv(ParallelEnv[str, ObsType, ActType]):
         self.episode = -1
         self._np_random: np.random.Generator | None = None
         self._sensing: Sensing | None = None
-        self._renderer = LazyRenderer()
-        self._window: HumanWindow | None = None
+        self._view = EnvView(self.metadata["render_fps"])
         self._held: dict[str, ObsType] = {}  # keep_arrived: observations at arrival
 
     def observation_space(self, agent: str) -> spaces.Box:
@@ -172,7 +171,7 @@ class CellsParallelEnv(ParallelEnv[str, ObsType, ActType]):
         self.agents = list(self.possible_agents)
         self._held = {}
         if self.render_mode == "human":
-            self._show()
+            self._view.show(self.world, cells=self._sensing is not None)
         return self._observations(self._sensing, self.agents), self._infos(self.agents)
 
     def step(
@@ -219,31 +218,17 @@ class CellsParallelEnv(ParallelEnv[str, ObsType, ActType]):
         infos = self._infos(live)
         self.agents = [n for n in live if not (terminations[n] or truncations[n])]
         if self.render_mode == "human":
-            self._show()
+            self._view.show(self.world, cells=self._sensing is not None)
         return obs, rewards, terminations, truncations, infos
-
-    def _frame(self) -> NDArray[np.uint8]:
-        return self._renderer.draw(self.world, 0, cells=self._sensing is not None)
-
-    def _show(self) -> None:
-        if self._window is None:
-            self._window = HumanWindow(self.metadata["render_fps"])
-        self._window.show(self._frame())
 
     def render(self) -> NDArray[np.uint8] | None:
         """The frame in ``"rgb_array"`` mode; in ``"human"`` mode show it and return None."""
         if self.render_mode is None:
             return None
-        if self.render_mode == "human":
-            self._show()
-            return None
-        return self._frame()
+        return self._view.render(self.world, self.render_mode, cells=self._sensing is not None)
 
     def close(self) -> None:
-        self._renderer.close()
-        if self._window is not None:
-            self._window.close()
-            self._window = None
+        self._view.close()
 
 
 def parallel_env(

@@ -12,7 +12,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from crestrl.config import Config
-from crestrl.drawing.render import HumanWindow, LazyRenderer
+from crestrl.drawing.render import EnvView
 from crestrl.envs import task
 from crestrl.envs._common import EpisodeSeeds, advance, check_render_mode, make_config
 from crestrl.errors import ConfigError
@@ -144,8 +144,7 @@ class SingleLeaderEnv(gymnasium.Env[ObsType, ActType]):
         self.seeds = EpisodeSeeds()
         self.episode = -1
         self._sensing: Sensing | None = None
-        self._renderer = LazyRenderer()
-        self._window: HumanWindow | None = None
+        self._view = EnvView(self.metadata["render_fps"])
 
     def _obs(self, sensing: Sensing) -> ObsType:
         return task.observe(sensing, self.group.features, self.config.box.size)[0, 0]
@@ -168,7 +167,7 @@ class SingleLeaderEnv(gymnasium.Env[ObsType, ActType]):
         self.episode, rng = self.seeds.take(self.np_random)
         self._sensing = self.world.reset([rng])
         if self.render_mode == "human":
-            self._show()
+            self._view.show(self.world, cells=self._sensing is not None)
         return self._obs(self._sensing), self._info()
 
     def step(self, action: ActType) -> tuple[ObsType, SupportsFloat, bool, bool, dict[str, Any]]:
@@ -182,7 +181,7 @@ class SingleLeaderEnv(gymnasium.Env[ObsType, ActType]):
         tr = advance(self.world, self._sensing, a.reshape(1, 1, -1))
         self._sensing = tr.sensing
         if self.render_mode == "human":
-            self._show()
+            self._view.show(self.world, cells=self._sensing is not None)
         return (
             self._obs(tr.sensing),
             float(tr.rewards[0, 0]),
@@ -191,14 +190,6 @@ class SingleLeaderEnv(gymnasium.Env[ObsType, ActType]):
             self._info(),
         )
 
-    def _frame(self) -> NDArray[np.uint8]:
-        return self._renderer.draw(self.world, 0, cells=self._sensing is not None)
-
-    def _show(self) -> None:
-        if self._window is None:
-            self._window = HumanWindow(self.metadata["render_fps"])
-        self._window.show(self._frame())
-
     def render(self) -> NDArray[np.uint8] | None:
         """The frame in ``"rgb_array"`` mode; in ``"human"`` mode show it and return None."""
         if self.render_mode is None:
@@ -206,13 +197,7 @@ class SingleLeaderEnv(gymnasium.Env[ObsType, ActType]):
                 "render() without a render_mode; create the env with render_mode='rgb_array'"
             )
             return None
-        if self.render_mode == "human":
-            self._show()
-            return None
-        return self._frame()
+        return self._view.render(self.world, self.render_mode, cells=self._sensing is not None)
 
     def close(self) -> None:
-        self._renderer.close()
-        if self._window is not None:
-            self._window.close()
-            self._window = None
+        self._view.close()
