@@ -213,3 +213,13 @@ def test_a_world_that_blows_up_stops_training_with_an_error(tmp_path):
     t.env.world.positions[2, 0] = 1e6
     with pytest.raises(CrestrlError, match=r"episode \d+ blew up at step \d+: .*physics\.dt"):
         t.step()
+
+
+def test_the_training_env_holds_decisions_by_train_action_repeat_only():
+    """env.action_repeat is the Gymnasium envs' hold; training uses train.action_repeat alone."""
+    from crestrl.training.trainer import train_config_for_env
+
+    cfg = load_config("single_leader", ["env.action_repeat=3", "train.action_repeat=10"])
+    env_cfg = train_config_for_env(cfg)
+    assert env_cfg.env.action_repeat == 1 and env_cfg.train.action_repeat == 10
+    assert env_cfg.env.action == "direction"

@@ -135,10 +135,12 @@ def train_config_for_env(config: Config) -> Config:
     The action the worlds take is derived from the learners, not read from ``env.action``
     (the Gymnasium envs' action): each learner's ``[*_agent].action`` sets its actor's output,
     which its actor maps to a unit direction, so the training env always takes directions.
+    Likewise a decision is held for ``train.action_repeat`` steps; ``env.action_repeat`` (the
+    Gymnasium envs' hold) is 1 here, so the two holds never stack.
     """
     cap = config.train.episode_max_steps or config.episode.max_steps
     return config.replace(
-        env=dataclasses.replace(config.env, action="direction"),
+        env=dataclasses.replace(config.env, action="direction", action_repeat=1),
         episode=dataclasses.replace(config.episode, max_steps=cap),
     )
 
