@@ -8,7 +8,9 @@ differs in) must then have the same sha256 as the twin's. A cycle whose run ende
 kill is repeated, so ``--cycles N`` means N cycles with at least one kill. The delays are
 drawn uniformly between 80 % of the twin's time to its first checkpoint and the twin's whole
 wall time, so kills land in start-up, in training and in checkpoint writes (checkpoints are
-frequent).
+frequent). The window follows the machine's load: when a fresh run ends before its kill, its
+own wall time replaces the twin's in the draws that follow (the twin may have run on a busier
+machine).
 
 Usage::
 
@@ -104,18 +106,45 @@ class Cycle:
     starts: int = 0
     same: bool = False
     differs: list[str] = field(default_factory=list)
+    #: Wall time of a fresh run that ended before its kill (None when a kill landed).
+    unkilled_seconds: float | None = None
 
 
-def cycle(run: Path, twin: Twin, settings: list[str], kills: int, rng: random.Random) -> Cycle:
+@dataclass
+class Window:
+    """Kill delays, uniform in [0.8 first checkpoint, whole run], scaled to the current load."""
+
+    twin: Twin
+    scale: float = 1.0
+
+    @property
+    def bounds(self) -> tuple[float, float]:
+        return 0.8 * self.twin.first_checkpoint * self.scale, self.twin.seconds * self.scale
+
+    def update(self, res: Cycle) -> None:
+        # a fresh run that outran its kill measured how long a whole run takes now
+        if res.unkilled_seconds is not None:
+            self.scale = res.unkilled_seconds / self.twin.seconds
+
+
+def cycle(
+    run: Path,
+    twin: Twin,
+    settings: list[str],
+    kills: int,
+    rng: random.Random,
+    window: Window | None = None,
+) -> Cycle:
     """Train ``run`` with up to ``kills`` kill -9 and resumes; compare with the twin."""
     result = Cycle()
-    lo, hi = 0.8 * twin.first_checkpoint, twin.seconds
+    lo, hi = (window or Window(twin)).bounds
     while True:
         if (run / "config.toml").exists():
             cmd = _cmd("train", "--resume", str(run), "--quiet")
         else:  # killed before the run directory was set up: start it again
             cmd = [*train_cmd(run, settings), "--force"]
         result.starts += 1
+        t0 = time.perf_counter()
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         if len(result.delays) < kills:
             delay = rng.uniform(lo, hi)
@@ -127,6 +156,8 @@ def cycle(run: Path, twin: Twin, settings: list[str], kills: int, rng: random.Ra
         _, err = proc.communicate()
         result.notes += [ln for ln in err.splitlines() if ln.strip()]
         if proc.returncode == 0:
+            if not result.delays and result.starts == 1:
+                result.unkilled_seconds = time.perf_counter() - t0
             break
         if proc.returncode != -signal.SIGKILL:
             result.notes.append(f"exit status {proc.returncode}")
@@ -149,6 +180,7 @@ def main(argv: list[str] | None = None) -> int:
     work = args.workdir or Path(tempfile.mkdtemp(prefix="crestrl-faults-"))
     work.mkdir(parents=True, exist_ok=True)
     twin = twin_run(work / "twin", SETTINGS)
+    window = Window(twin)
     print(
         f"twin: {twin.seconds:.1f} s, first checkpoint after {twin.first_checkpoint:.1f} s; "
         f"kill delays uniform in [{0.8 * twin.first_checkpoint:.1f}, {twin.seconds:.1f}] s "
@@ -160,9 +192,15 @@ def main(argv: list[str] | None = None) -> int:
         tries += 1
         run = work / f"cycle_{k:03d}"
         shutil.rmtree(run, ignore_errors=True)
-        res = cycle(run, twin, SETTINGS, args.kills_per_cycle, rng)
+        res = cycle(run, twin, SETTINGS, args.kills_per_cycle, rng, window)
+        window.update(res)
         if not res.delays and res.same:
-            print("  the run ended before its kill; cycle repeated", flush=True)
+            lo, hi = window.bounds
+            print(
+                f"  the run ended before its kill; cycle repeated with delays in "
+                f"[{lo:.1f}, {hi:.1f}] s",
+                flush=True,
+            )
             continue
         kills += len(res.delays)
         same += res.same

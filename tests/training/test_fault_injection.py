@@ -27,11 +27,15 @@ def test_ten_kills_and_resumes_end_like_the_uninterrupted_twin(tmp_path):
     seed = random.SystemRandom().randrange(2**32)
     rng = random.Random(seed)
     twin = fi.twin_run(tmp_path / "twin", settings)
+    window = fi.Window(twin)  # follows the load when it changes after the twin
     kills, k = 0, 0
     while kills < 10:
-        res = fi.cycle(tmp_path / f"cycle_{k}", twin, settings, 5, rng)
+        res = fi.cycle(tmp_path / f"cycle_{k}", twin, settings, 5, rng, window)
+        window.update(res)
         assert res.same, (seed, res.delays, res.differs, res.notes)
         kills += len(res.delays)
         k += 1
         # a resume often finishes before its drawn delay, so a cycle may land a single kill
-        assert k <= 20, f"only {kills} kills landed in {k} cycles (seed {seed})"
+        assert k <= 20, (
+            f"only {kills} kills landed in {k} cycles (seed {seed}, window scale {window.scale:.2f})"
+        )
