@@ -109,7 +109,10 @@ def finished(twin, tmp_path) -> Path:
 
 def _resume_cli(run: Path, capsys) -> tuple[int, list[str]]:
     code = cli.main(["train", "--resume", str(run), "--quiet"])
-    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    captured = capsys.readouterr()
+    err = [ln for ln in captured.err.splitlines() if ln.strip()]
+    if code:  # a refused resume must not announce that it resumes
+        assert "resuming" not in captured.out, captured.out
     return code, err
 
 

@@ -37,5 +37,5 @@ def test_ten_kills_and_resumes_end_like_the_uninterrupted_twin(tmp_path):
         k += 1
         # a resume often finishes before its drawn delay, so a cycle may land a single kill
         assert k <= 20, (
-            f"only {kills} kills landed in {k} cycles (seed {seed}, window scale {window.scale:.2f})"
+            f"only {kills} kills landed in {k} cycles (seed {seed}, scale {window.scale:.2f})"
         )

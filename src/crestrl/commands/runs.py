@@ -348,11 +348,14 @@ def _train_command(
             arrival=f"{logs.get('charts/arrival_steps', float('nan')):.1f}",
         )
 
+    def resumed(trainer: Any) -> None:
+        bar.write(f"resuming {out} from env step {trainer.c.env_steps}")
+
     with bar:
-        if resume:
-            print(f"resuming {out} from its last checkpoint")
         evaluate = quick_evaluation(config) if config.train.eval_every else None
-        trainer = train_run(config, out, resume=resume, progress=tick, evaluate=evaluate)
+        trainer = train_run(
+            config, out, resume=resume, progress=tick, evaluate=evaluate, resumed=resumed
+        )
         bar.update(trainer.c.env_steps - seen[0])
     print(
         f"trained {config.scenario.name}: {trainer.c.env_steps} env steps, "

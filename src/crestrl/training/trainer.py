@@ -909,16 +909,20 @@ def train_run(
     resume: bool = False,
     progress: Callable[[Trainer], None] | None = None,
     evaluate: Callable[[Trainer], dict[str, float]] | None = None,
+    resumed: Callable[[Trainer], None] | None = None,
 ) -> Trainer:
     """Train into ``run_dir`` (created by the caller), or continue it with ``resume``.
 
     ``evaluate``: the periodic evaluation every ``train.eval_every`` episodes (none without it;
     :func:`crestrl.experiments.evaluate.quick_evaluation` is the one ``crestrl train`` uses).
+    ``resumed``: called once a checkpoint has been restored, before training goes on.
     """
     if resume:
         config = load_config(run_dir / "config.toml")
     trainer = Trainer(config, run_dir, evaluate=evaluate)
     if resume:
         trainer.restore()
+        if resumed is not None:
+            resumed(trainer)
     trainer.run(progress)
     return trainer
