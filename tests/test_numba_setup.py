@@ -7,11 +7,20 @@ import os
 import subprocess
 import sys
 from collections.abc import Callable
+from dataclasses import replace
 from functools import partial
 
 import pytest
 
-from crestrl._numba_setup import OPT_OUT, configure, configure_threading, preload_pip_tbb
+from crestrl._numba_setup import (
+    OPT_OUT,
+    SPINNING_LAYERS,
+    active_threading_layer,
+    configure,
+    configure_threading,
+    preload_pip_tbb,
+    simulator_threads,
+)
 
 WIDE = "+sse2,+avx2,+avx512f,+fma"
 NARROW = "+sse2,+avx2,-avx512f,+fma"
@@ -156,3 +165,53 @@ def test_preload_of_a_pip_tbb_only_where_its_library_is(tmp_path) -> None:
     (tmp_path / "lib").mkdir()
     (tmp_path / "lib" / "libtbb.so.12").write_bytes(b"not a library")
     assert preload_pip_tbb(str(tmp_path)) is None  # present but does not load: no error
+
+
+# ---- simulator threads
+
+
+@pytest.mark.parametrize("layer", ["tbb", "workqueue"])
+def test_c3a_worlds_get_every_numba_thread_under_a_layer_that_does_not_spin(layer: str) -> None:
+    assert simulator_threads(0, c3a=True, layer=layer, available=2) == 2
+    assert simulator_threads(0, c3a=True, layer=layer, available=8) == 8
+    assert simulator_threads(0, c3a=False, layer=layer, available=8) == 1
+
+
+def test_spinning_openmp_keeps_the_simulator_on_one_thread() -> None:
+    assert "omp" in SPINNING_LAYERS
+    assert simulator_threads(0, c3a=True, layer="omp", available=2) == 1
+
+
+def test_a_requested_count_wins_up_to_the_pool_size() -> None:
+    assert simulator_threads(1, c3a=True, layer="tbb", available=2) == 1
+    assert simulator_threads(2, c3a=False, layer="omp", available=2) == 2
+    assert simulator_threads(5, c3a=True, layer="tbb", available=2) == 2
+    assert simulator_threads(0, c3a=True, layer="tbb", available=0) == 1
+
+
+@pytest.mark.parametrize(("scenario", "c3a"), [("single_leader", False), ("leaders_coa", True)])
+def test_training_and_simulation_apply_the_decision(tmp_path, scenario: str, c3a: bool) -> None:
+    import numba
+
+    from crestrl.config import load_config
+    from crestrl.experiments import simulate
+    from crestrl.policies import GradientPolicy
+    from crestrl.training.trainer import Trainer
+
+    pool = numba.config.NUMBA_NUM_THREADS
+    expected = simulator_threads(0, c3a=c3a, layer=active_threading_layer(), available=pool)
+    cfg = load_config(scenario, ["train.n_worlds=2", "episode.max_steps=2"])
+    assert cfg.train.sim_threads == 0  # automatic by default
+    numba.set_num_threads(1)
+    seen: list[int] = []
+
+    def policy(world):  # records the thread count the simulation runs with
+        seen.append(numba.get_num_threads())
+        return GradientPolicy(world.w_local)
+
+    simulate(cfg, policy, 1, 0)
+    assert seen == [expected] and numba.get_num_threads() == 1  # restored afterwards
+    trainer = Trainer(cfg, tmp_path)
+    assert trainer.sim_threads == expected == numba.get_num_threads()
+    pinned = Trainer(cfg.replace(train=replace(cfg.train, sim_threads=1)), tmp_path)
+    assert pinned.sim_threads == 1 == numba.get_num_threads()

@@ -32,16 +32,39 @@ first. ``workqueue`` allows no concurrent launches from several Python threads a
 x86_64) puts ``libtbb.so.12`` in the environment's ``lib`` folder, where the loader does not
 look, so numba cannot use it as installed; :func:`configure_threading` loads it first.
 ``crestrl bench --only envs`` measures what the layer costs (``forksafe_layer_cost``).
+
+**Simulator threads.** :func:`simulator_threads` decides how many numba threads the world
+gets in training and evaluation (``train.sim_threads``, 0 = this automatic choice): every
+numba thread (``NUMBA_NUM_THREADS``, all cores unless the user set it) when the world diffuses
+C3a fields, one otherwise or under GNU OpenMP. Why: GNU OpenMP's workers spin between
+parallel regions, and a 32-world ``single_leader`` step on two threads took 6.5 ms instead of
+0.2 (numba's ``omp`` layer; 0.24 ms under TBB or ``workqueue``, and as fast as one thread with
+``OMP_WAIT_POLICY=passive``): that spinning, not torch, was the stall that had training pinned
+to one thread. Without C3a a world step is tens of microseconds of parallel work, too little
+to share; the C3a fields are milliseconds per world, split over the threads as jobs
+(:func:`crestrl.fields.kernels.diffuse_sources`). ``crestrl bench --only collective``
+measures one against two threads.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
-from collections.abc import Callable, Mapping, MutableMapping
+from collections.abc import Callable, Iterator, Mapping, MutableMapping
 from typing import Any
 
-__all__ = ["FORKSAFE", "OPT_OUT", "configure", "configure_threading", "preload_pip_tbb"]
+__all__ = [
+    "FORKSAFE",
+    "OPT_OUT",
+    "SPINNING_LAYERS",
+    "active_threading_layer",
+    "configure",
+    "configure_threading",
+    "preload_pip_tbb",
+    "simulator_threads",
+    "use_simulator_threads",
+]
 
 OPT_OUT = "CRESTRL_WIDE_VECTORS"
 FORKSAFE = "forksafe"
@@ -142,3 +165,55 @@ def preload_pip_tbb(prefix: str | None = None) -> str | None:
     except OSError:
         return None
     return path
+
+
+#: numba threading layers whose idle workers spin (GNU OpenMP): the simulator stays on one
+#: thread under them unless told otherwise.
+SPINNING_LAYERS = ("omp",)
+
+
+def simulator_threads(requested: int, *, c3a: bool, layer: str, available: int) -> int:
+    """The numba thread count for the simulator (see the module docstring).
+
+    Args:
+        requested: ``train.sim_threads``; a positive value is taken as it is (at most
+            ``available``), 0 asks for the automatic choice.
+        c3a: whether the world diffuses C3a fields (``c3a.enabled``).
+        layer: numba's threading layer (``numba.threading_layer()``: ``'tbb'``, ``'omp'``,
+            ``'workqueue'``).
+        available: numba's thread pool size (``numba.config.NUMBA_NUM_THREADS``).
+    """
+    available = max(1, int(available))
+    if requested > 0:
+        return min(int(requested), available)
+    if not c3a or layer in SPINNING_LAYERS:
+        return 1
+    return available
+
+
+def active_threading_layer() -> str:
+    """numba's threading layer, starting it first if no parallel kernel has run yet."""
+    import numba
+    from numba.np.ufunc import parallel
+
+    parallel._launch_threads()
+    return str(numba.threading_layer())
+
+
+@contextlib.contextmanager
+def use_simulator_threads(requested: int, *, c3a: bool) -> Iterator[int]:
+    """Run the enclosed code on :func:`simulator_threads` numba threads; restore the count."""
+    import numba
+
+    before = numba.get_num_threads()
+    n = simulator_threads(
+        requested,
+        c3a=c3a,
+        layer=active_threading_layer(),
+        available=numba.config.NUMBA_NUM_THREADS,  # type: ignore[attr-defined]
+    )
+    numba.set_num_threads(n)
+    try:
+        yield n
+    finally:
+        numba.set_num_threads(before)

@@ -457,9 +457,11 @@ class TrainConfig:
         "the agent-based rule; this is how 3.3 trains leaders and followers separately.",
     )
     sim_threads: int = _f(
-        1,
-        "numba threads of the simulator during training (0 = leave numba's setting). One is "
-        "fastest beside one torch thread on a shared 2-core machine.",
+        0,
+        "numba threads of the simulator in training and evaluation. 0 = automatic: every "
+        "numba thread (all cores, or NUMBA_NUM_THREADS) when the scenario diffuses C3a, else "
+        "one (a C3a-free step is too little work to share); always one under numba's spinning "
+        "'omp' threading layer. Torch keeps its own setting (*_agent.torch_threads).",
         min=0,
     )
     use_target_actor: bool = _f(

@@ -20,7 +20,7 @@ from scipy.stats import mannwhitneyu
 from crestrl.agents.ddpg import DDPG
 from crestrl.config import Config
 from crestrl.envs import task
-from crestrl.experiments.simulate import SimulationResult, simulate
+from crestrl.experiments.simulate import Case, SimulationResult, simulate_cases
 from crestrl.fields.gradient import unit
 from crestrl.policies import GradientPolicy
 from crestrl.policies.learned import LearnedPolicy
@@ -98,15 +98,20 @@ def arrival_comparison(
     progress: Any = None,
 ) -> dict[str, Any]:
     """Arrival steps of the learned policy and of the agent-based model from the same starts."""
-    learned = simulate(
+    # Both policies on the same starts, stepped together as worlds of one batched world.
+    learned, rule = simulate_cases(
         config,
-        lambda w: LearnedPolicy(config, agents, target=target),
-        episodes,
-        seed,
-        batch=256,
-        progress=progress,
+        [
+            Case(
+                lambda w: LearnedPolicy(config, agents, target=target),
+                episodes,
+                seed,
+                batch=256,
+                progress=progress,
+            ),
+            Case(lambda w: GradientPolicy(w.w_local), episodes, seed, batch=256),
+        ],
     )
-    rule = simulate(config, lambda w: GradientPolicy(w.w_local), episodes, seed, batch=256)
     a, b = _arrivals(learned), _arrivals(rule)
     xa = np.array([s for s in a if s is not None], dtype=float)
     xb = np.array([s for s in b if s is not None], dtype=float)

@@ -3,6 +3,8 @@
 Episodes run ``batch`` at a time in one batched :class:`~crestrl.world.World`; a world that
 finishes is refilled with the next episode. Episode k always starts from
 ``episode_generators(seed, k)``, so results do not depend on the batch size.
+:func:`simulate_cases` runs several such sets of episodes of one config (other policies,
+other starts edits) together in one batched world, each as it would run alone.
 
 Saved trajectories carry the Sdf1 field once and, on request (``c3a_every``), the shared C3a
 field of their world at every ``c3a_every``-th frame, both on every ``field_stride``-th grid
@@ -14,19 +16,27 @@ and every 5th frame make that 3 MB, enough for videos and plots. Metrics never n
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from crestrl._numba_setup import use_simulator_threads
 from crestrl.config import Config
 from crestrl.errors import CrestrlError
 from crestrl.io.trajectory import Trajectory
 from crestrl.policies import Policy
 from crestrl.seeding import episode_generators
-from crestrl.world import World, check_state
+from crestrl.world import Sensing, World, check_state
 
-__all__ = ["DEFAULT_BATCH", "EpisodeResult", "SimulationResult", "simulate"]
+__all__ = [
+    "DEFAULT_BATCH",
+    "Case",
+    "EpisodeResult",
+    "SimulationResult",
+    "simulate",
+    "simulate_cases",
+]
 
 #: Worlds stepped together by :func:`simulate` unless told otherwise.
 DEFAULT_BATCH = 64
@@ -120,6 +130,21 @@ class _Recorder:
         )
 
 
+@dataclass(frozen=True)
+class Case:
+    """One set of episodes of :func:`simulate_cases`: a policy, how many episodes of which
+    seed, and what to keep (the keyword arguments of :func:`simulate`)."""
+
+    policy_factory: Callable[[World], Policy]
+    episodes: int
+    seed: int
+    save_trajectories: int = 0
+    batch: int = DEFAULT_BATCH
+    first_episode: int = 0
+    progress: Callable[[int, EpisodeResult], None] | None = None
+    edit_start: Callable[[World, list[int]], None] | None = None
+
+
 def simulate(
     config: Config,
     policy_factory: Callable[[World], Policy],
@@ -145,6 +170,43 @@ def simulate(
         edit_start: called with the world and the worlds just reset, before their frame 0 is
             recorded (e.g. to remove cells from the same starts).
     """
+    case = Case(
+        policy_factory,
+        episodes,
+        seed,
+        save_trajectories=save_trajectories,
+        batch=batch,
+        first_episode=first_episode,
+        progress=progress,
+        edit_start=edit_start,
+    )
+    return simulate_cases(config, [case], c3a_every=c3a_every, field_stride=field_stride)[0]
+
+
+def _rows(s: Sensing, lo: int, hi: int) -> Sensing:
+    """Worlds ``lo .. hi-1`` of a sensing."""
+    return Sensing(**{f.name: getattr(s, f.name)[lo:hi] for f in fields(Sensing)})
+
+
+def simulate_cases(
+    config: Config,
+    cases: Sequence[Case],
+    *,
+    c3a_every: int = 0,
+    field_stride: int = 2,
+) -> list[SimulationResult]:
+    """Run several cases of one config together, as worlds of one batched world.
+
+    Case ``c`` owns ``min(batch, episodes)`` consecutive worlds; its policy acts on exactly
+    those (the same sensing arrays, of the same shape, as when it runs alone), its episode k
+    starts from ``episode_generators(seed, first_episode + k)`` and a world it frees takes its
+    next episode. Each world evolves on its own (every C3a field is its own job of the kernel),
+    so every case gives the episodes :func:`simulate` gives it alone, bit for bit; running them
+    together only lets the numba threads share the fields of all cases, one step for all.
+    ``wall_seconds`` of each result is the time of the whole run. The simulator runs on
+    ``train.sim_threads`` numba threads (0: :func:`crestrl._numba_setup.simulator_threads`).
+    Other arguments as in :func:`simulate`.
+    """
     if c3a_every < 0 or field_stride < 1:
         raise ValueError(
             f"need c3a_every >= 0 and field_stride >= 1, got {c3a_every}, {field_stride}"
@@ -154,63 +216,96 @@ def simulate(
             f"scenario {config.scenario.name!r} has no C3a field (c3a.enabled = false); "
             "there are no C3a frames to record"
         )
-    nb = max(1, min(batch, episodes))
+    if not cases:
+        return []
+    with use_simulator_threads(config.train.sim_threads, c3a=config.c3a.enabled):
+        return _simulate_cases(config, list(cases), c3a_every, field_stride)
+
+
+def _simulate_cases(
+    config: Config, cases: list[Case], c3a_every: int, field_stride: int
+) -> list[SimulationResult]:
+    sizes = [max(1, min(c.batch, c.episodes)) for c in cases]
+    offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int).tolist()
+    nb = offsets[-1]
     world = World(config, n_worlds=nb)
-    policy = policy_factory(world)
-    results: dict[int, EpisodeResult] = {}
+    policies = [c.policy_factory(world) for c in cases]
+    slot_case = np.repeat(np.arange(len(cases)), sizes)
+    results: list[dict[int, EpisodeResult]] = [{} for _ in cases]
     slot_episode = np.full(nb, -1, dtype=np.int64)
     recorders: dict[int, _Recorder] = {}
-    next_episode = 0
+    next_episode = [0] * len(cases)
+    total = sum(c.episodes for c in cases)
     t0 = time.perf_counter()
 
     def start(slots: list[int]) -> None:
-        nonlocal next_episode
         use, rngs = [], []
         for b in slots:
-            if next_episode >= episodes:
+            ci = int(slot_case[b])
+            case = cases[ci]
+            if next_episode[ci] >= case.episodes:
                 slot_episode[b] = -1
                 continue
-            k = next_episode
-            next_episode += 1
-            start_rng, policy_rng = episode_generators(seed, first_episode + k)
+            k = next_episode[ci]
+            next_episode[ci] += 1
+            start_rng, policy_rng = episode_generators(case.seed, case.first_episode + k)
             slot_episode[b] = k
             use.append(b)
             rngs.append(start_rng)
-            policy.reset(b, policy_rng)
+            policies[ci].reset(b - offsets[ci], policy_rng)
         if use:
             world.reset(rngs, worlds=use)
-            if edit_start is not None:
-                edit_start(world, use)
+            for ci, case in enumerate(cases):
+                mine = [b for b in use if slot_case[b] == ci]
+                if case.edit_start is not None and mine:
+                    case.edit_start(world, mine)
             for b in use:
-                if slot_episode[b] < save_trajectories:
+                if slot_episode[b] < cases[slot_case[b]].save_trajectories:
                     recorders[b] = _Recorder(c3a_every, field_stride)
                     recorders[b].add(world, b)
 
+    def act(sensing: Sensing) -> np.ndarray:
+        if len(cases) == 1:
+            return np.asarray(policies[0].act(sensing))
+        out = np.empty((nb, world.n_cells, 2))
+        for ci, policy in enumerate(policies):
+            lo, hi = offsets[ci], offsets[ci + 1]
+            out[lo:hi] = policy.act(_rows(sensing, lo, hi))
+        return out
+
+    def episode_of(b: int) -> int:
+        return cases[slot_case[b]].first_episode + int(slot_episode[b])
+
     start(list(range(nb)))
     sensing = world.sense()
-    while len(results) < episodes:
-        out = world.step(policy.act(sensing), sensing)
-        check_state(world, lambda b: first_episode + int(slot_episode[b]))
+    done = 0
+    while done < total:
+        out = world.step(act(sensing), sensing)
+        check_state(world, episode_of)
         for b, recorder in recorders.items():
             if out.stepped[b]:
                 recorder.add(world, b)
         finished = np.flatnonzero(out.terminated | out.truncated)
         for slot in finished.tolist():
+            case = cases[slot_case[slot]]
             k = int(slot_episode[slot])
             steps = world.arrival_step[slot]
-            done = recorders.pop(slot, None)
+            rec = recorders.pop(slot, None)
             ep = EpisodeResult(
                 arrival_steps=[int(s) if s >= 0 else None for s in steps],
                 steps=int(world.step_count[slot]),
                 terminated=bool(out.terminated[slot]),
-                trajectory=done.trajectory(world, slot) if done is not None else None,
+                trajectory=rec.trajectory(world, slot) if rec is not None else None,
             )
-            results[k] = ep
-            if progress is not None:
-                progress(k, ep)
+            results[slot_case[slot]][k] = ep
+            done += 1
+            if case.progress is not None:
+                case.progress(k, ep)
         if finished.size:
             start([int(b) for b in finished])
         sensing = world.sense()
-    return SimulationResult(
-        episodes=[results[k] for k in range(episodes)], wall_seconds=time.perf_counter() - t0
-    )
+    wall = time.perf_counter() - t0
+    return [
+        SimulationResult(episodes=[got[k] for k in range(c.episodes)], wall_seconds=wall)
+        for c, got in zip(cases, results, strict=True)
+    ]

@@ -33,6 +33,7 @@ from crestrl.fields.kernels import (
     diffuse,
     diffuse_batch,
     diffuse_others,
+    diffuse_sources,
     gradient_at_each_nb,
     gradient_at_nb,
 )
@@ -46,6 +47,7 @@ __all__ = [
     "diffuse_batch",
     "diffuse_others",
     "diffuse_reference",
+    "diffuse_sources",
     "ftcs_step_reference",
     "gradient_at",
     "gradient_at_each",

@@ -48,6 +48,7 @@ __all__ = [
     "diffuse",
     "diffuse_batch",
     "diffuse_others",
+    "diffuse_sources",
     "gradient_at_each_nb",
     "gradient_at_nb",
 ]
@@ -431,6 +432,130 @@ def diffuse_batch(
         substeps,
         numba.get_num_threads(),
     )
+
+
+#: Columns of a job row of :func:`diffuse_sources`.
+JOB_FIELD, JOB_WORLD, JOB_TABLE, JOB_SLOT, JOB_EXCLUDE, JOB_STOP = range(6)
+#: ``JOB_FIELD`` values: which stack the job's field lives in.
+SHARED, LEADERS, OWN = 0, 1, 2
+# Chunks per numba thread of diffuse_sources: several, so that a thread the OS keeps waiting
+# holds back one small chunk while the other threads take the rest (numba hands chunks out
+# one at a time, see diffuse_sources).
+_CHUNKS_PER_THREAD = 4
+
+
+@njit(cache=True, parallel=True)
+def _diffuse_sources_nb(
+    shared: Array,
+    leaders: Array,
+    own: Array,
+    tables: Array,
+    jobs: Array,
+    value: float,
+    r: float,
+    decay_dt: float,
+    absorbing: bool,
+    substeps: int,
+    chunks: int,
+) -> None:
+    J = jobs.shape[0]
+    _, S, K = tables.shape
+    _check_stack(shared)  # here, not inside prange, where exceptions do not propagate
+    ny, nx = shared.shape[1], shared.shape[2]
+    if leaders.shape[1:] != shared.shape[1:] or own.shape[2:] != shared.shape[1:]:
+        raise ValueError("diffuse_sources: every field must have the shape of the shared ones")
+    for j in range(J):  # memory safety: every index a job holds is checked once, here
+        kind = jobs[j, JOB_FIELD]
+        b = jobs[j, JOB_WORLD]
+        if kind == SHARED:
+            ok = b < shared.shape[0]
+        elif kind == LEADERS:
+            ok = b < leaders.shape[0]
+        elif kind == OWN:
+            ok = b < own.shape[0] and 0 <= jobs[j, JOB_SLOT] < own.shape[1]
+        else:
+            ok = False
+        t = jobs[j, JOB_TABLE]
+        ok = ok and b >= 0 and 0 <= t < tables.shape[0] and 0 <= jobs[j, JOB_STOP] <= S
+        if not ok:
+            raise ValueError("diffuse_sources: a job names a field or table that does not exist")
+    p, lo, _, need = _layout(ny, nx, shared.itemsize)
+    chunks = max(1, min(chunks, J))
+    scratch = np.empty((chunks, need), dtype=shared.dtype)
+    nodes = np.empty((chunks, S * K), dtype=np.uint64)
+    held = np.empty((chunks, S * K), dtype=np.int64)
+    for c in prange(chunks):
+        for j in range(c, J, chunks):
+            kind = jobs[j, JOB_FIELD]
+            b = jobs[j, JOB_WORLD]
+            t = jobs[j, JOB_TABLE]
+            exclude = jobs[j, JOB_EXCLUDE]
+            m = 0
+            for s in range(jobs[j, JOB_STOP]):
+                if s != exclude:
+                    for k in range(K):
+                        held[c, m] = tables[t, s, k]
+                        m += 1
+            count = _held_nodes(held[c, :m], ny, nx, p, lo, nodes[c])
+            if kind == SHARED:
+                field = shared[b]
+            elif kind == LEADERS:
+                field = leaders[b]
+            else:
+                field = own[b, jobs[j, JOB_SLOT]]
+            _run(field, nodes[c], count, value, r, decay_dt, absorbing, substeps, scratch[c])
+
+
+def diffuse_sources(
+    shared: Array,
+    leaders: Array,
+    own: Array,
+    tables: Array,
+    jobs: Array,
+    value: float,
+    r: float,
+    decay_dt: float,
+    absorbing: bool,
+    substeps: int,
+) -> None:
+    """Every C3a field of a batch of worlds in one parallel call, each held at its sources.
+
+    One job per field. Job ``j`` (a row of ``jobs``) diffuses the field named by its
+    ``JOB_FIELD`` and ``JOB_WORLD`` columns (``shared[b]``, ``leaders[b]`` or
+    ``own[b, slot]``), held at the sources ``s < stop``, ``s != exclude`` of table
+    ``tables[t]``; each field is exactly what :func:`diffuse` gives with those held nodes, so
+    the results do not depend on how the jobs are grouped or ordered. The jobs are split into
+    a few chunks per numba thread (``numba.get_num_threads()``), each with its own scratch,
+    and numba hands the chunks out one at a time (chunk size 1), so the threads share the work
+    as they come free rather than in fixed halves.
+
+    Args:
+        shared, leaders: ``(B, n, n)`` field stacks (``leaders`` may hold no field, ``(0, n,
+            n)``, when no job names it); updated in place.
+        own: ``(B, F, n, n)`` per-cell fields (or ``(0, 0, n, n)``); updated in place.
+        tables: ``(T, S, K)`` int64 source tables (:meth:`crestrl.fields.Grid.source_table`
+            per world, ``-1`` padded; a row of ``-1`` holds nothing).
+        jobs: ``(J, 6)`` int64 rows ``(field, world, table, slot, exclude, stop)``; the
+            ``JOB_*`` constants name the columns and ``SHARED``, ``LEADERS``, ``OWN`` the
+            field kinds; ``exclude = -1`` holds every source below ``stop``.
+        value, r, decay_dt, absorbing, substeps: as in :func:`diffuse`.
+    """
+    threads = numba.get_num_threads()
+    chunks = 1 if threads == 1 else threads * _CHUNKS_PER_THREAD
+    with numba.parallel_chunksize(1):
+        _diffuse_sources_nb(
+            shared,
+            leaders,
+            own,
+            tables,
+            jobs,
+            value,
+            r,
+            decay_dt,
+            absorbing,
+            substeps,
+            chunks,
+        )
 
 
 @njit(cache=True, fastmath=False)

@@ -2,12 +2,15 @@
 
 Episode ``k`` of a case starts from the same generator in every case compared
 (``crestrl.seeding.episode_generators(seed, k)``), so CIL and CoA, the learned policy and the
-rule, and a start with and without its leaders, begin from identical configurations.
+rule, and a start with and without its leaders, begin from identical configurations. Cases
+of one config run together as worlds of one batched world (:func:`run_cases`), each exactly as
+it runs alone.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -16,14 +19,16 @@ from tqdm import tqdm
 
 from crestrl import metrics
 from crestrl.config import Config, load_config
-from crestrl.experiments.simulate import SimulationResult, simulate
+from crestrl.experiments.simulate import Case, SimulationResult, simulate_cases
 from crestrl.kinds import FOLLOWER, LEADER, PLACODE
 from crestrl.policies import GradientPolicy
 from crestrl.policies.learned import LearnedPolicy
 from crestrl.world import World
 
 __all__ = [
+    "CASE_BATCH",
     "CONTACT_FACTOR",
+    "CaseSpec",
     "PolicyFactory",
     "arrival_rows",
     "direction_rows",
@@ -33,6 +38,7 @@ __all__ = [
     "learned_factory",
     "remove_leaders",
     "rule_factory",
+    "run_cases",
     "run_episodes",
 ]
 
@@ -62,6 +68,45 @@ def remove_leaders(world: World, worlds: list[int]) -> None:
     world.remove_cells(worlds, np.flatnonzero(world.kinds[: world.n_cells] == LEADER))
 
 
+#: Worlds a case of :func:`run_cases` steps together at most (its episodes beyond wait).
+CASE_BATCH = 32
+
+
+@dataclass(frozen=True)
+class CaseSpec:
+    """One case of :func:`run_cases`: a policy, ``episodes`` episodes of ``seed``, how many
+    trajectories to keep (None: all), and an edit of every start (e.g. removing leaders)."""
+
+    factory: PolicyFactory
+    episodes: int
+    seed: int
+    keep: int | None = None
+    edit_start: Callable[[World, list[int]], None] | None = None
+
+
+def run_cases(
+    config: Config, specs: Sequence[CaseSpec], desc: str, *, c3a_every: int = 0
+) -> list[SimulationResult]:
+    """The cases of one config together, as worlds of one batched world, with one progress
+    bar; case by case the same episodes as :func:`run_episodes` gives each alone
+    (:func:`crestrl.experiments.simulate.simulate_cases`)."""
+    bar = tqdm(total=sum(s.episodes for s in specs), desc=desc, unit="ep")
+    cases = [
+        Case(
+            s.factory,
+            s.episodes,
+            s.seed,
+            save_trajectories=s.episodes if s.keep is None else s.keep,
+            batch=min(s.episodes, CASE_BATCH),
+            progress=lambda k, ep: bar.update(1),
+            edit_start=s.edit_start,
+        )
+        for s in specs
+    ]
+    with bar:
+        return simulate_cases(config, cases, c3a_every=c3a_every)
+
+
 def run_episodes(
     config: Config,
     factory: PolicyFactory,
@@ -74,19 +119,8 @@ def run_episodes(
     edit_start: Callable[[World, list[int]], None] | None = None,
 ) -> SimulationResult:
     """``episodes`` episodes of ``seed`` with a progress bar, keeping their trajectories."""
-    bar = tqdm(total=episodes, desc=desc, unit="ep")
-    with bar:
-        return simulate(
-            config,
-            factory,
-            episodes,
-            seed,
-            save_trajectories=episodes if keep is None else keep,
-            c3a_every=c3a_every,
-            batch=min(episodes, 32),
-            progress=lambda k, ep: bar.update(1),
-            edit_start=edit_start,
-        )
+    spec = CaseSpec(factory, episodes, seed, keep=keep, edit_start=edit_start)
+    return run_cases(config, [spec], desc, c3a_every=c3a_every)[0]
 
 
 def _v0(config: Config) -> float:

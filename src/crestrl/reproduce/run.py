@@ -23,6 +23,7 @@ from crestrl.io.rundir import check_can_write
 from crestrl.reproduce import claims as cl
 from crestrl.reproduce.cases import (
     CONTACT_FACTOR,
+    CaseSpec,
     PolicyFactory,
     arrival_rows,
     direction_rows,
@@ -31,7 +32,7 @@ from crestrl.reproduce.cases import (
     learned_factory,
     remove_leaders,
     rule_factory,
-    run_episodes,
+    run_cases,
 )
 from crestrl.reproduce.figures import figure_5, figure_6
 from crestrl.reproduce.planning import (
@@ -133,8 +134,9 @@ def fig5(
     for case, scen in cases.items():
         cfg = load_config(scen, [f"episode.max_steps={budget.max_steps_32}"]).replace(seed=seed)
         configs[case] = cfg
-        for pol, factory in _policies(runs, cfg, scen):
-            res = run_episodes(cfg, factory, budget.episodes_32, seed, f"3.2 {case} {pol}")
+        policies = _policies(runs, cfg, scen)  # together, as worlds of one batched world
+        specs = [CaseSpec(factory, budget.episodes_32, seed) for _, factory in policies]
+        for (pol, _), res in zip(policies, run_cases(cfg, specs, f"3.2 {case}"), strict=True):
             results[f"{case}/{pol}"] = res
             rows.extend(episode_rows(res, cfg, case=case, policy=pol))
     write_rows(d / "episodes.csv", rows)
@@ -172,18 +174,19 @@ def fig6(
             cfg = load_config(scen, [*sets, f"episode.max_steps={budget.max_steps_33}"])
             cfg = cfg.replace(seed=seed)
             configs[f"{rule}/{kind}"] = cfg
-            for pol, factory in _policies(runs, cfg, scen):
-                res = run_episodes(cfg, factory, n, seed, f"3.3 {rule} {kind} {pol}")
+            # Every policy with and without leaders on the same starts: one batched world.
+            policies = _policies(runs, cfg, scen)
+            specs = [
+                CaseSpec(factory, n, seed, edit_start=edit)
+                for _, factory in policies
+                for edit in (None, remove_leaders)
+            ]
+            done = iter(run_cases(cfg, specs, f"3.3 {rule} {kind}"))
+            for pol, _ in policies:
+                res = next(done)
                 results[f"{rule}/{kind}/{pol}"] = res
                 rows.extend(episode_rows(res, cfg, rule=rule, kind=kind, policy=pol))
-                res = run_episodes(
-                    cfg,
-                    factory,
-                    n,
-                    seed,
-                    f"3.3 {rule} {kind} {pol}, no leaders",
-                    edit_start=remove_leaders,
-                )
+                res = next(done)
                 removed.extend(leaderless_rows(res, cfg, rule=rule, kind=kind, policy=pol))
     write_rows(d / "episodes.csv", rows)
     write_rows(d / "leaders_removed.csv", removed)

@@ -50,6 +50,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 from numpy.typing import NDArray
 
+from crestrl._numba_setup import active_threading_layer, simulator_threads
 from crestrl.agents.ddpg import DDPG
 from crestrl.config import Config, DDPGConfig, load_config
 from crestrl.envs import task
@@ -195,10 +196,15 @@ class Trainer:
         self.evaluate_cb = evaluate
         tc = config.train
         self.k = tc.action_repeat
-        if tc.sim_threads:
-            # Few simulator threads: its parallel regions stall behind torch and other
-            # processes on a shared machine (docs/model.md 2.9).
-            numba.set_num_threads(min(tc.sim_threads, numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
+        # Both cores for the C3a fields, one thread for C3a-free worlds or under a spinning
+        # threading layer (crestrl._numba_setup.simulator_threads; docs/model.md 2.9).
+        self.sim_threads = simulator_threads(
+            tc.sim_threads,
+            c3a=config.c3a.enabled,
+            layer=active_threading_layer(),
+            available=numba.config.NUMBA_NUM_THREADS,  # type: ignore[attr-defined]
+        )
+        numba.set_num_threads(self.sim_threads)
         self.env = BatchEnv(
             train_config_for_env(config),
             tc.n_worlds,

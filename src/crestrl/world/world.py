@@ -169,14 +169,14 @@ class World:
         nl = cfg.leaders.count
         leader_sourced = cfg.c3a.follower_sources == "leaders" and cfg.followers.count > 0
         self.n_own_c3a = nl if leader_sourced else nc
-        # Own fields come in groups of cells sharing one set of sources (None = all NC cells).
-        is_leader = np.arange(nc) < nl
-        self._own_groups: list[tuple[slice, NDArray[np.bool_] | None]] = []
+        # Own fields come in groups of cells sharing one set of sources: NC cells 0 .. stop-1
+        # (the leaders, or every NC cell), the cell itself left out.
+        self._own_groups: list[tuple[slice, int]] = []
         if nl:
-            lead_src = is_leader if cfg.c3a.leader_sources == "leaders" else None
-            self._own_groups.append((slice(0, nl), lead_src))
+            lead_stop = nl if cfg.c3a.leader_sources == "leaders" else nc
+            self._own_groups.append((slice(0, nl), lead_stop))
         if self.n_own_c3a > nl:
-            self._own_groups.append((slice(nl, nc), None))
+            self._own_groups.append((slice(nl, nc), nc))
         if cfg.c3a.enabled:
             self.c3a = np.zeros((b, *self.grid.shape))
             if cfg.c3a.sensing == "others" and self.n_own_c3a:
@@ -431,64 +431,71 @@ class World:
         return hit
 
     def _advance_c3a(self, idx: NDArray[np.int64]) -> None:
-        """FTCS substeps of C3a in worlds ``idx`` with every non-removed cell held as a source."""
+        """FTCS substeps of C3a in worlds ``idx`` with every non-removed cell held as a source.
+
+        Every field of every stepped world is one job of a single parallel kernel call
+        (:func:`crestrl.fields.kernels.diffuse_sources`), so the work of all worlds is spread
+        over the numba threads together; each field comes out exactly as from its own call.
+        """
         cfg = self.config.c3a
         assert self.c3a is not None
         nc = self.n_cells
-        absorbing = cfg.boundary == "absorbing"
-        decay_dt = cfg.decay * cfg.dt
         radius = self.config.cells.diameter / 2
-        substeps = self.config.c3a_substeps
         nl = self.config.leaders.count
         n_own = self.n_own_c3a
+        rows = []
         for b in idx:
             table = self.grid.source_table(self.positions[b, :nc], radius)
             table[self.states[b, :nc] == REMOVED] = -1
-            held = table[table >= 0].astype(np.int64)
-            fk.diffuse(
-                self.c3a[b],
-                held,
-                cfg.source_value,
-                self._c3a_r,
-                decay_dt,
-                absorbing,
-                substeps,
-            )
-            if self.c3a_leaders is not None:
-                lead = table[:nl]
-                fk.diffuse(
-                    self.c3a_leaders[b],
-                    lead[lead >= 0].astype(np.int64),
-                    cfg.source_value,
-                    self._c3a_r,
-                    decay_dt,
-                    absorbing,
-                    substeps,
-                )
-            if self.c3a_others is None:
-                continue
+            rows.append(table)
+        tables = np.full((len(rows), nc, max(t.shape[1] for t in rows)), -1, dtype=np.int64)
+        for t, table in enumerate(rows):
+            tables[t, :, : table.shape[1]] = table
+        ti = np.arange(len(idx))
+        none = np.full(len(idx), -1, dtype=np.int64)  # no source left out
+        jobs = [self._c3a_jobs(fk.SHARED, idx, ti, none, nc)]
+        if self.c3a_leaders is not None:
+            jobs.append(self._c3a_jobs(fk.LEADERS, idx, ti, none, nl))
+        if self.c3a_others is not None:
             # Only moving cells sense, so the fields of arrived cells are no longer advanced
             # (they stay as they were on arrival); removal and chain arrival shrink the work.
-            moving = self.states[b, :n_own] == MOVING
-            for cells, sources in self._own_groups:
-                own = cells.start + np.flatnonzero(moving[cells])
-                if not own.size:
-                    continue
-                tab = table if sources is None else np.where(sources[:, None], table, -1)
-                whole = own.size == cells.stop - cells.start
-                sub = self.c3a_others[b, cells] if whole else self.c3a_others[b, own]
-                fk.diffuse_others(
-                    sub,
-                    tab,
-                    own,
-                    cfg.source_value,
-                    self._c3a_r,
-                    decay_dt,
-                    absorbing,
-                    substeps,
-                )
-                if not whole:
-                    self.c3a_others[b, own] = sub
+            moving = self.states[idx, :n_own] == MOVING
+            for cells, stop in self._own_groups:
+                row, col = np.nonzero(moving[:, cells])
+                own = (col + cells.start).astype(np.int64)
+                jobs.append(self._c3a_jobs(fk.OWN, idx[row], row, own, stop, slots=own))
+        empty = np.zeros((0, *self.grid.shape))
+        fk.diffuse_sources(
+            self.c3a,
+            empty if self.c3a_leaders is None else self.c3a_leaders,
+            empty[None] if self.c3a_others is None else self.c3a_others,
+            tables,
+            np.concatenate(jobs),
+            cfg.source_value,
+            self._c3a_r,
+            cfg.decay * cfg.dt,
+            cfg.boundary == "absorbing",
+            self.config.c3a_substeps,
+        )
+
+    @staticmethod
+    def _c3a_jobs(
+        kind: int,
+        worlds: NDArray[np.int64],
+        tables: NDArray[np.int64],
+        exclude: NDArray[np.int64],
+        stop: int,
+        slots: NDArray[np.int64] | None = None,
+    ) -> NDArray[np.int64]:
+        """Job rows of :func:`crestrl.fields.kernels.diffuse_sources`, one per world given."""
+        jobs = np.empty((len(worlds), 6), dtype=np.int64)
+        jobs[:, fk.JOB_FIELD] = kind
+        jobs[:, fk.JOB_WORLD] = worlds
+        jobs[:, fk.JOB_TABLE] = tables
+        jobs[:, fk.JOB_SLOT] = 0 if slots is None else slots
+        jobs[:, fk.JOB_EXCLUDE] = exclude
+        jobs[:, fk.JOB_STOP] = stop
+        return jobs
 
     # ------------------------------------------------------------------ sensing
 
