@@ -37,7 +37,7 @@ def test_smoke_bench_writes_every_key_and_the_table(tmp_path):
         for key in keys:
             assert key in result, key
     # Every section ran its real code path.
-    assert [result["sections"][s]["status"] for s in bench.SECTIONS] == ["ok"] * 5
+    assert [result["sections"][s]["status"] for s in bench.SECTIONS] == ["ok"] * len(bench.SECTIONS)
     for key in REQUIRED_KEYS[:5]:
         assert isinstance(result[key], float) and result[key] > 0, key
     assert isinstance(result["scaling_exponent_cells"], float)  # no bound: smoke samples are few

@@ -19,6 +19,10 @@ Sections (each can be selected on its own with ``--only``):
 * ``scaling``: the cost of a world step (contact forces, no C3a) for 1 to 500 cells with a
   least-squares fit of log(cost) against log(N) over N >= 10, and the C3a step for grids of
   51, 101 and 201 nodes a side.
+* ``cores``: the collective scenarios on both cores: training world steps per second of
+  ``leaders_coa`` and ``leaders_followers`` (paper fields) on one against two numba threads,
+  and 3.3 evaluation episodes per minute one episode at a time against batched (every episode
+  a world of one batched world); each row also gives the cores the process got.
 * ``video``: frames per second of the NumPy video renderer (:mod:`crestrl.drawing.video`)
   on a synthetic 3.3-sized episode, drawing alone (C3a and Sdf1 heat maps) and drawing with MP4
   and GIF encoding, against the matplotlib renderer of the environments
@@ -65,7 +69,7 @@ __all__ = [
     "write_bench",
 ]
 
-SECTIONS = ("diffusion", "envs", "train", "scaling", "video")
+SECTIONS = ("diffusion", "envs", "train", "scaling", "video", "cores")
 
 # The crestrl side of the training comparison: single_leader with the settings SB3 runs with
 # (same networks from the scenario, batch 64, one update per env step, one world, no held
@@ -997,6 +1001,195 @@ def bench_video(s: BenchSettings, progress: Progress) -> dict[str, Any]:
 # ------------------------------------------------------------------------------ the run
 
 
+# ------------------------------------------------------------------------------ both cores
+
+#: Per level: (timing rounds, trainer steps per training sample, 3.3 episodes per case of the
+#: evaluation rows, their max_steps). Rows of the collective measurements: one against two
+#: simulator threads in training, and 3.3 evaluation one episode at a time against batched.
+CORES_SETTINGS: dict[str, tuple[int, int, int, int]] = {
+    "full": (5, 12, 4, 150),
+    "quick": (3, 6, 2, 100),
+    "smoke": (1, 1, 1, 3),
+}
+CORES_SCENARIOS = ("leaders_coa", "leaders_followers")
+# Small replay warm-ups, so that a sample times world steps and learner updates together.
+CORES_TRAIN_SETS = (
+    "leader_agent.learning_starts=256",
+    "follower_agent.learning_starts=256",
+    "leader_agent.memory_size=20000",
+    "follower_agent.memory_size=20000",
+    "train.checkpoint_every=100000000",
+    "train.log_every=100000000",
+    "train.total_env_steps=100000000",
+)
+
+
+def _cpu_seconds() -> float:
+    r = os.times()
+    return r.user + r.system
+
+
+def _cores_train_runner(scenario: str, workdir: Path) -> Callable[[int], tuple[float, float]]:
+    """``run(n)``: (world steps per second, cores used) over ``n`` trainer steps."""
+    from crestrl.config import load_config
+    from crestrl.training.trainer import Trainer
+
+    cfg = load_config(scenario, list(CORES_TRAIN_SETS))
+    workdir.mkdir(parents=True, exist_ok=True)
+    trainer = Trainer(cfg, workdir)
+    learners = [trainer.agents[name] for name in sorted(trainer.learning)]
+    while not all(a.ready for a in learners):
+        trainer.step()
+
+    def run(n: int) -> tuple[float, float]:
+        t0, c0 = time.perf_counter(), _cpu_seconds()
+        for _ in range(n):
+            trainer.step()
+        wall = time.perf_counter() - t0
+        return n * trainer.env.n_worlds / wall, (_cpu_seconds() - c0) / wall
+
+    return run
+
+
+def bench_collective_threads(s: BenchSettings, progress: Progress) -> dict[str, Any]:
+    """Training world steps per second of the C3a scenarios on one and on two numba threads
+    (paper fields, torch on one thread), in alternation within one process."""
+    rounds, steps, _, _ = CORES_SETTINGS[s.level]
+    two = min(2, _all_threads())
+    rows: list[dict[str, Any]] = []
+    ratios: list[dict[str, Any]] = []
+    speedup: dict[str, float] = {}
+    cpu_cost: dict[str, float] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for scenario in CORES_SCENARIOS:
+            run = _cores_train_runner(scenario, Path(tmp) / scenario)
+            rate: dict[int, list[float]] = {1: [], two: []}
+            used: dict[int, list[float]] = {1: [], two: []}
+            for k in range(rounds):
+                for t in (1, two):
+                    progress(f"collective: {scenario} training, {t} thread(s) {k + 1}/{rounds}")
+                    with _numba_threads(t):
+                        r, c = run(steps)
+                    rate[t].append(r)
+                    used[t].append(c)
+            for t in (1, two):
+                rows.append(
+                    _row(
+                        f"{scenario} training, numba {t} thread(s) (cores used "
+                        f"{statistics.median(used[t]):.2f})",
+                        "world steps/s",
+                        rate[t],
+                        scenario=scenario,
+                        threads=t,
+                        cores_used=statistics.median(used[t]),
+                    )
+                )
+            ratio = _ratio(f"{scenario} training: {two} / 1 thread(s)", rate[two], rate[1])
+            ratios.append(ratio)
+            speedup[scenario] = ratio["median"]
+            # CPU seconds per world step, two threads over one: what sharing the work costs
+            # (spinning or idle waiting shows here), whatever the other processes leave.
+            cpu = {t: [c / r for c, r in zip(used[t], rate[t], strict=True)] for t in rate}
+            ratio = _ratio(f"{scenario} training: CPU per world step, {two} / 1", cpu[two], cpu[1])
+            ratios.append(ratio)
+            cpu_cost[scenario] = ratio["median"]
+    return {
+        "rows": rows,
+        "ratios": ratios,
+        "summary": {
+            "collective_threads_speedup": speedup,
+            "collective_threads_cpu_cost": cpu_cost,
+        },
+    }
+
+
+def _cores_eval_runner(
+    batched: bool, episodes: int, max_steps: int
+) -> Callable[[], tuple[float, float]]:
+    """``run()``: (3.3 episodes per minute, cores used) of the agent-based model on
+    ``leaders_followers``, ``episodes`` starts with and ``episodes`` without their leaders:
+    one episode at a time, or every episode of both cases as worlds of one batched world."""
+    from crestrl.config import load_config
+    from crestrl.experiments.simulate import Case, simulate, simulate_cases
+    from crestrl.reproduce.cases import remove_leaders, rule_factory
+
+    cfg = load_config("leaders_followers", [f"episode.max_steps={max_steps}"])
+
+    def run() -> tuple[float, float]:
+        t0, c0 = time.perf_counter(), _cpu_seconds()
+        if batched:
+            cases = [
+                Case(rule_factory, episodes, 0, batch=episodes, edit_start=edit)
+                for edit in (None, remove_leaders)
+            ]
+            simulate_cases(cfg, cases)
+        else:
+            for edit in (None, remove_leaders):
+                simulate(cfg, rule_factory, episodes, 0, batch=1, edit_start=edit)
+        wall = time.perf_counter() - t0
+        return 2 * episodes * 60 / wall, (_cpu_seconds() - c0) / wall
+
+    return run
+
+
+def bench_collective_evaluation(s: BenchSettings, progress: Progress) -> dict[str, Any]:
+    """3.3 evaluation episodes per minute: one episode at a time against batched, both on the
+    simulator's automatic thread count, in alternation."""
+    rounds, _, episodes, max_steps = CORES_SETTINGS[s.level]
+    runs = {b: _cores_eval_runner(b, episodes, max_steps) for b in (False, True)}
+    rate: dict[bool, list[float]] = {False: [], True: []}
+    used: dict[bool, list[float]] = {False: [], True: []}
+    for k in range(rounds):
+        for b in (False, True):
+            progress(f"collective: 3.3 evaluation, {'batched' if b else 'sequential'} {k + 1}")
+            r, c = runs[b]()
+            rate[b].append(r)
+            used[b].append(c)
+    names = {False: "one episode at a time", True: "batched (one world per episode)"}
+    rows = [
+        _row(
+            f"3.3 evaluation (leaders_followers, rule, {episodes} starts with and without "
+            f"leaders, max_steps {max_steps}), {names[b]} (cores used "
+            f"{statistics.median(used[b]):.2f})",
+            "episodes/min",
+            rate[b],
+            batched=b,
+            cores_used=statistics.median(used[b]),
+        )
+        for b in (False, True)
+    ]
+    ratio = _ratio(
+        "3.3 evaluation: batched / one at a time (episodes/min)", rate[True], rate[False]
+    )
+    return {
+        "rows": rows,
+        "ratios": [ratio],
+        "summary": {"evaluation_batched_speedup": ratio["median"]},
+    }
+
+
+def bench_cores(s: BenchSettings, progress: Progress) -> dict[str, Any]:
+    """Both cores: :func:`bench_collective_threads` and :func:`bench_collective_evaluation`."""
+    parts = [bench_collective_threads(s, progress), bench_collective_evaluation(s, progress)]
+    summary: dict[str, Any] = {}
+    for part in parts:
+        summary.update(part["summary"])
+    return _measured(
+        "the simulator on one and on two numba threads (threading layer "
+        f"{_layer_name()}), torch on one; 'cores used' is process CPU time over wall time, "
+        "which on a shared machine also shows how much of it the others left",
+        [r for part in parts for r in part["rows"]],
+        [r for part in parts for r in part["ratios"]],
+        **summary,
+    )
+
+
+def _layer_name() -> str:
+    from crestrl._numba_setup import active_threading_layer
+
+    return active_threading_layer()
+
+
 SUMMARY_KEYS: dict[str, tuple[str, ...]] = {
     "diffusion": (
         "diffusion_speedup_f64",
@@ -1014,6 +1207,11 @@ SUMMARY_KEYS: dict[str, tuple[str, ...]] = {
         "video_mp4_frames_per_second",
         "video_speedup_vs_matplotlib",
     ),
+    "cores": (
+        "collective_threads_speedup",
+        "collective_threads_cpu_cost",
+        "evaluation_batched_speedup",
+    ),
 }
 
 _RUNNERS: dict[str, Callable[[BenchSettings, Progress], dict[str, Any]]] = {
@@ -1022,6 +1220,7 @@ _RUNNERS: dict[str, Callable[[BenchSettings, Progress], dict[str, Any]]] = {
     "train": bench_train,
     "scaling": bench_scaling,
     "video": bench_video,
+    "cores": bench_cores,
 }
 
 
@@ -1189,6 +1388,7 @@ TITLES = {
     "train": "Training steps per second against Stable-Baselines3",
     "scaling": "Scaling",
     "video": "Video rendering",
+    "cores": "Both cores: simulator threads and batched evaluation",
 }
 
 
