@@ -277,3 +277,77 @@ def test_kernel_ignores_what_the_scratch_held_before(dtype: type[np.floating]) -
             assert np.abs(C.astype(np.float64) - ref).max() <= (
                 1e-12 if dtype == np.float64 else 1e-5
             )
+
+
+@pytest.mark.parametrize(("boundary", "decay_dt"), CASES)
+@pytest.mark.parametrize("threads", [1, 2])
+def test_diffuse_sources_equals_one_call_of_diffuse_per_job(
+    boundary: str, decay_dt: float, threads: int
+) -> None:
+    import numba
+
+    from crestrl.fields import kernels as fk
+
+    rng = np.random.default_rng(6)
+    B, S, F = 3, 5, 4  # worlds, sources per world, own fields per world
+    tables = [GRID.source_table(_centres(rng, S), RADIUS) for _ in range(B + 1)]
+    tables[1][3] = -1  # a source that holds nothing
+    width = max(t.shape[1] for t in tables)
+    stack = np.full((B + 1, S, width), -1, dtype=np.int64)
+    for t, table in enumerate(tables):
+        stack[t, :, : table.shape[1]] = table
+    shared, leaders, own = rng.random((B, N, N)), rng.random((B, N, N)), rng.random((B, F, N, N))
+    # (field, world, table, slot, exclude, stop); world 2 reads table 3, world 1 has no jobs
+    # for its leader field, and own slot 2 of world 0 holds only sources below 2.
+    jobs = np.array(
+        [
+            (fk.SHARED, 0, 0, 0, -1, S),
+            (fk.SHARED, 2, 3, 0, -1, S),
+            (fk.LEADERS, 0, 0, 0, -1, 2),
+            (fk.LEADERS, 2, 3, 0, -1, 2),
+            (fk.OWN, 0, 0, 0, 0, S),
+            (fk.OWN, 0, 0, 2, 1, 2),
+            (fk.OWN, 1, 1, 3, 3, S),
+            (fk.OWN, 2, 3, 1, 4, S),
+        ],
+        dtype=np.int64,
+    )
+    expected = [a.copy() for a in (shared, leaders, own)]
+    untouched = own[0, 0].copy()
+    for kind, b, t, slot, exclude, stop in jobs:
+        field = expected[2][b, slot] if kind == fk.OWN else expected[kind][b]
+        held = np.concatenate([stack[t, s] for s in range(stop) if s != exclude])
+        diffuse(field, held, 1.0, R, decay_dt, boundary == "absorbing", 37)
+    before = numba.get_num_threads()
+    numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+    try:
+        fk.diffuse_sources(
+            shared, leaders, own, stack, jobs, 1.0, R, decay_dt, boundary == "absorbing", 37
+        )
+    finally:
+        numba.set_num_threads(before)
+    # Bit for bit: the same kernel per field; fields without a job are left as they were.
+    for got, want in zip((shared, leaders, own), expected, strict=True):
+        np.testing.assert_array_equal(got, want)
+    assert not np.array_equal(own[0, 0], untouched)  # the jobs did change the fields
+
+
+def test_diffuse_sources_refuses_jobs_outside_its_arrays() -> None:
+    from crestrl.fields import kernels as fk
+
+    fields = np.zeros((1, 5, 5))
+    table = np.full((1, 2, 1), -1, dtype=np.int64)
+    for job in ((fk.OWN, 0, 0, 0, -1, 2), (fk.SHARED, 1, 0, 0, -1, 2), (fk.SHARED, 0, 0, 0, -1, 3)):
+        with pytest.raises(ValueError, match="does not exist"):
+            fk.diffuse_sources(
+                fields,
+                fields[:0],
+                fields[:0, None],
+                table,
+                np.array([job], dtype=np.int64),
+                1.0,
+                R,
+                0.0,
+                False,
+                1,
+            )
