@@ -98,9 +98,30 @@ def _shared(
     return p
 
 
+def _add_pretrained_args(p: argparse.ArgumentParser, metavar: str | None, text: str) -> None:
+    if metavar is None:
+        p.add_argument("--pretrained", action="store_true", help=text)
+    else:
+        p.add_argument("--pretrained", metavar=metavar, default=None, help=text)
+    p.add_argument(
+        "--pretrained-dir",
+        type=Path,
+        default=None,
+        metavar="SET",
+        help="a pretrained set made by `crestrl export-pretrained` instead of the shipped one",
+    )
+
+
+def _pretrained_set(args: argparse.Namespace) -> Any:
+    from crestrl.reproduce.pretrained import PACKAGE_SET, load_set
+
+    path = args.pretrained_dir if args.pretrained_dir is not None else PACKAGE_SET
+    return load_set(path, label=None if args.pretrained_dir is None else str(path))
+
+
 def build_parser() -> argparse.ArgumentParser:
     from crestrl.bench import SECTIONS
-    from crestrl.reproduce.planning import STAGES, TARGETS
+    from crestrl.reproduce.planning import BUDGETS, STAGES, TARGETS
 
     parser = _Parser(
         prog="crestrl",
@@ -182,9 +203,21 @@ def build_parser() -> argparse.ArgumentParser:
         "model from the same starts (two-sided Mann-Whitney U). Writes OUT/summary.json, "
         "OUT/arrivals.csv, OUT/directions.csv and the figures (default OUT: RUN/eval).",
     )
-    ev.add_argument("run", metavar="RUN", type=Path, help="a run directory made by crestrl train")
+    ev.add_argument(
+        "run",
+        metavar="RUN",
+        type=Path,
+        nargs="?",
+        help="a run directory made by crestrl train (or an exported actor directory)",
+    )
     ev.add_argument("--episodes", type=_positive_int, default=10000, help="episodes (10000)")
     ev.add_argument("--out", type=Path, default=None, help="output directory (RUN/eval)")
+    _add_pretrained_args(
+        ev,
+        "STAGE",
+        "evaluate the shipped actors of STAGE (e.g. single_leader, "
+        "or seed1/leaders_coa) instead of RUN; needs --out",
+    )
 
     demo = sub.add_parser(
         "demo",
@@ -283,7 +316,28 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"{', '.join(TARGETS)} or all",
     )
     rep.add_argument("--out", type=Path, required=True, help="output directory")
-    rep.add_argument("--quick", action="store_true", help="small budgets: a smoke run")
+    rep.add_argument(
+        "--budget",
+        choices=tuple(BUDGETS),
+        default=None,
+        help="training and evaluation budgets: full (default; hours), quick (minutes), tiny "
+        "(a smoke run of every code path)",
+    )
+    rep.add_argument("--quick", action="store_true", help="the same as --budget quick")
+    rep.add_argument(
+        "--train-seeds",
+        type=_positive_int,
+        default=None,
+        metavar="K",
+        help="train each learned stage from K independent seeds (default 3 for the full "
+        "budget, 1 for quick and tiny); a learned claim holds when it holds for every seed",
+    )
+    _add_pretrained_args(
+        rep,
+        None,
+        "evaluate the shipped trained agents (every stage, "
+        "seed and budget-study run) instead of training",
+    )
     rep.add_argument(
         "--runs",
         action="append",
@@ -297,6 +351,20 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="evaluate only the agent-based model (no training; not for fig4/figS1)",
     )
+
+    exp = sub.add_parser(
+        "export-pretrained",
+        parents=[_shared(force="replace an existing set in OUT", quiet=None)],
+        help="export the trained actors of a reproduce output as a pretrained set",
+        description="Write the actors of every training run of DIR (the output of `crestrl "
+        "reproduce`: every stage, training seed and budget-study run its report.json names) "
+        "as small .npz files with their resolved configs, training budgets and sha256 "
+        "manifests, into OUT (default: the set shipped with the package, "
+        "crestrl/pretrained/agents). `crestrl evaluate --pretrained STAGE` and `crestrl "
+        "reproduce --pretrained` evaluate them without training.",
+    )
+    exp.add_argument("dir", metavar="DIR", type=Path, help="output directory of crestrl reproduce")
+    exp.add_argument("--out", type=Path, default=None, help="the set to write")
 
     bench = sub.add_parser(
         "bench",
@@ -416,6 +484,14 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from crestrl.config import check_memory, load_config
     from crestrl.experiments.simulate import DEFAULT_BATCH
 
+    if args.pretrained_dir is not None and args.pretrained is None:
+        raise CrestrlError("--pretrained-dir needs --pretrained STAGE")
+    if (args.run is None) == (args.pretrained is None):
+        raise CrestrlError("evaluate needs RUN or --pretrained STAGE (one of them)")
+    if args.pretrained is not None:
+        if args.out is None:
+            raise CrestrlError("--pretrained needs --out (the shipped actors are read-only)")
+        args.run = _pretrained_set(args).run(args.pretrained)
     out = args.out = args.out if args.out is not None else args.run / "eval"
     if not (args.run / "config.toml").is_file():
         raise CrestrlError(f"{args.run} is not a run directory (no config.toml)")
@@ -491,19 +567,40 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     targets = list(args.targets)
     if args.rule_only and any(t in ("fig4", "figS1", "all") for t in targets):
         raise ConfigError("--rule-only has nothing to show for fig4/figS1 (they are learned)")
+    if args.quick and args.budget not in (None, "quick"):
+        raise ConfigError(f"--quick and --budget {args.budget} exclude each other")
+    pretrained = args.pretrained or args.pretrained_dir is not None
+    if pretrained and args.rule_only:
+        raise ConfigError("--pretrained and --rule-only exclude each other")
+    pset = _pretrained_set(args) if pretrained else None
     report = reproduce(
         targets,
         args.out,
-        quick=args.quick,
+        budget="quick" if args.quick else (args.budget or "full"),
         runs=runs,
         seed=args.seed,
         force=args.force,
         learned=not args.rule_only,
+        train_seeds=args.train_seeds,
+        pretrained=pset,
     )
     failed = [c for c in report["claims"] if c["holds"] is False]
     print(
         f"{len(report['claims'])} claims measured, {len(failed)} do not hold; report: "
         f"{args.out / 'report.md'}"
+    )
+    return 0
+
+
+def _cmd_export_pretrained(args: argparse.Namespace) -> int:
+    from crestrl.reproduce.pretrained import PACKAGE_SET, export_set
+
+    out = args.out if args.out is not None else PACKAGE_SET
+    _check_out(out, args.force)
+    pset = export_set(args.dir, out, force=args.force)
+    print(
+        f"exported {len(set(pset.runs.values()))} runs ({len(pset.train_seeds)} training "
+        f"seed(s), budget {pset.budget}) to {out}"
     )
     return 0
 
@@ -568,6 +665,7 @@ COMMANDS: dict[str, Any] = {
     "demo": _cmd_demo,
     "render": _cmd_render,
     "reproduce": _cmd_reproduce,
+    "export-pretrained": _cmd_export_pretrained,
     "bench": _cmd_bench,
     "scenarios": _cmd_scenarios,
 }

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 # Component keys: fixed small integers so that adding a component never shifts the others.
-START, POLICY, NOISE, TRAIN = 0, 1, 2, 3
+START, POLICY, NOISE, TRAIN, TRAIN_SEEDS = 0, 1, 2, 3, 4
 
 
 def generator(seed: int, *key: int) -> np.random.Generator:
@@ -21,3 +21,14 @@ def generator(seed: int, *key: int) -> np.random.Generator:
 def episode_generators(seed: int, episode: int) -> tuple[np.random.Generator, np.random.Generator]:
     """(start, policy) generators of one evaluation episode."""
     return generator(seed, START, episode), generator(seed, POLICY, episode)
+
+
+def training_seeds(seed: int, count: int) -> list[int]:
+    """``count`` independent training seeds from one root seed (``crestrl reproduce
+    --train-seeds``): seed i is drawn from ``SeedSequence(seed, spawn_key=(TRAIN_SEEDS, i))``,
+    so adding seeds never changes the first ones."""
+    out = []
+    for i in range(count):
+        seq = np.random.SeedSequence(seed, spawn_key=(TRAIN_SEEDS, i))
+        out.append(int(seq.generate_state(1, np.uint32)[0] % (2**31)))
+    return out

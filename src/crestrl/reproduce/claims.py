@@ -37,6 +37,7 @@ __all__ = [
     "MIN_SAMPLES",
     "STATEMENTS",
     "Verdict",
+    "across_seeds",
     "all_arrive",
     "arrival_equivalent",
     "arrival_paper",
@@ -438,4 +439,45 @@ def all_arrive(rows: Sequence[Row], max_steps: int) -> Verdict:
         {"fraction": frac, "by_kind": kinds, "spread": spread},
         test,
         _fraction_text(frac, kinds),
+    )
+
+
+# ---------------------------------------------------------------------------- seeds
+
+
+def across_seeds(verdicts: Sequence[Verdict]) -> Verdict:
+    """One claim over the K training seeds that each decided it: holds when it holds for
+    every seed, fails when it fails for any, and is undecided (None) otherwise (no seed
+    failed but some, or all, had too little data)."""
+    if not verdicts:
+        raise ValueError("across_seeds needs the verdict of at least one seed")
+    ids = {v.claim for v in verdicts}
+    if len(ids) != 1:
+        raise ValueError(f"across_seeds got verdicts of several claims: {sorted(ids)}")
+    k = len(verdicts)
+    held = sum(v.holds is True for v in verdicts)
+    failed = sum(v.holds is False for v in verdicts)
+    undecided = k - held - failed
+    holds = False if failed > 0 else (True if held == k else None)
+    first = verdicts[0]
+    tail = []
+    if failed:
+        tail.append(f"fails for {failed}")
+    if undecided:
+        tail.append(f"{undecided} undecided")
+    summary = f"holds for {held} of {k} seed{'s' if k != 1 else ''}"
+    summary += (" (" + ", ".join(tail) + ")" if tail else "") + f"; first seed: {first.summary}"
+    return Verdict(
+        first.claim,
+        holds,
+        {
+            "seeds": k,
+            "held": held,
+            "failed": failed,
+            "undecided": undecided,
+            "by_seed": [v.holds for v in verdicts],
+            "numbers_by_seed": [dict(v.numbers) for v in verdicts],
+        },
+        f"{first.test}; holds only when it holds for every one of {k} training seeds",
+        summary,
     )

@@ -4,10 +4,18 @@ Training runs in stages (``STAGES``), each initialised from the one before as in
 (3.1 networks -> 3.2; leaders, then followers, for 3.3). ``--runs NAME=RUN`` reuses a finished
 run for a stage; stages already finished in ``DIR/runs`` are reused when their resolved config
 is the same.
+
+Every learned stage is trained from ``--train-seeds K`` independent seeds
+(:func:`crestrl.seeding.training_seeds`); the runs of seed i live in ``DIR/runs/seed{i}/`` and
+each stage starts from its parent stage of the same seed. The budget study trains the
+collective stages (``COLLECTIVE``) again at 2x and 4x their training budget with the first
+seed, into ``DIR/runs/budget{m}x/``; the stages they start from are the first seed's.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import os
 import shutil
 import time
 from collections.abc import Callable, Collection, Sequence
@@ -22,19 +30,25 @@ from crestrl.errors import ConfigError
 
 __all__ = [
     "BUDGETS",
+    "BUDGET_SCALES",
+    "COLLECTIVE",
     "NEEDS",
+    "PAPER_EPISODES",
     "STAGES",
     "START_KINDS",
     "TARGETS",
     "Budget",
     "Stage",
     "parse_runs",
+    "relative",
+    "run_key",
+    "scaled",
     "stage_config",
     "stages_for",
     "train_stages",
 ]
 
-TARGETS = ("fig4", "figS1", "fig5", "fig6", "videos")
+TARGETS = ("fig4", "figS1", "fig5", "fig6", "videos", "budget")
 
 
 @dataclass(frozen=True)
@@ -70,7 +84,43 @@ NEEDS: dict[str, tuple[str, ...]] = {
     "fig5": ("leaders_cil", "leaders_coa"),
     "fig6": ("leaders_followers", "leaders_followers_leader_c3a"),
     "videos": ("leaders_cil", "leaders_coa", "leaders_followers"),
+    "budget": (
+        "single_leader",
+        "leaders_coa",
+        "leaders_cil",
+        "leaders_followers",
+        "leaders_followers_leader_c3a",
+    ),
 }
+
+#: The learned stages of the collective cases (3.2, 3.3): those the budget study trains longer.
+COLLECTIVE = (
+    "leaders_cil",
+    "leaders_coa",
+    "leaders_followers_leaders",
+    "leaders_followers",
+    "leaders_followers_leader_c3a",
+)
+#: The budget study: each collective stage at these multiples of its training budget.
+BUDGET_SCALES = (1, 2, 4)
+
+#: The paper's training budget of each stage (episodes), and what it says; None: not stated.
+PAPER_EPISODES: dict[str, tuple[int | None, str]] = {
+    "single_leader": (None, "not stated (episodes of at most 10,000 steps)"),
+    "leaders_cil": (None, "none: the 3.1 networks unchanged (w_l = 0 is the 3.1 case)"),
+    "leaders_coa": (100_000, "100,000 episodes"),
+    "single_leader_row": (None, "no such stage (ours: pre-training for the placode row)"),
+    "leaders_followers_leaders": (100_000, "100,000 episodes (leaders)"),
+    "leaders_followers": (100_000, "100,000 episodes (followers)"),
+    "leaders_followers_leader_c3a": (None, "no such stage (an option outside the paper)"),
+}
+
+
+def run_key(prefix: str, stage: str) -> str:
+    """Where a stage's run lives under ``DIR/runs`` (and in a pretrained set): PREFIX/STAGE,
+    PREFIX ``seed{i}`` for the training seeds, ``budget{m}x`` for the budget study."""
+    return f"{prefix}/{stage}"
+
 
 #: The four kinds of start of 3.3 (Videos S4-S7), as config overrides of leaders_followers.
 START_KINDS: dict[str, tuple[str, ...]] = {
@@ -100,6 +150,8 @@ class Budget:
     max_steps_33: int
     video_stride: int
     extra_sets: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    #: Training seeds when ``--train-seeds`` is not given.
+    train_seeds: int = 1
 
 
 BUDGETS: dict[str, Budget] = {
@@ -120,6 +172,7 @@ BUDGETS: dict[str, Budget] = {
         max_steps_32=1500,
         max_steps_33=6000,
         video_stride=2,
+        train_seeds=3,
     ),
     # Small budgets that exercise every code path in minutes; the numbers mean little.
     "quick": Budget(
@@ -153,6 +206,47 @@ BUDGETS: dict[str, Budget] = {
         },
     ),
 }
+# Seconds per stage: exercises every code path (several seeds, the budget study) in a few
+# minutes; the networks barely train and the claims are decided on the fewest episodes allowed.
+_TINY_SETS = ("train.n_worlds=2", "train.checkpoint_every=100000", "train.log_every=1000")
+BUDGETS["tiny"] = Budget(
+    name="tiny",
+    train={
+        "single_leader": 3_000,
+        "leaders_cil": 200,
+        "leaders_coa": 200,
+        "single_leader_row": 3_000,
+        "leaders_followers_leaders": 200,
+        "leaders_followers": 200,
+        "leaders_followers_leader_c3a": 200,
+    },
+    s1_episodes=20,
+    episodes_32=7,
+    episodes_33_per_kind=2,
+    max_steps_32=300,
+    max_steps_33=100,
+    video_stride=10,
+    extra_sets={
+        "single_leader": ("leader_agent.learning_starts=500", "train.eval_every=0", *_TINY_SETS),
+        "single_leader_row": ("leader_agent.learning_starts=500", *_TINY_SETS),
+        "leaders_cil": ("leader_agent.learning_starts=100", *_TINY_SETS),
+        "leaders_coa": ("leader_agent.learning_starts=100", *_TINY_SETS),
+        "leaders_followers_leaders": ("leader_agent.learning_starts=100", *_TINY_SETS),
+        "leaders_followers": ("follower_agent.learning_starts=100", *_TINY_SETS),
+        "leaders_followers_leader_c3a": ("follower_agent.learning_starts=100", *_TINY_SETS),
+    },
+)
+
+
+def scaled(budget: Budget, factor: int, stages: Collection[str] = COLLECTIVE) -> Budget:
+    """``budget`` with the training budget of ``stages`` multiplied by ``factor``."""
+    train = dict(budget.train)
+    for name in stages:
+        steps = train.get(name)
+        if steps is None:
+            steps = load_config(STAGES[name].scenario).train.total_env_steps
+        train[name] = steps * factor
+    return dataclasses.replace(budget, name=f"{budget.name} x{factor}", train=train)
 
 
 def stages_for(targets: Sequence[str], given: Collection[str] = ()) -> list[str]:
@@ -192,6 +286,14 @@ def _finished(run: Path) -> bool:
     return (run / "final" / "training.json").exists()
 
 
+def relative(path: Path, out: Path) -> str:
+    """``path`` as the report names it: relative to ``out`` (where it can be)."""
+    try:
+        return os.path.relpath(path.resolve(), out.resolve())
+    except ValueError:  # another drive (Windows)
+        return str(path)
+
+
 def train_stages(
     names: Sequence[str],
     out: Path,
@@ -199,36 +301,40 @@ def train_stages(
     seed: int,
     given: dict[str, Path],
     log: Callable[[str], None],
+    prefix: str = "seed0",
 ) -> dict[str, Path]:
-    """Train (or reuse) every stage in ``names``; returns stage -> run directory."""
+    """Train (or reuse) every stage in ``names`` with training seed ``seed`` into
+    ``out/runs/PREFIX/STAGE``; returns stage -> run directory. A stage starts from the run of
+    its parent stage returned here (or given)."""
     from crestrl.experiments.metadata import write_run_metadata
     from crestrl.training.trainer import train_run
 
     runs: dict[str, Path] = {}
     for name in names:
+        key = run_key(prefix, name)
         if name in given:
             runs[name] = given[name]
-            log(f"stage {name}: reusing {given[name]}")
+            log(f"stage {key}: reusing {relative(given[name], out)}")
             continue
         init = STAGES[name].init
         cfg = stage_config(name, budget, seed, runs[init].resolve() if init else None)
-        run = out / "runs" / name
+        run = out / "runs" / prefix / name
         if _finished(run) and (run / "config.toml").read_text() == cfg.to_toml():
             runs[name] = run
-            log(f"stage {name}: already trained in {run}")
+            log(f"stage {key}: already trained in {relative(run, out)}")
             continue
         if run.exists():
             shutil.rmtree(run)
         run.mkdir(parents=True)
-        write_run_metadata(run, cfg, command=["crestrl reproduce", name])
+        write_run_metadata(run, cfg, command=["crestrl reproduce", key])
         t0 = time.perf_counter()
         with tqdm(
-            total=cfg.train.total_env_steps, desc=f"train {name}", unit="step", unit_scale=True
+            total=cfg.train.total_env_steps, desc=f"train {key}", unit="step", unit_scale=True
         ) as bar:
             train_run(cfg, run, progress=_ticker(bar), evaluate=_no_eval)
         log(
-            f"stage {name}: trained {cfg.train.total_env_steps} env steps in "
-            f"{time.perf_counter() - t0:.0f} s -> {run}"
+            f"stage {key}: trained {cfg.train.total_env_steps} env steps (seed {seed}) in "
+            f"{time.perf_counter() - t0:.0f} s -> {relative(run, out)}"
         )
         runs[name] = run
     return runs

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -11,9 +11,18 @@ from typing import Any
 import numpy as np
 
 from crestrl.io import atomic
-from crestrl.reproduce.claims import STATEMENTS, Verdict
+from crestrl.reproduce.claims import STATEMENTS, Verdict, across_seeds
 
-__all__ = ["Claim", "claim", "jsonable", "report_md", "write_rows"]
+__all__ = [
+    "Claim",
+    "across",
+    "budget_study",
+    "claim",
+    "jsonable",
+    "report_md",
+    "trend",
+    "write_rows",
+]
 
 
 @dataclass
@@ -28,9 +37,14 @@ class Claim:
     numbers: dict[str, Any]
     holds: bool | None
     summary: str
+    #: The training runs behind it: "seed{i}", "budget{m}x"; "" for the agent-based model and
+    #: for a claim over every seed.
+    train: str = ""
+    verdict: Verdict | None = None
 
     def as_json(self) -> dict[str, Any]:
         return {
+            "train": self.train,
             "id": self.id,
             "section": self.section,
             "claim": self.claim,
@@ -42,13 +56,83 @@ class Claim:
         }
 
 
-def claim(verdict: Verdict, policy: str, extra: Mapping[str, Any] | None = None) -> Claim:
+def claim(
+    verdict: Verdict, policy: str, extra: Mapping[str, Any] | None = None, train: str = ""
+) -> Claim:
     """The report's entry for ``verdict``; ``extra`` numbers describe, they decide nothing."""
     section, text = STATEMENTS[verdict.claim]
     numbers = {**verdict.numbers, **(extra or {})}
     return Claim(
-        verdict.claim, section, text, policy, verdict.test, numbers, verdict.holds, verdict.summary
+        verdict.claim,
+        section,
+        text,
+        policy,
+        verdict.test,
+        numbers,
+        verdict.holds,
+        verdict.summary,
+        train,
+        verdict,
     )
+
+
+def _seed_claims(claims: Sequence[Claim]) -> dict[tuple[str, str], list[Claim]]:
+    groups: dict[tuple[str, str], list[Claim]] = {}
+    for c in claims:
+        if c.train.startswith("seed"):
+            groups.setdefault((c.id, c.policy), []).append(c)
+    return groups
+
+
+def across(claims: Sequence[Claim]) -> list[Claim]:
+    """The report's main entries: each claim of the agent-based model as it is, and each
+    learned claim over its training seeds (:func:`crestrl.reproduce.claims.across_seeds`),
+    in the order they first appear."""
+    groups = _seed_claims(claims)
+    out: list[Claim] = []
+    done: set[tuple[str, str]] = set()
+    for c in claims:
+        key = (c.id, c.policy)
+        if not c.train:
+            out.append(c)
+        elif c.train.startswith("seed") and key not in done:
+            done.add(key)
+            seeds = groups[key]
+            verdicts = [s.verdict for s in seeds if s.verdict is not None]
+            out.append(claim(across_seeds(verdicts), c.policy))
+    return out
+
+
+def trend(holds: Sequence[bool | None]) -> str:
+    """Whether training longer moves a verdict: "same" when every budget gives the same
+    verdict, else the verdicts in order, e.g. "no -> yes -> yes"."""
+    marks = ["n/a" if h is None else ("yes" if h else "no") for h in holds]
+    return "same" if len(set(marks)) <= 1 else " -> ".join(marks)
+
+
+def budget_study(claims: Sequence[Claim], scales: Sequence[int]) -> list[dict[str, Any]]:
+    """One row per learned 3.2 / 3.3 claim: its verdict and summary at each budget multiple
+    (1x: the first training seed's runs, ``m``x: the ``budget{m}x`` runs) and :func:`trend`."""
+    by: dict[tuple[str, str, str], Claim] = {
+        (c.id, c.policy, c.train): c
+        for c in claims
+        if c.train and c.section.startswith(("3.2", "3.3"))
+    }
+    rows: list[dict[str, Any]] = []
+    for cid, policy, train in by:
+        if train != "seed0":
+            continue
+        row: dict[str, Any] = {"claim": cid, "policy": policy}
+        holds = []
+        for m in scales:
+            c = by.get((cid, policy, "seed0" if m == 1 else f"budget{m}x"))
+            h = None if c is None else c.holds
+            holds.append(h)
+            row[f"holds_{m}x"] = h
+            row[f"summary_{m}x"] = "" if c is None else c.summary
+        row["moves"] = trend(holds)
+        rows.append(row)
+    return rows
 
 
 def jsonable(x: Any) -> Any:
@@ -82,26 +166,101 @@ def write_rows(path: Path, rows: list[dict[str, Any]]) -> None:
     atomic.write_csv(path, keys, [[_csv(r.get(k)) for k in keys] for r in rows])
 
 
-def report_md(claims: list[Claim], figures: list[Path], out: Path, meta: dict[str, Any]) -> str:
+def _mark(holds: bool | None) -> str:
+    return "n/a" if holds is None else ("yes" if holds else "**no**")
+
+
+def _count(v: Any) -> str:
+    return "-" if v is None else f"{v:,}"
+
+
+def report_md(
+    claims: list[Claim],
+    figures: list[Path],
+    out: Path,
+    meta: dict[str, Any],
+    budget_rows: Sequence[Mapping[str, Any]] = (),
+) -> str:
+    """The Markdown report: every claim (learned ones over all training seeds), each learned
+    claim per seed, the budget study, training budgets beside the paper's, and the figures."""
+    seeds = meta["train_seeds"]
+    source = (
+        f"the pretrained set `{meta['pretrained']['set']}` (trained at budget "
+        f"`{meta['pretrained']['budget']}`), evaluated without training"
+        if meta.get("pretrained")
+        else "runs trained here"
+    )
     lines = [
         "# crestrl reproduce: the paper's claims beside our numbers",
         "",
-        f"Budget `{meta['budget']}`, seed {meta['seed']}, targets {', '.join(meta['targets'])}; "
-        f"{meta['wall_minutes']:.1f} min on this machine. Training runs: "
-        + ", ".join(f"`{k}` = `{v}`" for k, v in meta["runs"].items())
-        + ".",
+        f"Evaluation budget `{meta['budget']}`, seed {meta['seed']} (the starts), targets "
+        f"{', '.join(meta['targets'])}; {meta['wall_minutes']:.1f} min on this machine. "
+        f"Learned agents: {source}; {len(seeds)} training seed(s) ({', '.join(map(str, seeds))}).",
         "",
         "Every case compared starts from the same initial configurations (episode k of the "
         "seed). 'learned' is the DDPG policy; 'rule' is the agent-based model (gradient "
-        "following) on the same cases. A claim that does not hold is reported as not holding; "
-        "n/a: too little data to decide.",
+        "following) on the same cases. A learned claim holds only when it holds for every "
+        "training seed (it fails when one seed fails; n/a when no seed fails but some have too "
+        "little data); each seed's verdict is listed below. A claim that does not hold is "
+        "reported as not holding; n/a: too little data to decide.",
         "",
         "| claim | section | policy | test | ours | holds |",
         "|---|---|---|---|---|---|",
     ]
-    for c in claims:
-        mark = "n/a" if c.holds is None else ("yes" if c.holds else "**no**")
-        lines.append(f"| {c.claim} | {c.section} | {c.policy} | {c.test} | {c.summary} | {mark} |")
+    for c in across(claims):
+        lines.append(
+            f"| {c.claim} | {c.section} | {c.policy} | {c.test} | {c.summary} | {_mark(c.holds)} |"
+        )
+    per_seed = [c for c in claims if c.train.startswith("seed")]
+    if per_seed:
+        lines += [
+            "",
+            "## Each learned claim per training seed",
+            "",
+            "| claim | policy | training seed | ours | holds |",
+            "|---|---|---|---|---|",
+        ]
+        order = sorted(per_seed, key=lambda c: (per_seed.index(_first(per_seed, c)), c.train))
+        for c in order:
+            i = int(c.train.removeprefix("seed"))
+            lines.append(
+                f"| {c.id} | {c.policy} | {c.train} (seed {seeds[i]}) | {c.summary} | "
+                f"{_mark(c.holds)} |"
+            )
+    if budget_rows:
+        scales = [k.removeprefix("holds_") for k in budget_rows[0] if k.startswith("holds_")]
+        lines += [
+            "",
+            "## Budget study: does training longer move the collective claims?",
+            "",
+            "Each collective stage trained again with the first training seed at "
+            + ", ".join(scales)
+            + " its training budget (1x: the runs above); the same starts.",
+            "",
+            "| claim | policy | " + " | ".join(scales) + " | training more |",
+            "|---|---|" + "---|" * len(scales) + "---|",
+        ]
+        for r in budget_rows:
+            cells = [f"{_mark(r[f'holds_{m}'])}: {r[f'summary_{m}']}" for m in scales]
+            lines.append(
+                f"| {r['claim']} | {r['policy']} | " + " | ".join(cells) + f" | {r['moves']} |"
+            )
+    if meta.get("training"):
+        lines += [
+            "",
+            "## Training budgets: ours beside the paper's",
+            "",
+            "World steps and training episodes each run trained (summed over its parallel "
+            "worlds), and the paper's budget of the same stage.",
+            "",
+            "| run | world steps | episodes | paper | where |",
+            "|---|---|---|---|---|",
+        ]
+        for t in meta["training"]:
+            lines.append(
+                f"| {t['run']} | {_count(t['world_steps'])} | {_count(t['episodes'])} | "
+                f"{t['paper']} | `{t['path']}` |"
+            )
     lines += ["", "## Figures", ""]
     for f in figures:
         rel = f.relative_to(out)
@@ -112,7 +271,12 @@ def report_md(claims: list[Claim], figures: list[Path], out: Path, meta: dict[st
     lines += [
         "",
         "The numbers behind each figure are in the CSV and JSON files beside it; "
-        "`report.json` holds every claim with its numbers and `holds`.",
+        "`report.json` holds every claim with its numbers and `holds` (`claims_by_seed`: per "
+        "training seed; `budget_study`; `training`).",
         "",
     ]
     return "\n".join(lines)
+
+
+def _first(claims: Sequence[Claim], c: Claim) -> Claim:
+    return next(x for x in claims if (x.id, x.policy) == (c.id, c.policy))

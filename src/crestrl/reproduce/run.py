@@ -1,15 +1,16 @@
 """``crestrl reproduce``: train what the targets need, run every case, decide every claim.
 
 Each target writes ``DIR/<target>/`` with its PNG figures and the per-episode rows behind them
-(CSV) and its claims (JSON); ``DIR/report.md`` and ``DIR/report.json`` put every claim beside
-our numbers, for the learned policies and for the agent-based model on the same starts.
+(CSV; a ``train`` column names the training seed or budget multiple of learned rows);
+``DIR/report.md`` and ``DIR/report.json`` put every claim beside our numbers, for the learned
+policies (each training seed, and over all of them) and for the agent-based model on the same
+starts, the budget study (target ``budget``) and the training budgets beside the paper's.
 """
 
 from __future__ import annotations
 
-import os
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -35,25 +36,52 @@ from crestrl.reproduce.cases import (
 )
 from crestrl.reproduce.figures import figure_5, figure_6
 from crestrl.reproduce.planning import (
+    BUDGET_SCALES,
     BUDGETS,
+    COLLECTIVE,
+    PAPER_EPISODES,
     START_KINDS,
     TARGETS,
     Budget,
+    relative,
+    run_key,
+    scaled,
     stages_for,
     train_stages,
 )
-from crestrl.reproduce.report import Claim, claim, jsonable, report_md, write_rows
+from crestrl.reproduce.pretrained import PretrainedSet, training_info
+from crestrl.reproduce.report import (
+    Claim,
+    across,
+    budget_study,
+    claim,
+    jsonable,
+    report_md,
+    write_rows,
+)
 from crestrl.reproduce.videos import videos
+from crestrl.seeding import training_seeds
 
-__all__ = ["fig4_and_s1", "fig5", "fig6", "reproduce"]
+__all__ = [
+    "claims_32",
+    "claims_33",
+    "fig4_and_s1",
+    "fig5",
+    "fig6",
+    "reproduce",
+    "rows_32",
+    "rows_33",
+]
 
 
 # ---- 3.1
 
 
 def fig4_and_s1(
-    run: Path, out: Path, budget: Budget, seed: int, targets: Sequence[str]
+    run: Path, out: Path, budget: Budget, seed: int, targets: Sequence[str], train: str = "seed0"
 ) -> list[Claim]:
+    """Fig. 4 and S1 of one 3.1 run; its tables go to ``out/fig4`` and ``out/figS1`` for the
+    first seed, to ``out/fig4/TRAIN`` and ``out/figS1/TRAIN`` for the others."""
     from crestrl.experiments.evaluate import (
         DIRECTION_ARRAYS,
         arrival_comparison,
@@ -81,11 +109,12 @@ def fig4_and_s1(
         )
     summary = {k: v for k, v in result.items() if k not in DIRECTION_ARRAYS}
     claims: list[Claim] = []
+    sub = "" if train == "seed0" else train
     for t in ("fig4", "figS1"):
         if t in targets:
-            (out / t).mkdir(parents=True, exist_ok=True)
+            (out / t / sub).mkdir(parents=True, exist_ok=True)
     if "fig4" in targets:
-        d = out / "fig4"
+        d = out / "fig4" / sub
         write_evaluation_tables({k: result[k] for k in DIRECTION_ARRAYS}, d)
         atomic.write_json(
             d / "directions.json", {k: v for k, v in summary.items() if "direction" in k}
@@ -96,9 +125,9 @@ def fig4_and_s1(
             "near_wall_deg": summary["direction_error_near_wall_deg"],
             "vs_straight_line_deg": summary["direction_error_straight_deg"],
         }
-        claims.append(claim(cl.directions(direction_rows(result)), "learned", extra))
+        claims.append(claim(cl.directions(direction_rows(result)), "learned", extra, train))
     if "figS1" in targets:
-        d = out / "figS1"
+        d = out / "figS1" / sub
         write_evaluation_tables(summary, d)
         atomic.write_json(
             d / "arrivals.json",
@@ -106,137 +135,272 @@ def fig4_and_s1(
         )
         write_evaluation_figures(summary, d, which=("figS1",))
         starts = arrival_rows(summary)
-        claims.append(claim(cl.arrival_paper(starts), "learned vs rule"))
-        claims.append(claim(cl.arrival_equivalent(starts), "learned vs rule"))
+        claims.append(claim(cl.arrival_paper(starts), "learned vs rule", train=train))
+        claims.append(claim(cl.arrival_equivalent(starts), "learned vs rule", train=train))
     return claims
 
 
 # ---- 3.2
 
+#: The two no-CoA cases of 3.2 beside the CoA one: the paper's (the 3.1 network unchanged,
+#: ten leaders) and ours (the 3.1 network fine-tuned on ten leaders without CoA).
+CIL_VARIANTS = {
+    "cil_31": "no CoA: the 3.1 network unchanged (paper)",
+    "cil": "no CoA: fine-tuned on ten leaders",
+}
 
-def _policies(runs: dict[str, Path] | None, cfg: Config, scen: str) -> list[tuple[str, Any]]:
-    policies: list[tuple[str, PolicyFactory]] = [("rule", rule_factory)]
-    if runs is not None:
-        policies.insert(0, ("learned", learned_factory(cfg, runs[scen])))
-    return policies
 
+def rows_32(
+    runs: dict[str, Path] | None,
+    train: str,
+    budget: Budget,
+    seed: int,
+    *,
+    with_31: bool = True,
+) -> tuple[list[dict[str, Any]], dict[str, SimulationResult], dict[str, Config]]:
+    """Episodes of 3.2 for one set of runs (None: the agent-based model), labelled ``train``.
 
-def fig5(
-    runs: dict[str, Path] | None, out: Path, budget: Budget, seed: int
-) -> tuple[list[Claim], dict[str, SimulationResult]]:
-    d = out / "fig5"
-    d.mkdir(parents=True, exist_ok=True)
+    Cases: ``cil`` (no CoA), ``coa`` and, for learned runs with ``with_31``, ``cil_31``: the
+    no-CoA case driven by the 3.1 network unchanged (the paper's)."""
     cases = {"cil": "leaders_cil", "coa": "leaders_coa"}
+    pol = "rule" if runs is None else "learned"
     rows: list[dict[str, Any]] = []
     results: dict[str, SimulationResult] = {}
     configs: dict[str, Config] = {}
+    todo: list[tuple[str, PolicyFactory]] = []
     for case, scen in cases.items():
         cfg = load_config(scen, [f"episode.max_steps={budget.max_steps_32}"]).replace(seed=seed)
         configs[case] = cfg
-        for pol, factory in _policies(runs, cfg, scen):
-            res = run_episodes(cfg, factory, budget.episodes_32, seed, f"3.2 {case} {pol}")
-            results[f"{case}/{pol}"] = res
-            rows.extend(episode_rows(res, cfg, case=case, policy=pol))
-    write_rows(d / "episodes.csv", rows)
+        factory = rule_factory if runs is None else learned_factory(cfg, runs[scen])
+        todo.append((case, factory))
+        if case == "cil" and runs is not None and with_31:
+            todo.append(("cil_31", learned_factory(cfg, runs["single_leader"])))
+    for case, factory in todo:
+        cfg = configs["cil" if case == "cil_31" else case]
+        res = run_episodes(cfg, factory, budget.episodes_32, seed, f"3.2 {case} {pol} {train}")
+        results[f"{case}/{pol}"] = res
+        rows.extend(episode_rows(res, cfg, case=case, policy=pol, train=train))
+    return rows, results, configs
+
+
+def claims_32(rows: list[dict[str, Any]], budget: Budget) -> list[Claim]:
+    """The 3.2 claims of every policy, training run set and no-CoA variant in ``rows``."""
     claims: list[Claim] = []
-    for pol in ("learned", "rule"):
-        cil = [r for r in rows if r["case"] == "cil" and r["policy"] == pol]
-        coa = [r for r in rows if r["case"] == "coa" and r["policy"] == pol]
-        if not cil:
-            continue
-        claims.append(claim(cl.slower_with_coa(cil, coa, budget.max_steps_32), pol))
-        claims.append(claim(cl.cluster_with_coa(cil, coa), pol))
-        claims.append(claim(cl.arrive_32(cil, coa), pol))
-    atomic.write_json(d / "claims.json", [c.as_json() for c in claims])
-    figure_5(results, rows, configs, d)
-    return claims, results
+    for pol, train in dict.fromkeys((r["policy"], r["train"]) for r in rows):
+        sel = [r for r in rows if r["policy"] == pol and r["train"] == train]
+        coa = [r for r in sel if r["case"] == "coa"]
+        for variant, label in CIL_VARIANTS.items():
+            cil = [r for r in sel if r["case"] == variant]
+            if not cil:
+                continue
+            who = pol if pol == "rule" else f"{pol}, {label}"
+            for v in (
+                cl.slower_with_coa(cil, coa, budget.max_steps_32),
+                cl.cluster_with_coa(cil, coa),
+                cl.arrive_32(cil, coa),
+            ):
+                claims.append(claim(v, who, train=train))
+    return claims
+
+
+def fig5(
+    rule_rows: list[dict[str, Any]],
+    learned_rows: list[dict[str, Any]],
+    results: dict[str, SimulationResult],
+    configs: dict[str, Config],
+    out: Path,
+) -> None:
+    """Fig. 5 (the agent-based model and the first seed) and every row behind it."""
+    d = out / "fig5"
+    d.mkdir(parents=True, exist_ok=True)
+    write_rows(d / "episodes.csv", [*learned_rows, *rule_rows])
+    first = [r for r in learned_rows if r["train"] == "seed0"]
+    figure_5(results, [*first, *rule_rows], configs, d)
 
 
 # ---- 3.3
 
+RULES = {"paper": "leaders_followers", "leader_c3a": "leaders_followers_leader_c3a"}
 
-def fig6(
-    runs: dict[str, Path] | None, out: Path, budget: Budget, seed: int
-) -> tuple[list[Claim], dict[str, SimulationResult]]:
-    """Fig. 6 and the causal control: every start run again with its leaders removed."""
-    d = out / "fig6"
-    d.mkdir(parents=True, exist_ok=True)
-    rules = {"paper": "leaders_followers", "leader_c3a": "leaders_followers_leader_c3a"}
+
+def rows_33(
+    runs: dict[str, Path] | None, train: str, budget: Budget, seed: int
+) -> tuple[
+    list[dict[str, Any]], list[dict[str, Any]], dict[str, SimulationResult], dict[str, Config]
+]:
+    """Episodes of 3.3 for one set of runs (None: the agent-based model), with the causal
+    control: every start run again with its leaders removed."""
+    pol = "rule" if runs is None else "learned"
     rows: list[dict[str, Any]] = []
     removed: list[dict[str, Any]] = []
     results: dict[str, SimulationResult] = {}
     configs: dict[str, Config] = {}
     n = budget.episodes_33_per_kind
-    for rule, scen in rules.items():
+    for rule, scen in RULES.items():
         for kind, sets in START_KINDS.items():
             cfg = load_config(scen, [*sets, f"episode.max_steps={budget.max_steps_33}"])
             cfg = cfg.replace(seed=seed)
             configs[f"{rule}/{kind}"] = cfg
-            for pol, factory in _policies(runs, cfg, scen):
-                res = run_episodes(cfg, factory, n, seed, f"3.3 {rule} {kind} {pol}")
-                results[f"{rule}/{kind}/{pol}"] = res
-                rows.extend(episode_rows(res, cfg, rule=rule, kind=kind, policy=pol))
-                res = run_episodes(
-                    cfg,
-                    factory,
-                    n,
-                    seed,
-                    f"3.3 {rule} {kind} {pol}, no leaders",
-                    edit_start=remove_leaders,
-                )
-                removed.extend(leaderless_rows(res, cfg, rule=rule, kind=kind, policy=pol))
-    write_rows(d / "episodes.csv", rows)
-    write_rows(d / "leaders_removed.csv", removed)
+            factory = rule_factory if runs is None else learned_factory(cfg, runs[scen])
+            labels = {"rule": rule, "kind": kind, "policy": pol, "train": train}
+            res = run_episodes(cfg, factory, n, seed, f"3.3 {rule} {kind} {pol} {train}")
+            results[f"{rule}/{kind}/{pol}"] = res
+            rows.extend(episode_rows(res, cfg, **labels))
+            res = run_episodes(
+                cfg,
+                factory,
+                n,
+                seed,
+                f"3.3 {rule} {kind} {pol} {train}, no leaders",
+                edit_start=remove_leaders,
+            )
+            removed.extend(leaderless_rows(res, cfg, **labels))
+    return rows, removed, results, configs
+
+
+def claims_33(
+    rows: list[dict[str, Any]], removed: list[dict[str, Any]], budget: Budget
+) -> list[Claim]:
+    """The 3.3 claims of every policy, training run set and follower rule in ``rows``."""
     claims: list[Claim] = []
-    for pol in ("learned", "rule"):
-        for rule in rules:
-            sel = [r for r in rows if r["policy"] == pol and r["rule"] == rule]
+    for pol, train in dict.fromkeys((r["policy"], r["train"]) for r in rows):
+        for rule in RULES:
+            sel = [r for r in rows if (r["policy"], r["train"], r["rule"]) == (pol, train, rule)]
             if not sel:
                 continue
-            without = [r for r in removed if r["policy"] == pol and r["rule"] == rule]
+            without = [
+                r for r in removed if (r["policy"], r["train"], r["rule"]) == (pol, train, rule)
+            ]
             label = (
                 "paper's follower rule"
                 if rule == "paper"
                 else "followers sense leader C3a (option)"
             )
             who = f"{pol}, {label}"
-            claims.append(claim(cl.leaders_guide(sel, without), who))
-            claims.append(claim(cl.group_early(sel, CONTACT_FACTOR), who))
-            claims.append(claim(cl.leaders_arrive(sel, budget.max_steps_33), who))
-            claims.append(claim(cl.all_arrive(sel, budget.max_steps_33), who))
-    atomic.write_json(d / "claims.json", [c.as_json() for c in claims])
-    figure_6(results, rows, configs, d)
-    return claims, results
+            for v in (
+                cl.leaders_guide(sel, without),
+                cl.group_early(sel, CONTACT_FACTOR),
+                cl.leaders_arrive(sel, budget.max_steps_33),
+                cl.all_arrive(sel, budget.max_steps_33),
+            ):
+                claims.append(claim(v, who, train=train))
+    return claims
+
+
+def fig6(
+    rows: list[dict[str, Any]],
+    removed: list[dict[str, Any]],
+    results: dict[str, SimulationResult],
+    configs: dict[str, Config],
+    out: Path,
+) -> None:
+    """Fig. 6 (the agent-based model and the first seed) and every row behind it."""
+    d = out / "fig6"
+    d.mkdir(parents=True, exist_ok=True)
+    write_rows(d / "episodes.csv", rows)
+    write_rows(d / "leaders_removed.csv", removed)
+    first = [r for r in rows if r["train"] in ("", "seed0")]
+    figure_6(results, first, configs, d)
 
 
 # ---- the command
 
 
-def _relative(run: Path, out: Path) -> str:
-    """A run directory as the report names it: relative to ``out`` (where it can be)."""
-    try:
-        return os.path.relpath(run.resolve(), out.resolve())
-    except ValueError:  # another drive (Windows)
-        return str(run)
+def _learned_runs(
+    targets: Sequence[str],
+    out: Path,
+    budget: Budget,
+    seeds: list[int],
+    given: dict[str, Path],
+    pretrained: PretrainedSet | None,
+    log: Callable[[str], None],
+) -> tuple[list[dict[str, Path]], dict[int, dict[str, Path]]]:
+    """The runs of every training seed, and of every budget multiple of the budget study
+    (1x: the first seed's). Trained here, or looked up in ``pretrained``."""
+
+    def get(
+        names: Sequence[str], prefix: str, b: Budget, s: int, g: dict[str, Path]
+    ) -> dict[str, Path]:
+        if pretrained is not None:
+            return pretrained.runs_for(prefix, names)
+        return train_stages(names, out, b, s, g, log, prefix=prefix)
+
+    needed = stages_for(targets, given)
+    by_seed = [
+        get(needed, f"seed{i}", budget, s, given if i == 0 else {}) for i, s in enumerate(seeds)
+    ]
+    by_scale: dict[int, dict[str, Path]] = {}
+    if "budget" in targets:
+        by_scale[1] = by_seed[0]
+        first = {n: r for n, r in by_seed[0].items() if n not in COLLECTIVE}
+        names = stages_for(["budget"], first)
+        for m in BUDGET_SCALES[1:]:
+            by_scale[m] = get(names, f"budget{m}x", scaled(budget, m), seeds[0], first)
+    return by_seed, by_scale
+
+
+def _training_table(runs: dict[str, Path], out: Path, pretrained: PretrainedSet | None) -> list:
+    """World steps and episodes each run trained, from its ``training.json``, beside the
+    paper's budget of the stage."""
+    table = []
+    for key, run in runs.items():
+        stage = key.split("/", 1)[1]
+        info = training_info(run)
+        table.append(
+            {
+                "run": key,
+                "stage": stage,
+                "path": pretrained.name_of(run) if pretrained else relative(run, out),
+                "world_steps": info.get("env_steps"),
+                "episodes": info.get("episodes"),
+                "paper_episodes": PAPER_EPISODES[stage][0],
+                "paper": PAPER_EPISODES[stage][1],
+            }
+        )
+    return table
 
 
 def reproduce(
     targets: Sequence[str],
     out: Path,
     *,
-    quick: bool = False,
+    budget: str = "full",
     runs: dict[str, Path] | None = None,
     seed: int = 2024,
     force: bool = False,
     learned: bool = True,
+    train_seeds: int | None = None,
+    pretrained: PretrainedSet | None = None,
 ) -> dict[str, Any]:
-    """Run ``targets`` into ``out`` and write ``report.md`` / ``report.json``; see the module."""
+    """Run ``targets`` into ``out`` and write ``report.md`` / ``report.json``; see the module.
+
+    ``train_seeds``: how many independent seeds train each learned stage (default: the
+    budget's). ``pretrained``: a checked set of exported actors
+    (:func:`crestrl.reproduce.pretrained.load_set`) to evaluate instead of training; its
+    training seeds and budget study runs are the set's.
+    """
     targets = list(TARGETS) if "all" in targets else [t for t in TARGETS if t in targets]
     if not targets:
         raise ConfigError(f"choose targets from {', '.join((*TARGETS, 'all'))}")
+    if budget not in BUDGETS:
+        raise ConfigError(f"budget {budget!r}: choose one of {', '.join(BUDGETS)}")
+    if train_seeds is not None and train_seeds < 1:
+        raise ConfigError(f"--train-seeds {train_seeds}: must be at least 1")
+    if pretrained is not None and runs:
+        raise ConfigError("--pretrained evaluates the shipped agents; it takes no --runs")
+    pset = pretrained if learned else None
+    if pset is not None:
+        if train_seeds is not None and train_seeds != len(pset.train_seeds):
+            raise ConfigError(
+                f"--train-seeds {train_seeds}: the pretrained set holds "
+                f"{len(pset.train_seeds)} training seed(s)"
+            )
+        seeds = list(pset.train_seeds)
+    else:
+        seeds = training_seeds(seed, train_seeds or BUDGETS[budget].train_seeds)
     check_can_write(out, force=force, hold=True)  # out stays locked until the process exits
     out.mkdir(parents=True, exist_ok=True)
-    budget = BUDGETS["quick" if quick else "full"]
+    b = BUDGETS[budget]
     t0 = time.perf_counter()
     notes: list[str] = []
 
@@ -244,38 +408,100 @@ def reproduce(
         notes.append(msg)
         tqdm.write(msg)
 
-    given = dict(runs or {})
-    needed = stages_for(targets, given) if learned else []
-    trained = train_stages(needed, out, budget, seed, given, log) if needed else {}
+    if pset is not None:
+        log(f"pretrained agents: {pset.label} (trained at budget {pset.budget!r}); no training")
+    by_seed: list[dict[str, Path]] = []
+    by_scale: dict[int, dict[str, Path]] = {}
+    if learned:
+        by_seed, by_scale = _learned_runs(targets, out, b, seeds, dict(runs or {}), pset, log)
+    all_runs = {
+        run_key(f"seed{i}", n): r
+        for i, stage_runs in enumerate(by_seed)
+        for n, r in stage_runs.items()
+    }
+    for m, stage_runs in by_scale.items():
+        if m != 1:
+            all_runs.update({run_key(f"budget{m}x", n): r for n, r in stage_runs.items()})
     claims: list[Claim] = []
     figures: list[Path] = []
     if "fig4" in targets or "figS1" in targets:
-        if "single_leader" not in trained:
+        if not by_seed:
             raise CrestrlError("fig4 and figS1 evaluate a trained single_leader run")
-        claims += fig4_and_s1(trained["single_leader"], out, budget, seed, targets)
-    # Evaluation looks runs up by scenario; the stage names of the evaluated runs are theirs.
-    scen_runs = dict(trained) if learned else None
-    if "fig5" in targets:
-        claims += fig5(scen_runs, out, budget, seed)[0]
-    if "fig6" in targets:
-        claims += fig6(scen_runs, out, budget, seed)[0]
+        for i, stage_runs in enumerate(by_seed):
+            claims += fig4_and_s1(stage_runs["single_leader"], out, b, seed, targets, f"seed{i}")
+    study: list[Claim] = []
+    if "fig5" in targets or "budget" in targets:
+        rule_rows, results, configs = rows_32(None, "", b, seed)
+        learned_rows: list[dict[str, Any]] = []
+        for i, stage_runs in enumerate(by_seed):
+            rows, res, _ = rows_32(stage_runs, f"seed{i}", b, seed)
+            learned_rows += rows
+            if i == 0:
+                results.update(res)
+        for m, stage_runs in by_scale.items():
+            if m != 1:
+                rows = rows_32(stage_runs, f"budget{m}x", b, seed, with_31=False)[0]
+                # the paper's no-CoA case uses the 3.1 network, which the study does not train
+                same = [
+                    {**r, "train": f"budget{m}x"}
+                    for r in learned_rows
+                    if r["case"] == "cil_31" and r["train"] == "seed0"
+                ]
+                learned_rows += rows + same
+        if "fig5" in targets:
+            fig5(rule_rows, learned_rows, results, configs, out)
+        found = claims_32([*learned_rows, *rule_rows], b)
+        claims += (
+            [c for c in found if not c.train.startswith("budget")] if "fig5" in targets else []
+        )
+        study += found
+    if "fig6" in targets or "budget" in targets:
+        rows, removed, results, configs = rows_33(None, "", b, seed)
+        for i, stage_runs in enumerate(by_seed):
+            r, rm, res, _ = rows_33(stage_runs, f"seed{i}", b, seed)
+            rows, removed = rows + r, removed + rm
+            if i == 0:
+                results.update(res)
+        for m, stage_runs in by_scale.items():
+            if m != 1:
+                r, rm, _, _ = rows_33(stage_runs, f"budget{m}x", b, seed)
+                rows, removed = rows + r, removed + rm
+        if "fig6" in targets:
+            fig6(rows, removed, results, configs, out)
+        found = claims_33(rows, removed, b)
+        claims += (
+            [c for c in found if not c.train.startswith("budget")] if "fig6" in targets else []
+        )
+        study += found
     if "videos" in targets:
-        figures += videos(scen_runs, out, budget, seed)
+        figures += videos(by_seed[0] if learned else None, out, b, seed)
     pngs = sorted(p for t in targets for p in (out / t).glob("*.png"))
     figures = pngs + figures
+    budget_rows = budget_study(study, BUDGET_SCALES) if "budget" in targets and learned else []
+    if budget_rows:
+        (out / "budget").mkdir(exist_ok=True)
+        write_rows(out / "budget" / "claims.csv", budget_rows)
     meta = {
-        "budget": budget.name,
+        "budget": b.name,
         "seed": seed,
+        "train_seeds": seeds,
         "targets": targets,
-        "runs": {k: _relative(v, out) for k, v in trained.items()},
+        "pretrained": None if pset is None else {"set": pset.label, "budget": pset.budget},
+        "runs": {
+            k: pset.name_of(v) if pset is not None else relative(v, out)
+            for k, v in all_runs.items()
+        },
+        "training": _training_table(all_runs, out, pset),
         "wall_minutes": (time.perf_counter() - t0) / 60,
         "log": notes,
     }
     report = {
         **meta,
-        "claims": [c.as_json() for c in claims],
+        "claims": [c.as_json() for c in across(claims)],
+        "claims_by_seed": [c.as_json() for c in claims if c.train],
+        "budget_study": budget_rows,
         "figures": [str(p.relative_to(out)) for p in figures],
     }
     atomic.write_json(out / "report.json", jsonable(report))
-    atomic.write_text(out / "report.md", report_md(claims, figures, out, meta))
+    atomic.write_text(out / "report.md", report_md(claims, figures, out, meta, budget_rows))
     return report

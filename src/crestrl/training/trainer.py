@@ -886,7 +886,12 @@ def _short(exc: BaseException) -> str:
 
 
 def load_agents(run: Path) -> dict[str, DDPG]:
-    """The final (or, if training did not finish, the last checkpoint's) learners of a run."""
+    """The final (or, if training did not finish, the last checkpoint's) learners of a run;
+    for an exported actor directory (:mod:`crestrl.training.actors`), its checked actors."""
+    from crestrl.training.actors import is_actor_dir, load_actors
+
+    if is_actor_dir(run):
+        return load_actors(run)
     for sub in ("final", "checkpoint"):
         d = run / sub
         found = {p.stem: _read_agent(p) for p in sorted(d.glob("*.pt"))}

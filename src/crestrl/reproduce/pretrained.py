@@ -1,0 +1,180 @@
+"""Pretrained sets: the actors of every training run of a ``crestrl reproduce`` output, shipped
+or shared as small checked files, evaluated with no training.
+
+A set is a directory with one actor directory per run (:mod:`crestrl.training.actors`), laid
+out as the runs were (``seed0/single_leader``, ``seed1/leaders_coa``, ``budget2x/leaders_coa``,
+...), and ``pretrained.json``: the training budget, the root and training seeds, every run key
+with the directory that holds it (a run reused by several keys is stored once) and the sha256
+of each directory's manifest. :func:`load_set` checks the index, every manifest and every file
+before anything is evaluated. ``crestrl export-pretrained DIR`` writes a set from a reproduce
+output; the one shipped with the package lives in ``crestrl/pretrained/agents`` (empty until a
+full run is exported there, see ``crestrl/pretrained/README.md``).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from crestrl.errors import ConfigError, CrestrlError
+from crestrl.io import atomic
+from crestrl.io.manifest import MANIFEST, ManifestError, file_sha256, verify_manifest
+from crestrl.io.rundir import staged_run_dir
+from crestrl.reproduce.planning import STAGES
+
+__all__ = [
+    "INDEX",
+    "PACKAGE_SET",
+    "PretrainedSet",
+    "export_set",
+    "load_set",
+    "training_info",
+]
+
+INDEX = "pretrained.json"
+SET_KIND = "crestrl-pretrained"
+SET_FORMAT = 1
+#: The set shipped with the package (absent until one is exported there).
+PACKAGE_SET = Path(__file__).resolve().parents[1] / "pretrained" / "agents"
+
+
+def training_info(run: Path) -> dict[str, Any]:
+    """``training.json`` of a run (world steps, episodes, ...), or of an actor directory."""
+    for path in (run / "final" / "training.json", run / "training.json"):
+        if path.is_file():
+            try:
+                data = json.loads(path.read_text())
+            except (OSError, ValueError):
+                return {}
+            return data if isinstance(data, dict) else {}
+    return {}
+
+
+@dataclass(frozen=True)
+class PretrainedSet:
+    """A checked set: ``runs`` maps every run key to its actor directory."""
+
+    root: Path
+    label: str
+    budget: str
+    seed: int
+    train_seeds: tuple[int, ...]
+    runs: dict[str, Path]
+
+    def run(self, key: str) -> Path:
+        """The actor directory of ``key`` (PREFIX/STAGE, or STAGE for ``seed0/STAGE``)."""
+        full = key if "/" in key else f"seed0/{key}"
+        if full not in self.runs:
+            raise ConfigError(
+                f"the pretrained set {self.label} has no run {full!r}; it holds "
+                f"{', '.join(self.runs)}"
+            )
+        return self.runs[full]
+
+    def runs_for(self, prefix: str, names: Sequence[str]) -> dict[str, Path]:
+        return {n: self.run(f"{prefix}/{n}") for n in names}
+
+    def name_of(self, path: Path) -> str:
+        """How the report names one of the set's directories."""
+        return f"pretrained:{path.relative_to(self.root).as_posix()}"
+
+
+def _refuse(path: Path, why: str) -> CrestrlError:
+    if path.resolve() == PACKAGE_SET:
+        return CrestrlError(
+            "no trained agents are shipped with this crestrl (crestrl/pretrained/README.md says "
+            "how the set is made); pass --pretrained-dir DIR for a set made by "
+            "`crestrl export-pretrained`"
+        )
+    return CrestrlError(f"{path} is not a pretrained set ({why})")
+
+
+def load_set(path: Path, label: str | None = None) -> PretrainedSet:
+    """The set in ``path`` once its index, every manifest and every file check out."""
+    index = path / INDEX
+    if not index.is_file():
+        raise _refuse(path, f"no {INDEX}")
+    try:
+        meta = json.loads(index.read_bytes())
+        if meta.get("kind") != SET_KIND or meta.get("format") != SET_FORMAT:
+            raise ValueError(f"kind {meta.get('kind')!r}, format {meta.get('format')!r}")
+        runs = {str(k): path / str(v) for k, v in meta["runs"].items()}
+        sums = {str(k): str(v) for k, v in meta["manifests"].items()}
+        train_seeds = tuple(int(s) for s in meta["train_seeds"])
+        budget, seed = str(meta["budget"]), int(meta["seed"])
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+        raise CrestrlError(f"{index} is not a readable pretrained index ({exc})") from None
+    for name, digest in sums.items():
+        manifest = path / name / MANIFEST
+        if not manifest.is_file():
+            raise ManifestError(f"{manifest} is missing")
+        if file_sha256(manifest) != digest:
+            raise ManifestError(f"{manifest} is damaged (its sha256 differs from {INDEX}'s)")
+        from crestrl.training.actors import ACTORS_FORMAT, ACTORS_KIND
+
+        verify_manifest(path / name, kind=ACTORS_KIND, version=ACTORS_FORMAT)
+    for key, run in runs.items():
+        if run.relative_to(path).as_posix() not in sums:
+            raise ManifestError(f"{index}: run {key} lies in {run}, which it does not check")
+    if label is None:
+        label = "crestrl/pretrained/agents" if path.resolve() == PACKAGE_SET else path.name
+    return PretrainedSet(path, label, budget, seed, train_seeds, runs)
+
+
+def export_set(source: Path, dest: Path, *, force: bool = False) -> PretrainedSet:
+    """Export the actors of every run of the reproduce output ``source`` into the set ``dest``.
+
+    The runs are those ``source/report.json`` names (``runs``: key -> path relative to
+    ``source``); each exported config names the stage it started from by its key.
+    """
+    from crestrl.training.actors import export_actors
+
+    report_path = source / "report.json"
+    try:
+        report = json.loads(report_path.read_text())
+        named = dict(report["runs"])
+        train_seeds = [int(s) for s in report["train_seeds"]]
+        budget, seed = str(report["budget"]), int(report["seed"])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise CrestrlError(
+            f"{report_path} is not the report of a `crestrl reproduce` run with training "
+            f"seeds ({' '.join(str(exc).split())})"
+        ) from None
+    if report.get("pretrained"):
+        raise CrestrlError(f"{source} evaluated a pretrained set; export the set it names")
+    if not named:
+        raise CrestrlError(f"{source} trained no runs (it was a --rule-only run)")
+    where: dict[Path, str] = {}
+    runs: dict[str, str] = {}
+    for key, rel in named.items():
+        run = (source / rel).resolve()
+        if not (run / "config.toml").is_file():
+            raise CrestrlError(f"{source / rel} (run {key}) is not a training run")
+        runs[key] = where.setdefault(run, key)
+    with staged_run_dir(dest, force=force) as stage:
+        for key, run_dir in sorted(runs.items()):
+            if run_dir != key:
+                continue
+            prefix, name = key.split("/", 1)
+            init = STAGES[name].init if name in STAGES else None
+            init_key = runs.get(f"{prefix}/{init}", "") if init else ""
+            export_actors(
+                next(r for r, k in where.items() if k == key), stage / key, init_from=init_key
+            )
+        sums = {k: file_sha256(stage / k / MANIFEST) for k in sorted(set(runs.values()))}
+        atomic.write_json(
+            stage / INDEX,
+            {
+                "kind": SET_KIND,
+                "format": SET_FORMAT,
+                "budget": budget,
+                "seed": seed,
+                "train_seeds": train_seeds,
+                "runs": runs,
+                "manifests": sums,
+            },
+        )
+    return load_set(dest)

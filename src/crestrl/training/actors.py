@@ -1,0 +1,109 @@
+"""Exported actors: the acting networks of a trained run as small, checked data files.
+
+An actor directory holds ``GROUP.npz`` for each cell type with a trained network (the weights
+of the actor the run evaluates with: the target actor when ``train.use_target_actor``, else the
+online one, and the learner's settings as JSON), the run's resolved ``config.toml``, its
+``training.json`` (world steps, episodes), and ``manifest.json`` (size and sha256 of every file,
+written last, :mod:`crestrl.io.manifest`). It stands in for a run directory wherever a run's
+networks are evaluated (:func:`crestrl.training.trainer.load_agents`); every file is checked
+against the manifest before anything is read, so a damaged file is refused by name.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import json
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from crestrl.agents.ddpg import DDPG
+from crestrl.config import DDPGConfig, load_config
+from crestrl.errors import CrestrlError
+from crestrl.io import atomic
+from crestrl.io.manifest import MANIFEST, verify_manifest, write_manifest
+
+__all__ = ["ACTORS_FORMAT", "ACTORS_KIND", "export_actors", "is_actor_dir", "load_actors"]
+
+ACTORS_KIND = "crestrl-actors"
+ACTORS_FORMAT = 1
+_META = "meta"
+
+
+def is_actor_dir(path: Path) -> bool:
+    """Whether ``path`` is an actor directory (a manifest at its top, no ``final/``)."""
+    return (path / MANIFEST).is_file() and not (path / "final").is_dir()
+
+
+def _save_actor(agent: DDPG, target: bool, path: Path) -> None:
+    net = agent.actor_target if target else agent.actor
+    arrays = {k: v.detach().cpu().numpy() for k, v in net.state_dict().items()}
+    meta = {
+        "obs_dim": agent.obs_dim,
+        "config": dataclasses.asdict(agent.config),
+        "actor": "target" if target else "online",
+    }
+    arrays[_META] = np.array(json.dumps(meta))
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    atomic.write_stream(path, lambda fh: fh.write(buf.getvalue()))
+
+
+def export_actors(run: Path, dest: Path, *, init_from: str = "") -> None:
+    """Write the actors of the finished run ``run`` into the new directory ``dest``.
+
+    ``init_from`` replaces the run's ``train.init_from`` in the exported config (a name for
+    the stage it started from, instead of a path of the machine it trained on).
+    """
+    from crestrl.training.trainer import load_agents
+
+    cfg = load_config(run / "config.toml")
+    agents = load_agents(run)
+    dest.mkdir(parents=True)
+    for group, agent in sorted(agents.items()):
+        _save_actor(agent, cfg.train.use_target_actor, dest / f"{group}.npz")
+    cfg = cfg.replace(train=dataclasses.replace(cfg.train, init_from=init_from))
+    atomic.write_text(dest / "config.toml", cfg.to_toml())
+    info = run / "final" / "training.json"
+    if not info.is_file():
+        info = run / "training.json"
+    if info.is_file():
+        data = info.read_bytes()
+        atomic.write_stream(dest / "training.json", lambda fh: fh.write(data))
+    write_manifest(dest, kind=ACTORS_KIND, version=ACTORS_FORMAT, groups=sorted(agents))
+
+
+def _load_actor(path: Path) -> DDPG:
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            meta = json.loads(str(data[_META]))
+            weights = {k: torch.from_numpy(data[k].copy()) for k in data.files if k != _META}
+        saved = dict(meta["config"])
+        saved["hidden"] = tuple(saved["hidden"])
+        # Acting only: a one-slot replay memory instead of the run's million.
+        config = dataclasses.replace(DDPGConfig(**saved), memory_size=1)
+        agent = DDPG(int(meta["obs_dim"]), config, seed=0)
+        agent.actor.load_state_dict(weights)
+        agent.actor_target.load_state_dict(weights)
+    except (OSError, ValueError, KeyError, TypeError, RuntimeError, zipfile.BadZipFile) as exc:
+        text = " ".join(str(exc).split()) or type(exc).__name__
+        raise CrestrlError(f"{path} is not a readable crestrl actor ({text[:200]})") from None
+    return agent
+
+
+def load_actors(directory: Path) -> dict[str, DDPG]:
+    """The actors of an actor directory by cell type, once every file matches its manifest.
+
+    Both the online and the target actor of each returned learner are the exported one, so
+    it acts the same whichever ``train.use_target_actor`` says.
+    """
+    manifest = verify_manifest(
+        directory, kind=ACTORS_KIND, version=ACTORS_FORMAT, required=["config.toml"]
+    )
+    groups = [n[: -len(".npz")] for n in manifest["files"] if n.endswith(".npz")]
+    if not groups:
+        raise CrestrlError(f"{directory} holds no actors (no .npz files in its manifest)")
+    return {g: _load_actor(directory / f"{g}.npz") for g in sorted(groups)}
