@@ -116,7 +116,7 @@ def _pretrained_set(args: argparse.Namespace) -> Any:
     from crestrl.reproduce.pretrained import PACKAGE_SET, load_set
 
     path = args.pretrained_dir if args.pretrained_dir is not None else PACKAGE_SET
-    return load_set(path, label=None if args.pretrained_dir is None else str(path))
+    return load_set(path)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,7 +1,6 @@
 """The 3.3 case end to end on a tiny budget: every start run with and without its leaders."""
 
 import csv
-import json
 from dataclasses import replace
 
 import numpy as np
@@ -10,7 +9,7 @@ from crestrl.config import load_config
 from crestrl.kinds import LEADER
 from crestrl.reproduce.cases import remove_leaders, rule_factory, run_episodes
 from crestrl.reproduce.planning import BUDGETS, START_KINDS
-from crestrl.reproduce.run import fig6
+from crestrl.reproduce.run import claims_33, fig6, rows_33
 
 
 def test_the_same_start_without_leaders_keeps_every_follower_where_it_was():
@@ -30,7 +29,9 @@ def test_the_same_start_without_leaders_keeps_every_follower_where_it_was():
 
 def test_fig6_writes_the_leaderless_control_and_decides_every_claim(tmp_path):
     budget = replace(BUDGETS["quick"], episodes_33_per_kind=2, max_steps_33=40)
-    claims, _ = fig6(None, tmp_path, budget, 5)
+    rows, removed, results, configs = rows_33(None, "", budget, 5)
+    fig6(rows, removed, results, configs, tmp_path)
+    claims = claims_33(rows, removed, budget)
     with (tmp_path / "fig6" / "leaders_removed.csv").open() as f:
         removed = list(csv.DictReader(f))
     with (tmp_path / "fig6" / "episodes.csv").open() as f:
@@ -45,5 +46,5 @@ def test_fig6_writes_the_leaderless_control_and_decides_every_claim(tmp_path):
     lead = next(c for c in claims if c.id == "3.3-lead")
     assert lead.holds is not None  # 8 pairs: enough to decide
     assert set(lead.numbers["leader_front_index_by_kind"]) == set(START_KINDS)
-    saved = json.loads((tmp_path / "fig6" / "claims.json").read_text())
-    assert [c["id"] for c in saved] == ids
+    assert {c.train for c in claims} == {""}  # the agent-based model: no training seed
+    assert (tmp_path / "fig6" / "fig6_metrics.png").stat().st_size > 1000

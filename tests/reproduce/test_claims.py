@@ -339,3 +339,52 @@ def test_every_claim_has_a_statement_and_a_test():
     assert {v.claim for v in verdicts} == set(cl.STATEMENTS)
     for v in verdicts:
         assert v.test and v.summary
+
+
+# ---------------------------------------------------------------------------- across seeds
+
+
+def seed_verdicts(*holds):
+    return [
+        cl.Verdict("3.2-slower", h, {"ratio": 1.1}, "a test", f"seed {i}")
+        for i, h in enumerate(holds)
+    ]
+
+
+def test_across_seeds_holds_only_when_every_seed_holds():
+    v = cl.across_seeds(seed_verdicts(True, True, True))
+    assert v.holds is True and v.claim == "3.2-slower"
+    assert (v.numbers["held"], v.numbers["failed"], v.numbers["undecided"]) == (3, 0, 0)
+    assert v.summary.startswith("holds for 3 of 3 seeds")
+
+
+def test_across_seeds_fails_when_the_effect_reverses_in_one_seed():
+    for holds in ((False, True, True), (True, True, False), (True, None, False)):
+        v = cl.across_seeds(seed_verdicts(*holds))
+        assert v.holds is False, holds
+        assert v.numbers["failed"] == 1 and v.numbers["by_seed"] == list(holds)
+        assert "fails for 1" in v.summary
+
+
+def test_across_seeds_undecided_on_too_little_data():
+    v = cl.across_seeds(seed_verdicts(None, None))
+    assert v.holds is None and v.numbers["undecided"] == 2 and v.numbers["held"] == 0
+    # one seed too short and no seed failing: not established for every seed, so undecided
+    v = cl.across_seeds(seed_verdicts(True, None, True))
+    assert v.holds is None
+    assert (v.numbers["held"], v.numbers["failed"], v.numbers["undecided"]) == (2, 0, 1)
+    assert v.summary.startswith("holds for 2 of 3 seeds (1 undecided)")
+
+
+def test_across_seeds_of_one_seed_is_that_seed():
+    for h in (True, False, None):
+        assert cl.across_seeds(seed_verdicts(h)).holds is h
+    assert cl.across_seeds(seed_verdicts(True)).summary.startswith("holds for 1 of 1 seed;")
+
+
+def test_across_seeds_refuses_no_verdicts_and_mixed_claims():
+    with pytest.raises(ValueError, match="at least one"):
+        cl.across_seeds([])
+    other = cl.Verdict("3.2-cluster", True, {}, "t", "s")
+    with pytest.raises(ValueError, match="several claims"):
+        cl.across_seeds([*seed_verdicts(True), other])

@@ -1,4 +1,6 @@
-"""`crestrl reproduce all --quick`: every figure, the report and the videos are written."""
+"""`crestrl reproduce all --budget tiny --train-seeds 2`: every figure, the report with its
+per-seed rows and budget study, and the videos are written; the exported set reproduces the
+verdicts without training."""
 
 import json
 import subprocess
@@ -40,13 +42,14 @@ def test_runs_must_name_a_stage_and_a_finished_run(tmp_path):
 
 
 @pytest.mark.slow
-def test_reproduce_all_quick_writes_report_figures_and_videos(tmp_path):
+def test_reproduce_all_tiny_writes_report_figures_and_videos(tmp_path):
     out = tmp_path / "rep"
+    argv = [sys.executable, "-m", "crestrl", "reproduce", "all", "--budget", "tiny"]
     proc = subprocess.run(
-        [sys.executable, "-m", "crestrl", "reproduce", "all", "--quick", "--out", str(out)],
+        [*argv, "--train-seeds", "2", "--out", str(out)],
         capture_output=True,
         text=True,
-        timeout=900,
+        timeout=1800,
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
     report = json.loads((out / "report.json").read_text())
@@ -60,6 +63,32 @@ def test_reproduce_all_quick_writes_report_figures_and_videos(tmp_path):
         assert c["holds"] in (True, False, None) and c["numbers"]
     md = (out / "report.md").read_text()
     assert "| claim |" in md
+    assert str(tmp_path) not in md and str(tmp_path) not in (out / "report.json").read_text()
+    # every learned claim once per training seed, and over both
+    assert len(report["train_seeds"]) == 2
+    by_seed = report["claims_by_seed"]
+    learned = [c for c in report["claims"] if c["policy"] != "rule" and "rule," not in c["policy"]]
+    assert learned and len(by_seed) == 2 * len(learned)
+    for c in learned:
+        assert c["numbers"]["seeds"] == 2 and "of 2 seeds" in c["summary"]
+    assert "## Each learned claim per training seed" in md and "| seed1 (seed " in md
+    # the budget study: every learned 3.2 / 3.3 claim at 1x, 2x and 4x
+    study = report["budget_study"]
+    assert {r["claim"] for r in study} == {
+        "3.2-slower",
+        "3.2-cluster",
+        "3.2-arrive",
+        "3.3-lead",
+        "3.3-group",
+        "3.3-leaders-arrive",
+        "3.3-all-arrive",
+    }
+    assert all(r["moves"] for r in study)
+    assert "## Budget study" in md and "| 1x | 2x | 4x | training more |" in md
+    assert "100,000 episodes" in md
+    for key in ("seed1/leaders_coa", "budget2x/leaders_coa", "budget4x/leaders_followers"):
+        assert report["runs"][key] == f"runs/{key}"
+    assert report["runs"]["budget2x/single_leader"] == "runs/seed0/single_leader"
     for png in (
         "fig4/fig4_directions.png",
         "figS1/figS1_arrival_steps.png",
@@ -85,12 +114,52 @@ def test_reproduce_all_quick_writes_report_figures_and_videos(tmp_path):
         assert f"{name}.mp4" in videos and f"{name}.gif" in videos
     assert sum(n.startswith(("S4", "S5", "S6", "S7")) and n.endswith(".mp4") for n in videos) == 4
     for stage in STAGES:
-        assert (out / "runs" / stage / "config.toml").exists()
+        for prefix in ("seed0", "seed1"):
+            assert (out / "runs" / prefix / stage / "config.toml").exists()
     # a second run into the same directory needs --force, then reuses the trained stages
-    again = subprocess.run(
-        [sys.executable, "-m", "crestrl", "reproduce", "fig4", "--quick", "--out", str(out)],
+    again = subprocess.run([*argv, "--out", str(out)], capture_output=True, text=True)
+    assert again.returncode == 2 and "--force" in again.stderr
+    assert len(again.stderr.strip().splitlines()) == 1
+    # the exported actors give the same verdicts with no training
+    exported = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "crestrl",
+            "export-pretrained",
+            str(out),
+            "--out",
+            str(tmp_path / "set"),
+        ],
         capture_output=True,
         text=True,
     )
-    assert again.returncode == 2 and "--force" in again.stderr
-    assert len(again.stderr.strip().splitlines()) == 1
+    assert exported.returncode == 0, exported.stderr[-3000:]
+    out2 = tmp_path / "pre"
+    targets = ["fig4", "figS1", "fig5"]
+    proc = subprocess.run(
+        [
+            *argv[:4],
+            *targets,
+            *argv[5:],
+            "--pretrained-dir",
+            str(tmp_path / "set"),
+            "--out",
+            str(out2),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=1200,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert not (out2 / "runs").exists()
+    again = json.loads((out2 / "report.json").read_text())
+
+    def verdicts(rep):
+        return [
+            (c["id"], c["policy"], c["train"], c["holds"], c["summary"])
+            for c in rep["claims_by_seed"]
+            if c["id"].startswith(("3.1", "3.2"))
+        ]
+
+    assert verdicts(again) and verdicts(again) == verdicts(report)

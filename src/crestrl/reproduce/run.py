@@ -9,6 +9,7 @@ starts, the budget study (target ``budget``) and the training budgets beside the
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -49,7 +50,7 @@ from crestrl.reproduce.planning import (
     stages_for,
     train_stages,
 )
-from crestrl.reproduce.pretrained import PretrainedSet, training_info
+from crestrl.reproduce.pretrained import PACKAGE_SET, PretrainedSet, training_info
 from crestrl.reproduce.report import (
     Claim,
     across,
@@ -409,6 +410,9 @@ def reproduce(
         tqdm.write(msg)
 
     if pset is not None:
+        # The shipped set by its place in the package, another by its path from out.
+        label = pset.label if pset.root.resolve() == PACKAGE_SET else relative(pset.root, out)
+        pset = dataclasses.replace(pset, label=label)
         log(f"pretrained agents: {pset.label} (trained at budget {pset.budget!r}); no training")
     by_seed: list[dict[str, Path]] = []
     by_scale: dict[int, dict[str, Path]] = {}
@@ -430,10 +434,17 @@ def reproduce(
         for i, stage_runs in enumerate(by_seed):
             claims += fig4_and_s1(stage_runs["single_leader"], out, b, seed, targets, f"seed{i}")
     study: list[Claim] = []
+
+    # The budget study alone needs the first seed's runs, and no agent-based rows.
+    def evaluated(target: str) -> list[dict[str, Path]]:
+        return by_seed if target in targets else by_seed[:1]
+
     if "fig5" in targets or "budget" in targets:
-        rule_rows, results, configs = rows_32(None, "", b, seed)
+        rule_rows, results, configs = (
+            rows_32(None, "", b, seed) if "fig5" in targets else ([], {}, {})
+        )
         learned_rows: list[dict[str, Any]] = []
-        for i, stage_runs in enumerate(by_seed):
+        for i, stage_runs in enumerate(evaluated("fig5")):
             rows, res, _ = rows_32(stage_runs, f"seed{i}", b, seed)
             learned_rows += rows
             if i == 0:
@@ -451,13 +462,17 @@ def reproduce(
         if "fig5" in targets:
             fig5(rule_rows, learned_rows, results, configs, out)
         found = claims_32([*learned_rows, *rule_rows], b)
-        claims += (
-            [c for c in found if not c.train.startswith("budget")] if "fig5" in targets else []
-        )
+        if "fig5" in targets:
+            shown = [c for c in found if not c.train.startswith("budget")]
+            claims += shown
+            atomic.write_json(out / "fig5" / "claims.json", [c.as_json() for c in shown])
         study += found
     if "fig6" in targets or "budget" in targets:
-        rows, removed, results, configs = rows_33(None, "", b, seed)
-        for i, stage_runs in enumerate(by_seed):
+        if "fig6" in targets:
+            rows, removed, results, configs = rows_33(None, "", b, seed)
+        else:
+            rows, removed, results, configs = [], [], {}, {}
+        for i, stage_runs in enumerate(evaluated("fig6")):
             r, rm, res, _ = rows_33(stage_runs, f"seed{i}", b, seed)
             rows, removed = rows + r, removed + rm
             if i == 0:
@@ -469,9 +484,10 @@ def reproduce(
         if "fig6" in targets:
             fig6(rows, removed, results, configs, out)
         found = claims_33(rows, removed, b)
-        claims += (
-            [c for c in found if not c.train.startswith("budget")] if "fig6" in targets else []
-        )
+        if "fig6" in targets:
+            shown = [c for c in found if not c.train.startswith("budget")]
+            claims += shown
+            atomic.write_json(out / "fig6" / "claims.json", [c.as_json() for c in shown])
         study += found
     if "videos" in targets:
         figures += videos(by_seed[0] if learned else None, out, b, seed)

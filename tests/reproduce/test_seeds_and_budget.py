@@ -1,0 +1,144 @@
+"""Training seeds, the budget study and the report's tables over them, without training:
+``train_run`` is replaced by a stand-in that records each config and marks the run finished."""
+
+import json
+
+import pytest
+
+from crestrl.config import load_config
+from crestrl.reproduce import planning
+from crestrl.reproduce.claims import Verdict
+from crestrl.reproduce.report import across, budget_study, claim, report_md, trend
+from crestrl.reproduce.run import _learned_runs
+from crestrl.seeding import training_seeds
+
+
+def test_training_seeds_are_distinct_reproducible_and_prefix_stable():
+    three = training_seeds(2024, 3)
+    assert len(set(three)) == 3
+    assert training_seeds(2024, 3) == three
+    assert training_seeds(2024, 5)[:3] == three  # adding seeds keeps the first ones
+    assert set(training_seeds(7, 3)).isdisjoint(three)
+
+
+@pytest.fixture
+def fake_training(monkeypatch):
+    """Every trained config by run directory; each run gets final/training.json."""
+    seen = {}
+
+    def train_run(cfg, run, progress=None, evaluate=None):
+        seen[run.relative_to(run.parents[1]).as_posix()] = cfg
+        (run / "final").mkdir()
+        (run / "final" / "training.json").write_text(
+            json.dumps({"env_steps": cfg.train.total_env_steps, "episodes": 1})
+        )
+
+    monkeypatch.setattr("crestrl.training.trainer.train_run", train_run)
+    return seen
+
+
+def test_each_seed_trains_every_stage_from_its_own_parents(tmp_path, fake_training):
+    seeds = training_seeds(1, 2)
+    budget = planning.BUDGETS["tiny"]
+    by_seed, by_scale = _learned_runs(["fig5", "fig6"], tmp_path, budget, seeds, {}, None, print)
+    assert len(by_seed) == 2 and by_scale == {}
+    for i, runs in enumerate(by_seed):
+        for stage, run in runs.items():
+            assert run == tmp_path / "runs" / f"seed{i}" / stage
+            cfg = fake_training[f"seed{i}/{stage}"]
+            assert cfg.seed == seeds[i]
+            parent = planning.STAGES[stage].init
+            expected = str((tmp_path / "runs" / f"seed{i}" / parent).resolve()) if parent else ""
+            assert cfg.train.init_from == expected, stage
+    # the same configs again: every stage is reused, none trained twice
+    fake_training.clear()
+    _learned_runs(["fig5", "fig6"], tmp_path, budget, seeds, {}, None, print)
+    assert fake_training == {}
+
+
+def test_budget_study_trains_the_collective_stages_longer_from_the_first_seed(
+    tmp_path, fake_training
+):
+    seeds = training_seeds(1, 2)
+    budget = planning.BUDGETS["tiny"]
+    by_seed, by_scale = _learned_runs(["budget"], tmp_path, budget, seeds, {}, None, print)
+    assert sorted(by_scale) == list(planning.BUDGET_SCALES)
+    assert by_scale[1] == by_seed[0]
+    for m in planning.BUDGET_SCALES[1:]:
+        runs = by_scale[m]
+        assert set(planning.COLLECTIVE) <= set(runs)
+        for stage in planning.COLLECTIVE:
+            cfg = fake_training[f"budget{m}x/{stage}"]
+            assert cfg.seed == seeds[0]
+            assert cfg.train.total_env_steps == m * budget.train[stage]
+            parent = planning.STAGES[stage].init
+            # parents outside the study are the first seed's runs, inside it the study's own
+            where = f"budget{m}x" if parent in planning.COLLECTIVE else "seed0"
+            assert cfg.train.init_from == str((tmp_path / "runs" / where / parent).resolve())
+        assert runs["single_leader"] == by_seed[0]["single_leader"]
+        assert not any(k.startswith(f"budget{m}x/single_leader") for k in fake_training)
+
+
+def test_scaled_multiplies_only_the_named_stages():
+    full = planning.BUDGETS["full"]
+    twice = planning.scaled(full, 2)
+    for stage, steps in full.train.items():
+        if stage in planning.COLLECTIVE:
+            base = steps or load_config(planning.STAGES[stage].scenario).train.total_env_steps
+            assert twice.train[stage] == 2 * base
+        else:
+            assert twice.train[stage] == steps
+
+
+def _claims(holds_by_train):
+    out = []
+    for train, holds in holds_by_train.items():
+        v = Verdict("3.2-cluster", holds, {"drop": 0.1}, "test", f"{train}: {holds}")
+        out.append(claim(v, "learned", train=train))
+    out.append(claim(Verdict("3.2-cluster", True, {"drop": 0.2}, "test", "rule"), "rule"))
+    return out
+
+
+def test_report_entries_aggregate_the_seeds_and_keep_the_rule():
+    main = across(_claims({"seed0": True, "seed1": False, "budget2x": True}))
+    assert [(c.policy, c.holds) for c in main] == [("learned", False), ("rule", True)]
+    assert main[0].numbers["by_seed"] == [True, False]  # budget runs are not seeds
+    assert across(_claims({"seed0": True, "seed1": True}))[0].holds is True
+
+
+def test_budget_study_rows_and_trend():
+    rows = budget_study(
+        _claims({"seed0": False, "seed1": True, "budget2x": True, "budget4x": True}), (1, 2, 4)
+    )
+    assert len(rows) == 1
+    r = rows[0]
+    assert (r["holds_1x"], r["holds_2x"], r["holds_4x"]) == (False, True, True)
+    assert r["moves"] == "no -> yes -> yes" and r["summary_2x"] == "budget2x: True"
+    assert trend([True, True, True]) == "same" and trend([None, None]) == "same"
+    assert trend([True, None]) == "yes -> n/a"
+
+
+def test_report_shows_per_seed_rows_the_budget_table_and_the_paper_budget(tmp_path):
+    claims = _claims({"seed0": True, "seed1": False, "budget2x": True, "budget4x": False})
+    meta = {
+        "budget": "tiny",
+        "seed": 3,
+        "train_seeds": [11, 12],
+        "targets": ["fig5", "budget"],
+        "pretrained": None,
+        "wall_minutes": 1.0,
+        "training": [
+            {
+                "run": "seed0/leaders_coa",
+                "world_steps": 360000,
+                "episodes": 812,
+                "paper": planning.PAPER_EPISODES["leaders_coa"][1],
+                "path": "runs/seed0/leaders_coa",
+            }
+        ],
+    }
+    md = report_md(claims, [], tmp_path, meta, budget_study(claims, (1, 2, 4)))
+    assert "| 3.2-cluster | learned | seed1 (seed 12) | seed1: False | **no** |" in md
+    assert "holds for 1 of 2 seeds (fails for 1)" in md
+    assert "| yes -> yes -> no |" in md
+    assert "| seed0/leaders_coa | 360,000 | 812 | 100,000 episodes |" in md
