@@ -306,7 +306,10 @@ def build_parser() -> argparse.ArgumentParser:
         "then followers), evaluate the learned policies and the agent-based model on the same "
         "starts, and write DIR/report.md and DIR/report.json (every paper claim with our "
         "numbers, the test and whether it holds), each figure as PNG with its numbers as "
-        "CSV/JSON beside it, and the videos. --quick uses small budgets (minutes).",
+        "CSV/JSON beside it, and the videos. Each learned stage is trained from --train-seeds "
+        "seeds (runs in DIR/runs/seed{i}/); target budget trains the collective stages again at "
+        "2x and 4x (DIR/runs/budget{m}x/). --budget quick or tiny uses small budgets (minutes); "
+        "--pretrained evaluates shipped agents without training.",
     )
     rep.add_argument(
         "targets",

@@ -27,9 +27,9 @@ def fake_run(run, stage, seed):
     (run / "config.toml").write_text(cfg.to_toml())
     gen = torch.Generator().manual_seed(seed)
     for g in task.feature_groups(cfg):
-        ddpg = dataclasses.replace(
-            agent_config(cfg, g.name), memory_size=16, learning_starts=1, batch_size=1
-        )
+        ddpg = agent_config(cfg, g.name)
+        # a small memory, but the stage's own learning_starts (the loader must accept them)
+        ddpg = dataclasses.replace(ddpg, memory_size=max(ddpg.learning_starts, ddpg.batch_size))
         agent = DDPG(g.dim, ddpg, seed)
         with torch.no_grad():
             for p in agent.actor_target.parameters():

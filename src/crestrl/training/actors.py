@@ -83,8 +83,10 @@ def _load_actor(path: Path) -> DDPG:
             weights = {k: torch.from_numpy(data[k].copy()) for k in data.files if k != _META}
         saved = dict(meta["config"])
         saved["hidden"] = tuple(saved["hidden"])
-        # Acting only: a one-slot replay memory instead of the run's million.
-        config = dataclasses.replace(DDPGConfig(**saved), memory_size=1)
+        # Acting only: the smallest replay memory the settings allow, not the run's million.
+        config = DDPGConfig(**saved)
+        small = max(config.learning_starts, config.batch_size, 1)
+        config = dataclasses.replace(config, memory_size=min(config.memory_size, small))
         agent = DDPG(int(meta["obs_dim"]), config, seed=0)
         agent.actor.load_state_dict(weights)
         agent.actor_target.load_state_dict(weights)
