@@ -24,6 +24,14 @@ Sections (each can be selected on its own with ``--only``):
   and GIF encoding, against the matplotlib renderer of the environments
   (:mod:`crestrl.drawing.render`); needs the ``video`` extra, and is recorded as skipped
   without it.
+* ``collective``: world steps per second of ``leaders_coa`` and ``leaders_followers`` training
+  (the scenario's DDPG set-up, updates included, one torch and one numba thread) on the paper's
+  C3a fields against each cheap scheme (``c3a.scheme``, docs/model.md 2.18), set-ups
+  alternating; and the angle between the C3a directions sensed on each cheap scheme and on the
+  paper's fields along recorded agent-based trajectories. ``collective_train_speedup`` is
+  leaders_followers, paper fields / the declared training set-up (``TRAINING_SETUP``), and
+  ``c3a_direction_error_deg`` that set-up's mean angle. Further set-ups (threads, batched
+  evaluation) join as parts of ``COLLECTIVE_PARTS``.
 
 Every row is the median, minimum and maximum over repeated samples. Every comparison is a
 ratio taken pair by pair from samples measured in alternation (A B A B ...), so that the
@@ -65,7 +73,7 @@ __all__ = [
     "write_bench",
 ]
 
-SECTIONS = ("diffusion", "envs", "train", "scaling", "video")
+SECTIONS = ("diffusion", "envs", "train", "scaling", "video", "collective")
 
 # The crestrl side of the training comparison: single_leader with the settings SB3 runs with
 # (same networks from the scenario, batch 64, one update per env step, one world, no held
@@ -139,6 +147,11 @@ class BenchSettings:
         grid_sizes: nodes a side of the C3a grid-size rows.
         video_frames: frames of the synthetic episode drawn per video sample.
         video_repeats: samples per video row.
+        collective_steps: training steps (one env step of every world) per collective sample.
+        collective_repeats: collective samples per training set-up.
+        collective_worlds: worlds of the collective training rows (0 = the scenario's).
+        collective_record: (episodes, steps) of the agent-based trajectories the sensed
+            directions are compared along.
     """
 
     level: str
@@ -159,6 +172,10 @@ class BenchSettings:
     layer_calls: int = 5
     video_frames: int = 600
     video_repeats: int = 3
+    collective_steps: int = 20
+    collective_repeats: int = 5
+    collective_worlds: int = 0
+    collective_record: tuple[int, int] = (4, 300)
 
 
 def _env_steps(single_leader: tuple[int, int], coa: tuple[int, int], lf: tuple[int, int]) -> Any:
@@ -204,6 +221,9 @@ LEVELS: dict[str, BenchSettings] = {
         grid_sizes=(51, 101, 201),
         video_frames=300,
         video_repeats=2,
+        collective_steps=10,
+        collective_repeats=3,
+        collective_record=(2, 200),
     ),
     # Hidden (for the test suite): every code path, a few samples each.
     "smoke": BenchSettings(
@@ -225,6 +245,10 @@ LEVELS: dict[str, BenchSettings] = {
         layer_calls=1,
         video_frames=10,
         video_repeats=2,
+        collective_steps=2,
+        collective_repeats=2,
+        collective_worlds=2,
+        collective_record=(1, 3),
     ),
 }
 
@@ -994,6 +1018,210 @@ def bench_video(s: BenchSettings, progress: Progress) -> dict[str, Any]:
     )
 
 
+# ------------------------------------------------------------------------------ collective
+
+COLLECTIVE_SCENARIOS = ("leaders_coa", "leaders_followers")
+
+#: The C3a set-ups timed side by side: the paper's fields and each cheap scheme
+#: (docs/model.md 2.18), as config overrides.
+C3A_SETUPS: dict[str, tuple[str, ...]] = {
+    "paper": (),
+    "coarse": ("c3a.scheme=coarse",),
+    "window": ("c3a.scheme=window",),
+    # The compiled learners (leader_agent.backend, equal to torch up to float32 rounding).
+    "window, numba learners": (
+        "c3a.scheme=window",
+        "leader_agent.backend=numba",
+        "follower_agent.backend=numba",
+    ),
+}
+#: The declared training set-up that ``collective_train_speedup`` and
+#: ``c3a_direction_error_deg`` report (its c3a keys at their defaults).
+TRAINING_SETUP = "window, numba learners"
+#: Training as the scenario declares it, with updates from the first rounds and no budget end.
+COLLECTIVE_TRAIN = (
+    "leader_agent.learning_starts=500",
+    "follower_agent.learning_starts=500",
+    "train.total_env_steps=1000000000",
+    "train.log_every=1000000000",
+    "train.checkpoint_every=1000000000",
+)
+
+
+def _collective_runner(workdir: Path, scenario: str, settings: Sequence[str]) -> Runner:
+    """A trainer of ``scenario`` past learning_starts; ``run(n)`` times n training steps and
+    returns the seconds per world step."""
+    from crestrl.config import load_config
+    from crestrl.training.trainer import Trainer
+
+    cfg = load_config(scenario, list(settings))
+    workdir.mkdir(parents=True, exist_ok=True)
+    trainer = Trainer(cfg, workdir)
+    while not all(a.ready for a in trainer.agents.values()):
+        trainer.step()
+
+    def run(n: int) -> float:
+        before = trainer.c.env_steps
+        t0 = time.perf_counter()
+        for _ in range(n):
+            trainer.step()
+        return (time.perf_counter() - t0) / (trainer.c.env_steps - before)
+
+    return run
+
+
+def _collective_training(
+    s: BenchSettings, progress: Progress
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]], dict[str, Any]]:
+    """World steps per second of training, paper fields against each cheap scheme, one thread."""
+    import torch
+
+    rows: list[dict[str, Any]] = []
+    ratios: list[dict[str, Any]] = []
+    speedups: dict[str, float] = {}
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        with _numba_threads(1), tempfile.TemporaryDirectory(prefix="crestrl-bench-") as tmp:
+            for scenario in COLLECTIVE_SCENARIOS:
+                worlds = [f"train.n_worlds={s.collective_worlds}"] if s.collective_worlds else []
+                runners = {}
+                for name, sets in C3A_SETUPS.items():
+                    progress(f"collective: {scenario}, {name} fields, warming up")
+                    runners[name] = _collective_runner(
+                        Path(tmp) / f"{scenario}-{name}",
+                        scenario,
+                        [*COLLECTIVE_TRAIN, *worlds, *sets],
+                    )
+                    runners[name](max(1, s.collective_steps // 4))
+                t: dict[str, list[float]] = {name: [] for name in C3A_SETUPS}
+                for k in range(s.collective_repeats):
+                    progress(f"collective: {scenario} {k + 1}/{s.collective_repeats}")
+                    for name, run in runners.items():
+                        t[name].append(1.0 / run(s.collective_steps))
+                for name in C3A_SETUPS:
+                    rows.append(
+                        _row(
+                            f"{scenario}, training, {name} fields, one thread",
+                            "world steps/s",
+                            t[name],
+                            scenario=scenario,
+                            setup=name,
+                            threads=1,
+                        )
+                    )
+                for name in C3A_SETUPS:
+                    if name == "paper":
+                        continue
+                    ratios.append(
+                        _ratio(
+                            f"{scenario}: {name} / paper fields (training world steps/s)",
+                            t[name],
+                            t["paper"],
+                        )
+                    )
+                    speedups[f"{scenario}/{name}"] = ratios[-1]["median"]
+    finally:
+        torch.set_num_threads(threads)
+    summary = {
+        "collective_train_speedup": speedups[f"leaders_followers/{TRAINING_SETUP}"],
+        "collective_train_speedups": speedups,
+    }
+    return rows, ratios, summary
+
+
+def _c3a_keys(sets: Sequence[str]) -> tuple[str, ...]:
+    """The ``c3a.*`` overrides of a set-up: what decides its fields."""
+    return tuple(x for x in sets if x.startswith("c3a."))
+
+
+def _collective_directions(
+    s: BenchSettings, progress: Progress
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]], dict[str, Any]]:
+    """The angle between the C3a directions sensed on each cheap scheme and on the paper's
+    fields, along agent-based trajectories recorded on the paper's fields."""
+    from crestrl.config import load_config
+    from crestrl.experiments.fidelity import compare, record, replay
+
+    rows: list[dict[str, Any]] = []
+    errors: dict[str, float] = {}
+    episodes, steps = s.collective_record
+    # One comparison per distinct set of fields (set-ups that differ only in the learner
+    # share their fields).
+    fields = {_c3a_keys(sets): name for name, sets in reversed(C3A_SETUPS.items())}
+    with _numba_threads(1):
+        for scenario in COLLECTIVE_SCENARIOS:
+            progress(f"collective: recording {episodes} agent-based {scenario} episodes")
+            base = load_config(scenario)
+            rec = record(base, episodes, 0, steps)
+            for name, sets in C3A_SETUPS.items():
+                if not _c3a_keys(sets):
+                    continue
+                if fields[_c3a_keys(sets)] != name:
+                    errors[f"{scenario}/{name}"] = errors[f"{scenario}/{fields[_c3a_keys(sets)]}"]
+                    continue
+                got = compare(rec, replay(load_config(scenario, list(sets)), rec))
+                rows.append(
+                    {
+                        "name": f"{scenario}, {name} fields: sensed C3a direction vs paper",
+                        "scenario": scenario,
+                        "setup": name,
+                        **got,
+                    }
+                )
+                errors[f"{scenario}/{name}"] = got["mean_deg"]
+    summary = {
+        "c3a_direction_error_deg": errors[f"leaders_followers/{TRAINING_SETUP}"],
+        "c3a_direction_errors_deg": errors,
+    }
+    return rows, [], summary
+
+
+# The parts of the collective section, run in this order; each returns (rows, ratios, summary).
+# Rows of other set-ups (numba threads, batched evaluation) join as further parts.
+COLLECTIVE_PARTS: tuple[
+    Callable[
+        [BenchSettings, Progress],
+        tuple[list[dict[str, Any]], list[dict[str, Any]], dict[str, Any]],
+    ],
+    ...,
+] = (_collective_training, _collective_directions)
+
+
+def bench_collective(s: BenchSettings, progress: Progress) -> dict[str, Any]:
+    """Training world steps/s of 3.2 and 3.3 on the paper's fields and on the cheap schemes,
+    and how far the cheap schemes sense from the paper's fields."""
+    try:
+        import torch  # noqa: F401
+    except ImportError:
+        reason = "torch is not installed (the 'train' extra)"
+        return {**_skipped(reason), "summary": {k: None for k in SUMMARY_KEYS["collective"]}}
+    rows: list[dict[str, Any]] = []
+    ratios: list[dict[str, Any]] = []
+    directions: list[dict[str, Any]] = []
+    summary: dict[str, Any] = {}
+    for part in COLLECTIVE_PARTS:
+        r, q, m = part(s, progress)
+        (directions if part is _collective_directions else rows).extend(r)
+        ratios.extend(q)
+        summary.update(m)
+    return {
+        "status": "ok",
+        "unit": "world steps per second of crestrl training (one env step of one world; a "
+        "training step over W worlds counts W), updates and acting included, one torch and "
+        "one numba thread; set-ups alternate within each round",
+        "rows": rows,
+        "ratios": ratios,
+        "directions": directions,
+        "direction_case": f"agent-based episodes of seed 0 recorded on the paper's fields "
+        f"({s.collective_record[0]} episodes, up to {s.collective_record[1]} steps), replayed "
+        "on each scheme: angle between the sensed C3a gradients over moving cells where both "
+        "have a cue (mean, 95th percentile) and the fraction of cell-steps where exactly one "
+        "has none",
+        "summary": summary,
+    }
+
+
 # ------------------------------------------------------------------------------ the run
 
 
@@ -1009,6 +1237,12 @@ SUMMARY_KEYS: dict[str, tuple[str, ...]] = {
     "envs": ("env_steps_per_second", "forksafe_layer_cost"),
     "train": ("train_speedup_vs_sb3", "train_speedup_vs_sb3_numba", "train_speedup_vs_sb3_torch"),
     "scaling": ("scaling_exponent_cells", "c3a_grid_exponent_nodes", "c3a_step_ms_by_grid"),
+    "collective": (
+        "collective_train_speedup",
+        "c3a_direction_error_deg",
+        "collective_train_speedups",
+        "c3a_direction_errors_deg",
+    ),
     "video": (
         "video_frames_per_second",
         "video_mp4_frames_per_second",
@@ -1022,6 +1256,7 @@ _RUNNERS: dict[str, Callable[[BenchSettings, Progress], dict[str, Any]]] = {
     "train": bench_train,
     "scaling": bench_scaling,
     "video": bench_video,
+    "collective": bench_collective,
 }
 
 
@@ -1139,6 +1374,11 @@ def run_bench(
             "train_settings": list(TRAIN_SETTINGS),
             "sb3_settings": SB3_SETTINGS,
             "scaling_overrides": list(SCALING_OVERRIDES),
+            "collective": {
+                "setups": {k: list(v) for k, v in C3A_SETUPS.items()},
+                "training_setup": TRAINING_SETUP,
+                "train_overrides": list(COLLECTIVE_TRAIN),
+            },
             "video": {
                 "pixels": VIDEO_PIXELS,
                 "gif_stride": VIDEO_GIF_STRIDE,
@@ -1189,6 +1429,7 @@ TITLES = {
     "train": "Training steps per second against Stable-Baselines3",
     "scaling": "Scaling",
     "video": "Video rendering",
+    "collective": "Collective stages: the C3a fields of 3.2 and 3.3 training",
 }
 
 
@@ -1235,6 +1476,18 @@ def render_markdown(result: dict[str, Any]) -> str:
                 lines += _table(layer["rows"])
                 lines += _ratio_table(layer["ratios"])
                 lines += ["", f"A child forked after the kernels ran exits cleanly: {forks}."]
+        if name == "collective" and sec.get("directions"):
+            lines += ["", sec["direction_case"][0].upper() + sec["direction_case"][1:] + ".", ""]
+            lines += [
+                "| scheme | mean (deg) | 95th percentile (deg) | no-cue disagreement | "
+                "cell-steps |",
+                "|---|---|---|---|---|",
+            ]
+            for d in sec["directions"]:
+                lines.append(
+                    f"| {d['name']} | {d['mean_deg']:.3g} | {d['p95_deg']:.3g} | "
+                    f"{d['no_cue_disagreement']:.4f} | {d['cell_steps']} |"
+                )
         if name == "scaling":
             lines += [
                 "",

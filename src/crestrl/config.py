@@ -27,7 +27,7 @@ from typing import Any, Literal
 import tomli_w
 
 from crestrl.errors import ConfigError
-from crestrl.fields.diffusion import check_stability
+from crestrl.fields.diffusion import check_stability, stability_number
 
 __all__ = [
     "ArrivalConfig",
@@ -51,6 +51,7 @@ __all__ = [
     "estimate_memory",
     "load_config",
     "resolve_config",
+    "with_paper_fields",
 ]
 
 
@@ -235,6 +236,37 @@ class C3aConfig:
         "Whose C3a a follower senses (docs/model.md 2.8): 'all' other NC cells (the paper's "
         "rule), or 'leaders' only (one leader-made field per world; an option outside the "
         "paper for studying why followers do or do not follow).",
+    )
+    scheme: Literal["paper", "coarse", "window"] = _f(
+        "paper",
+        "How the per-cell fields are solved (docs/model.md 2.18). 'paper': eq. 9 on the grid, "
+        "the reference, always used by evaluation and reproduce. 'coarse': a coarser grid "
+        "(coarse_spacing, coarse_substeps), disks held in proportion to the area they cover. "
+        "'window': that coarse far field plus a window of the paper's grid around each sensing "
+        "cell (window_half_width, window_substeps) with the other disks held exactly. The "
+        "cheap schemes are for training (train.paper_fields_fraction).",
+    )
+    coarse_spacing: float = _f(
+        0.25, "Node distance of the coarse field of the cheap schemes.", gt=0.0
+    )
+    coarse_substeps: int = _f(
+        8,
+        "FTCS substeps of the coarse field per particle step (at least 4 D physics.dt / "
+        "coarse_spacing^2 for stability).",
+        min=1,
+        max=MAX_C3A_SUBSTEPS,
+    )
+    window_half_width: int = _f(
+        10,
+        "Scheme 'window': the window spans 2 w + 1 grid nodes a side around the sensing cell.",
+        min=3,
+    )
+    window_substeps: int = _f(
+        50,
+        "Scheme 'window': FTCS substeps of the window per particle step (at least 4 D "
+        "physics.dt / grid.spacing^2 for stability; the paper's dt gives 100).",
+        min=1,
+        max=MAX_C3A_SUBSTEPS,
     )
 
 
@@ -436,6 +468,14 @@ class TrainConfig:
         max=1.0,
     )
     finetune_lr_factor: float = _f(0.2, "Learning-rate factor of the fine-tuning phase.", gt=0.0)
+    paper_fields_fraction: float = _f(
+        0.0,
+        "Multi-fidelity training: the final fraction of total_env_steps trained on the paper's "
+        "C3a fields when c3a.scheme is a cheap one (the fields are carried over); 0 trains on "
+        "c3a.scheme throughout. Evaluation always uses the paper's fields (docs/model.md 2.18).",
+        min=0.0,
+        max=1.0,
+    )
     checkpoint_every: int = _f(500, "Write a checkpoint every this many finished episodes.", min=1)
     log_every: int = _f(
         20_000, "Write scalar logs (CSV, TensorBoard) every this many env steps.", min=1
@@ -794,6 +834,8 @@ def _validate(cfg: Config) -> None:
         check_stability(
             cfg.c3a.diffusivity, cfg.c3a.dt, cfg.grid.spacing, cfg.c3a.decay, name="c3a"
         )
+        if cfg.c3a.scheme != "paper":
+            _validate_cheap_c3a(cfg)
     for kind in ("leaders", "followers"):
         t: CellTypeConfig = getattr(cfg, kind)
         if t.count and t.w_local > 0 and not cfg.c3a.enabled:
@@ -941,6 +983,50 @@ def check_memory(cfg: Config, what: str, **sizes: Any) -> None:
         f"{what} needs about {_gib(total)} of memory ({largest}: {_gib(parts[largest])}), more "
         f"than the {_gib(free)} available; make the run smaller"
     )
+
+
+def _validate_cheap_c3a(cfg: Config) -> None:
+    """The cheap C3a schemes (c3a.scheme 'coarse' or 'window'): what they need, and stability."""
+    c = cfg.c3a
+    key = f"c3a.scheme = {c.scheme!r}"
+    if c.sensing != "others" or c.follower_sources != "all":
+        raise ConfigError(
+            f"{key} needs c3a.sensing = 'others' and c3a.follower_sources = 'all' (it "
+            "approximates the per-cell fields; the ring and the leader-made field read the "
+            "shared field of the paper's grid)"
+        )
+    ratio = cfg.box.size / c.coarse_spacing
+    if abs(ratio - round(ratio)) > 1e-9 or c.coarse_spacing < cfg.grid.spacing:
+        raise ConfigError(
+            f"c3a.coarse_spacing = {c.coarse_spacing:g} must divide box.size = {cfg.box.size:g} "
+            f"into whole intervals and be at least grid.spacing = {cfg.grid.spacing:g}"
+        )
+    steps = [("coarse_substeps", c.coarse_spacing)]
+    if c.scheme == "window":
+        steps.append(("window_substeps", cfg.grid.spacing))
+        n = round(cfg.box.size / cfg.grid.spacing) + 1
+        if 2 * c.window_half_width + 1 > n:
+            raise ConfigError(
+                f"c3a.window_half_width = {c.window_half_width} makes a window wider than the "
+                f"grid ({n} nodes a side); at most {(n - 1) // 2}"
+            )
+    for name, spacing in steps:
+        substeps = getattr(c, name)
+        dt = cfg.physics.dt / substeps
+        if stability_number(c.diffusivity, dt, spacing, c.decay) > 1.0 + 1e-12:
+            least = math.ceil(cfg.physics.dt * (4.0 * c.diffusivity / spacing**2 + c.decay) - 1e-9)
+            raise ConfigError(
+                f"c3a.{name} = {substeps} is unstable: 4 D dt / dx^2 + decay dt = "
+                f"{stability_number(c.diffusivity, dt, spacing, c.decay):.4g} > 1 with dt = "
+                f"physics.dt / {substeps} and dx = {spacing:g}; use at least {least}"
+            )
+
+
+def with_paper_fields(cfg: Config) -> Config:
+    """``cfg`` with the paper's C3a fields (c3a.scheme = 'paper'): what every evaluation runs."""
+    if cfg.c3a.scheme == "paper":
+        return cfg
+    return cfg.replace(c3a=dataclasses.replace(cfg.c3a, scheme="paper"))
 
 
 def _check_point(p: Sequence[float], key: str, size: float, diameter: float) -> None:

@@ -16,10 +16,11 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 
-from crestrl.config import Config
+from crestrl.config import Config, with_paper_fields
 from crestrl.errors import CrestrlError
 from crestrl.io.trajectory import Trajectory
 from crestrl.policies import Policy
@@ -133,8 +134,13 @@ def simulate(
     first_episode: int = 0,
     progress: Callable[[int, EpisodeResult], None] | None = None,
     edit_start: Callable[[World, list[int]], None] | None = None,
+    c3a_fields: Literal["paper", "declared"] = "paper",
 ) -> SimulationResult:
     """Run ``episodes`` episodes (indices ``first_episode ..``) and return them in order.
+
+    Every evaluation and every claim runs here, on the paper's C3a fields: a config that
+    declares a cheap ``c3a.scheme`` (for training) is run with ``c3a.scheme = 'paper'`` unless
+    ``c3a_fields = 'declared'``, which only the measurement of the cheap schemes asks for.
 
     Args:
         save_trajectories: keep the trajectory of the first this many episodes.
@@ -155,7 +161,7 @@ def simulate(
             "there are no C3a frames to record"
         )
     nb = max(1, min(batch, episodes))
-    world = World(config, n_worlds=nb)
+    world = World(config if c3a_fields == "declared" else with_paper_fields(config), n_worlds=nb)
     policy = policy_factory(world)
     results: dict[int, EpisodeResult] = {}
     slot_episode = np.full(nb, -1, dtype=np.int64)

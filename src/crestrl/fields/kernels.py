@@ -181,6 +181,46 @@ def _absorb(d: Array, ny: int, nx: int, p: int, lo: int, zero: Any) -> None:
         east[q] = zero
 
 
+@njit(cache=True, inline="always")
+def _load(C: Array, A: Array, B: Array, p: int, lo: int, zero: Any) -> None:
+    """Copy field ``C`` into buffer ``A`` of the padded layout and clear what the sweep reads.
+
+    Values that no node depends on still go through the loop: keep them finite and normal.
+    The sweep writes whole padded rows 0 .. ny-1 of its output, so only what it reads and
+    nothing writes is cleared: both ghost rows with their padding (the ghost refill writes
+    only their columns -1 .. nx) and A's padding columns; the margins are never read.
+    """
+    ny, nx = C.shape
+    g = lo - 1 - p  # ghost row -1, from its (aligned) ghost column
+    top = g + (ny + 1) * p  # ghost row ny
+    for c in range(p):
+        A[g + c] = zero
+        B[g + c] = zero
+        A[top + c] = zero
+        B[top + c] = zero
+    flat = C.reshape(ny * nx)
+    for iy in range(ny):
+        row = flat[iy * nx : iy * nx + nx]
+        dst = A[lo + iy * p : lo + iy * p + p - 1]  # the row's nodes and its padding
+        for ix in range(nx):
+            dst[ix] = row[ix]
+        for ix in range(nx, p - 1):
+            dst[ix] = zero
+
+
+@njit(cache=True, inline="always")
+def _store(C: Array, newest: Array, p: int, lo: int) -> None:
+    """Copy the nodes of buffer ``newest`` (padded layout) back into field ``C``."""
+    ny, nx = C.shape
+    flat = C.reshape(ny * nx)
+    src_all = newest[lo:]
+    for iy in range(ny):
+        row = flat[iy * nx : iy * nx + nx]
+        src = src_all[iy * p : iy * p + nx]
+        for ix in range(nx):
+            row[ix] = src[ix]
+
+
 # ``fastmath`` here, not only on ``_stencil``: a function inlined with ``inline="always"`` is
 # compiled with its caller's flags, so without it the stencil would get no FMA.
 @njit(cache=True, fastmath=_FASTMATH)
@@ -211,25 +251,7 @@ def _run(
     p, lo, span, _ = _layout(ny, nx, C.itemsize)
     size = (ny + 2) * p + 2 * (_ALIGN // C.itemsize)
     A, B = _buffers(scratch, span, size)
-    # Values that no node depends on still go through the loop: keep them finite and normal.
-    # The sweep writes whole padded rows 0 .. ny-1 of its output, so only what it reads and
-    # nothing writes is cleared: both ghost rows with their padding (the ghost refill writes
-    # only their columns -1 .. nx) and A's padding columns; the margins are never read.
-    g = lo - 1 - p  # ghost row -1, from its (aligned) ghost column
-    top = g + (ny + 1) * p  # ghost row ny
-    for c in range(p):
-        A[g + c] = zero
-        B[g + c] = zero
-        A[top + c] = zero
-        B[top + c] = zero
-    flat = C.reshape(ny * nx)
-    for iy in range(ny):
-        row = flat[iy * nx : iy * nx + nx]
-        dst = A[lo + iy * p : lo + iy * p + p - 1]  # the row's nodes and its padding
-        for ix in range(nx):
-            dst[ix] = row[ix]
-        for ix in range(nx, p - 1):
-            dst[ix] = zero
+    _load(C, A, B, p, lo, zero)
     _hold(A, nodes, count, val)
     for it in range(substeps):
         # Double buffering: even substeps go A -> B, odd ones B -> A.
@@ -245,12 +267,7 @@ def _run(
             if absorbing:
                 _absorb(A, ny, nx, p, lo, zero)
             _hold(A, nodes, count, val)
-    newest = B[lo:] if substeps % 2 == 1 else A[lo:]
-    for iy in range(ny):
-        row = flat[iy * nx : iy * nx + nx]
-        src = newest[iy * p : iy * p + nx]
-        for ix in range(nx):
-            row[ix] = src[ix]
+    _store(C, B if substeps % 2 == 1 else A, p, lo)
 
 
 @njit(cache=True)

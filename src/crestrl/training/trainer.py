@@ -415,6 +415,14 @@ class Trainer:
                 a = agent_config(self.config, name)
                 agent.set_learning_rates(a.actor_lr * scale, a.critic_lr * scale)
 
+    def _apply_fidelity(self, env_steps: int) -> None:
+        """Multi-fidelity: from the last ``train.paper_fields_fraction`` of the budget on, the
+        worlds run the paper's C3a fields (docs/model.md 2.18)."""
+        tc = self.config.train
+        start = (1.0 - tc.paper_fields_fraction) * tc.total_env_steps
+        if tc.paper_fields_fraction > 0 and env_steps >= start:
+            self.env.world.use_paper_fields()
+
     def done(self, started: float) -> bool:
         tc = self.config.train
         if self.c.env_steps >= tc.total_env_steps:
@@ -432,6 +440,7 @@ class Trainer:
         try:
             while not self.done(started):
                 self._apply_finetune()
+                self._apply_fidelity(self.c.env_steps)
                 self.step()
                 if self.c.env_steps >= self.c.next_log:
                     now = time.perf_counter()
@@ -536,12 +545,7 @@ class Trainer:
             "loop.directions": self.directions,
             "loop.ep_return": self.ep_return,
         }
-        if w.c3a is not None:
-            arrays["world.c3a"] = w.c3a
-        if w.c3a_others is not None:
-            arrays["world.c3a_others"] = w.c3a_others
-        if w.c3a_leaders is not None:
-            arrays["world.c3a_leaders"] = w.c3a_leaders
+        arrays.update({f"world.{k}": v for k, v in w.field_arrays().items()})
         for name, op in self.open.items():
             for attr in ("obs", "raw", "reward", "steps", "live"):
                 arrays[f"open.{name}.{attr}"] = getattr(op, attr)
@@ -716,6 +720,7 @@ class Trainer:
         except _READ_ERRORS as exc:
             raise CheckpointError(f"{ck / 'state.npz'} is not readable ({_short(exc)})") from None
         w = self.env.world
+        self._apply_fidelity(int(meta["env_steps"]))  # the fields the checkpoint holds
         w.positions[...] = arrays["world.positions"]
         w.velocities[...] = arrays["world.velocities"]
         w.states[...] = arrays["world.states"]
@@ -723,12 +728,8 @@ class Trainer:
         w.step_count[...] = arrays["world.step_count"]
         w.ended[...] = arrays["world.ended"]
         w._accel_contact[...] = arrays["world.accel_contact"]
-        if w.c3a is not None:
-            w.c3a[...] = arrays["world.c3a"]
-        if w.c3a_others is not None:
-            w.c3a_others[...] = arrays["world.c3a_others"]
-        if w.c3a_leaders is not None:
-            w.c3a_leaders[...] = arrays["world.c3a_leaders"]
+        for k, v in w.field_arrays().items():
+            v[...] = arrays[f"world.{k}"]
         self.env.episode_index[...] = arrays["env.episode_index"]
         self.env.seeds.root = meta["env_seed_root"]
         self.env.seeds.next_episode = meta["env_next_episode"]

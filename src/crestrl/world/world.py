@@ -18,14 +18,16 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from crestrl.config import Config
+from crestrl.config import Config, with_paper_fields
 from crestrl.errors import ConfigError
 from crestrl.fields import kernels as fk
-from crestrl.fields.gradient import UNIT_EPS, ring_gradient, unit
+from crestrl.fields import nested_kernels as nk
+from crestrl.fields.gradient import UNIT_EPS, interpolate, ring_gradient, unit
 from crestrl.fields.grid import Grid
 from crestrl.kinds import ARRIVED, FOLLOWER, LEADER, MOVING, PLACODE, REMOVED
 from crestrl.physics.forces import contact_acceleration_reference
@@ -48,6 +50,10 @@ __all__ = [
 
 
 Array = NDArray[np.float64]
+
+# Arithmetic of the cheap C3a schemes' fields. float64 as on the paper's grid: in float32 a
+# walled-in cell's field stops short of C0 by an ulp and gives it a cue it has not there.
+_CHEAP_DTYPE = np.float64
 
 
 @dataclass(frozen=True)
@@ -177,12 +183,33 @@ class World:
             self._own_groups.append((slice(0, nl), lead_src))
         if self.n_own_c3a > nl:
             self._own_groups.append((slice(nl, nc), None))
-        if cfg.c3a.enabled:
+        # The cheap schemes (c3a.scheme, docs/model.md 2.18): the shared field and one coarse
+        # field per sensing cell on the coarse grid, float32, and for 'window' one window of
+        # the grid per sensing cell with its lower-left node (-1 before its first step).
+        self.c3a_scheme = cfg.c3a.scheme if cfg.c3a.enabled else "paper"
+        self.coarse_grid = Grid(cfg.box.size, cfg.c3a.coarse_spacing)
+        self.c3a_coarse: Array | None = None
+        self.c3a_window: Array | None = None
+        self.c3a_origin: NDArray[np.int64] | None = None
+        # Sources of each own field (n_own, N): every other cell, or for leaders under
+        # c3a.leader_sources = 'leaders' the other leaders.
+        own = np.arange(nc)[: self.n_own_c3a, None]
+        src = np.arange(nc)[None, :]
+        every = cfg.c3a.leader_sources == "all"
+        self._c3a_sources = (own != src) & ((own >= nl) | (src < nl) | every)
+        if cfg.c3a.enabled and self.c3a_scheme == "paper":
             self.c3a = np.zeros((b, *self.grid.shape))
             if cfg.c3a.sensing == "others" and self.n_own_c3a:
                 self.c3a_others = np.zeros((b, self.n_own_c3a, *self.grid.shape))
             if leader_sourced:
                 self.c3a_leaders = np.zeros((b, *self.grid.shape))
+        elif cfg.c3a.enabled:
+            shape = self.coarse_grid.shape
+            width = 2 * cfg.c3a.window_half_width + 1 if self.c3a_scheme == "window" else 0
+            self.c3a = np.zeros((b, *shape), dtype=_CHEAP_DTYPE)
+            self.c3a_coarse = np.zeros((b, self.n_own_c3a, *shape), dtype=_CHEAP_DTYPE)
+            self.c3a_window = np.zeros((b, self.n_own_c3a, width, width), dtype=_CHEAP_DTYPE)
+            self.c3a_origin = np.full((b, self.n_own_c3a, 2), -1, dtype=np.int64)
 
     # ------------------------------------------------------------------ set-up
 
@@ -231,7 +258,53 @@ class World:
             self.c3a_others[idx] = 0.0
         if self.c3a_leaders is not None:
             self.c3a_leaders[idx] = 0.0
+        if self.c3a_coarse is not None:
+            self.c3a_coarse[idx] = 0.0
+        if self.c3a_window is not None and self.c3a_origin is not None:
+            self.c3a_window[idx] = 0.0
+            self.c3a_origin[idx] = -1
         return self.sense()
+
+    def field_arrays(self) -> dict[str, NDArray[Any]]:
+        """The C3a state of the worlds by name (what a checkpoint saves and restores)."""
+        arrays = {
+            "c3a": self.c3a,
+            "c3a_others": self.c3a_others,
+            "c3a_leaders": self.c3a_leaders,
+            "c3a_coarse": self.c3a_coarse,
+            "c3a_window": self.c3a_window,
+            "c3a_origin": self.c3a_origin,
+        }
+        return {k: v for k, v in arrays.items() if v is not None}
+
+    def use_paper_fields(self) -> None:
+        """Switch a cheap C3a scheme to the paper's fields, carrying the fields over.
+
+        Each coarse field is interpolated onto the grid and its window pasted in; from the next
+        step on the world runs eq. 9 on the grid (multi-fidelity training, docs/model.md 2.18).
+        """
+        if self.c3a_scheme == "paper":
+            return
+        assert self.c3a is not None and self.c3a_coarse is not None
+        assert self.c3a_window is not None and self.c3a_origin is not None
+        cfg = self.config = with_paper_fields(self.config)
+        n, hc = self.grid.n, float(self.coarse_grid.spacing)
+        iy, ix = np.divmod(np.arange(n * n), n)
+        nodes = np.stack([ix, iy], axis=1) * float(self.grid.spacing)
+        nb, n_own = self.n_worlds, self.n_own_c3a
+        shared = np.stack([interpolate(self.c3a[b], nodes, hc).reshape(n, n) for b in range(nb)])
+        others = np.zeros((nb, n_own, n, n))
+        width = self.c3a_window.shape[2]
+        for b in range(nb):
+            for f in range(n_own):
+                others[b, f] = interpolate(self.c3a_coarse[b, f], nodes, hc).reshape(n, n)
+                oy, ox = self.c3a_origin[b, f]
+                if width and oy >= 0:
+                    others[b, f, oy : oy + width, ox : ox + width] = self.c3a_window[b, f]
+        self.c3a = shared
+        self.c3a_others = others if cfg.c3a.sensing == "others" and n_own else None
+        self.c3a_coarse = self.c3a_window = self.c3a_origin = None
+        self.c3a_scheme = "paper"
 
     def remove_cells(self, worlds: Sequence[int], cells: Sequence[int] | NDArray[np.int64]) -> None:
         """Take NC cells ``cells`` out of worlds ``worlds`` (state ``REMOVED``), e.g. before step 0.
@@ -374,7 +447,7 @@ class World:
         self.step_count[running] += 1
         arrived = self._apply_arrival(running)
         if self.c3a is not None:
-            self._advance_c3a(np.flatnonzero(running))
+            self.advance_c3a(np.flatnonzero(running))
         done = np.all((self.arrival_step >= 0) | ~self._required, axis=1)
         terminated = running & done
         truncated = running & ~done & (self.step_count >= cfg.episode.max_steps)
@@ -430,8 +503,13 @@ class World:
                 self._accel_contact[worlds] = self._contact(worlds)
         return hit
 
-    def _advance_c3a(self, idx: NDArray[np.int64]) -> None:
-        """FTCS substeps of C3a in worlds ``idx`` with every non-removed cell held as a source."""
+    def advance_c3a(self, idx: NDArray[np.int64]) -> None:
+        """One particle step of C3a in worlds ``idx``, every non-removed cell held as a source
+        at its current position (called by :meth:`step`; a replay of recorded positions calls
+        it directly)."""
+        if self.c3a_scheme != "paper":
+            self._advance_cheap_c3a(idx)
+            return
         cfg = self.config.c3a
         assert self.c3a is not None
         nc = self.n_cells
@@ -490,6 +568,59 @@ class World:
                 if not whole:
                     self.c3a_others[b, own] = sub
 
+    def _advance_cheap_c3a(self, idx: NDArray[np.int64]) -> None:
+        """The cheap schemes: every world and sensing cell in one compiled call."""
+        cfg = self.config.c3a
+        assert self.c3a is not None and self.c3a_coarse is not None
+        assert self.c3a_window is not None and self.c3a_origin is not None
+        nc = self.n_cells
+        run = np.zeros(self.n_worlds, dtype=bool)
+        run[idx] = True
+        secreting = self.states[:, :nc] != REMOVED
+        positions = np.ascontiguousarray(self.positions[:, :nc])
+        hc = float(self.coarse_grid.spacing)
+        dt_c = self.config.physics.dt / cfg.coarse_substeps
+        dt_w = self.config.physics.dt / cfg.window_substeps
+        common: dict[str, Any] = {
+            "radius": self.config.cells.diameter / 2,
+            "value": cfg.source_value,
+            "absorbing": cfg.boundary == "absorbing",
+        }
+        nk.advance_coarse(
+            positions,
+            secreting & run[:, None],
+            run,
+            self.c3a,
+            coarse_spacing=hc,
+            r=cfg.diffusivity * dt_c / hc**2,
+            decay_dt=cfg.decay * dt_c,
+            substeps=cfg.coarse_substeps,
+            **common,
+        )
+        if not self.n_own_c3a:
+            return
+        # Only moving cells sense: the fields of arrived cells stay as they were on arrival.
+        advance = (self.states[:, : self.n_own_c3a] == MOVING) & run[:, None]
+        nk.advance_nested(
+            positions,
+            secreting,
+            advance,
+            self._c3a_sources,
+            self.c3a_coarse,
+            self.c3a_window,
+            self.c3a_origin,
+            n=self.grid.n,
+            spacing=float(self.grid.spacing),
+            coarse_spacing=hc,
+            r_coarse=cfg.diffusivity * dt_c / hc**2,
+            decay_coarse=cfg.decay * dt_c,
+            r_window=cfg.diffusivity * dt_w / float(self.grid.spacing) ** 2,
+            decay_window=cfg.decay * dt_w,
+            coarse_substeps=cfg.coarse_substeps,
+            window_substeps=cfg.window_substeps,
+            **common,
+        )
+
     # ------------------------------------------------------------------ sensing
 
     def sdf1_gradient(self, points: Array) -> Array:
@@ -527,7 +658,18 @@ class World:
         absorbing = cfg.c3a.boundary == "absorbing"
         n_own = self.n_own_c3a
         pos3 = pos.reshape(nb, nc, 2)
-        if self.c3a is not None and n_own:
+        if self.c3a_coarse is not None and n_own:
+            assert self.c3a_window is not None and self.c3a_origin is not None
+            g_c3[:, :n_own] = nk.nested_gradient(
+                self.c3a_coarse,
+                self.c3a_window,
+                self.c3a_origin,
+                np.ascontiguousarray(pos3[:, :n_own]),
+                cfg.grid.spacing,
+                float(self.coarse_grid.spacing),
+                absorbing,
+            )
+        elif self.c3a is not None and n_own:
             own_pos = np.ascontiguousarray(pos3[:, :n_own]).reshape(nb * n_own, 2)
             if self.c3a_others is not None:
                 g = fk.gradient_at_each_nb(
