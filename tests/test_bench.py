@@ -37,7 +37,7 @@ def test_smoke_bench_writes_every_key_and_the_table(tmp_path):
         for key in keys:
             assert key in result, key
     # Every section ran its real code path.
-    assert [result["sections"][s]["status"] for s in bench.SECTIONS] == ["ok"] * 5
+    assert [result["sections"][s]["status"] for s in bench.SECTIONS] == ["ok"] * len(bench.SECTIONS)
     for key in REQUIRED_KEYS[:5]:
         assert isinstance(result[key], float) and result[key] > 0, key
     assert isinstance(result["scaling_exponent_cells"], float)  # no bound: smoke samples are few
@@ -64,6 +64,13 @@ def test_smoke_bench_writes_every_key_and_the_table(tmp_path):
     video = result["sections"]["video"]
     assert [r["unit"] for r in video["rows"]] == ["frames/s"] * 5
     assert result["video_frames_per_second"] > 0 and result["video_speedup_vs_matplotlib"] > 0
+    collective = result["sections"]["collective"]
+    setups = {(r["scenario"], r["setup"]) for r in collective["rows"]}
+    assert setups == {(sc, k) for sc in bench.COLLECTIVE_SCENARIOS for k in bench.C3A_SETUPS}
+    assert result["collective_train_speedup"] > 0 and result["c3a_direction_error_deg"] >= 0
+    assert set(result["c3a_direction_errors_deg"]) == {
+        f"{sc}/{k}" for sc in bench.COLLECTIVE_SCENARIOS for k in bench.C3A_SETUPS if k != "paper"
+    }
     md = (out / "bench.md").read_text()
     assert md.startswith("# crestrl bench (smoke)")
     for title in bench.TITLES.values():
