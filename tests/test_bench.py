@@ -69,7 +69,10 @@ def test_smoke_bench_writes_every_key_and_the_table(tmp_path):
     assert setups == {(sc, k) for sc in bench.COLLECTIVE_SCENARIOS for k in bench.C3A_SETUPS}
     assert result["collective_train_speedup"] > 0 and result["c3a_direction_error_deg"] >= 0
     assert set(result["c3a_direction_errors_deg"]) == {
-        f"{sc}/{k}" for sc in bench.COLLECTIVE_SCENARIOS for k in bench.C3A_SETUPS if k != "paper"
+        f"{sc}/{k}"
+        for sc in bench.COLLECTIVE_SCENARIOS
+        for k in bench.C3A_SETUPS
+        if k != "paper fields"
     }
     md = (out / "bench.md").read_text()
     assert md.startswith("# crestrl bench (smoke)")

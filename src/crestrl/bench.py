@@ -1025,11 +1025,11 @@ COLLECTIVE_SCENARIOS = ("leaders_coa", "leaders_followers")
 #: The C3a set-ups timed side by side: the paper's fields and each cheap scheme
 #: (docs/model.md 2.18), as config overrides.
 C3A_SETUPS: dict[str, tuple[str, ...]] = {
-    "paper": (),
-    "coarse": ("c3a.scheme=coarse",),
-    "window": ("c3a.scheme=window",),
+    "paper fields": (),
+    "coarse fields": ("c3a.scheme=coarse",),
+    "window fields": ("c3a.scheme=window",),
     # The compiled learners (leader_agent.backend, equal to torch up to float32 rounding).
-    "window, numba learners": (
+    "window fields, numba learners": (
         "c3a.scheme=window",
         "leader_agent.backend=numba",
         "follower_agent.backend=numba",
@@ -1037,7 +1037,7 @@ C3A_SETUPS: dict[str, tuple[str, ...]] = {
 }
 #: The declared training set-up that ``collective_train_speedup`` and
 #: ``c3a_direction_error_deg`` report (its c3a keys at their defaults).
-TRAINING_SETUP = "window, numba learners"
+TRAINING_SETUP = "window fields, numba learners"
 #: Training as the scenario declares it, with updates from the first rounds and no budget end.
 COLLECTIVE_TRAIN = (
     "leader_agent.learning_starts=500",
@@ -1087,7 +1087,7 @@ def _collective_training(
                 worlds = [f"train.n_worlds={s.collective_worlds}"] if s.collective_worlds else []
                 runners = {}
                 for name, sets in C3A_SETUPS.items():
-                    progress(f"collective: {scenario}, {name} fields, warming up")
+                    progress(f"collective: {scenario}, {name}, warming up")
                     runners[name] = _collective_runner(
                         Path(tmp) / f"{scenario}-{name}",
                         scenario,
@@ -1102,7 +1102,7 @@ def _collective_training(
                 for name in C3A_SETUPS:
                     rows.append(
                         _row(
-                            f"{scenario}, training, {name} fields, one thread",
+                            f"{scenario}, training, {name}, one thread",
                             "world steps/s",
                             t[name],
                             scenario=scenario,
@@ -1111,13 +1111,13 @@ def _collective_training(
                         )
                     )
                 for name in C3A_SETUPS:
-                    if name == "paper":
+                    if name == "paper fields":
                         continue
                     ratios.append(
                         _ratio(
                             f"{scenario}: {name} / paper fields (training world steps/s)",
                             t[name],
-                            t["paper"],
+                            t["paper fields"],
                         )
                     )
                     speedups[f"{scenario}/{name}"] = ratios[-1]["median"]
@@ -1163,7 +1163,7 @@ def _collective_directions(
                 got = compare(rec, replay(load_config(scenario, list(sets)), rec))
                 rows.append(
                     {
-                        "name": f"{scenario}, {name} fields: sensed C3a direction vs paper",
+                        "name": f"{scenario}, {name}: sensed C3a direction vs paper fields",
                         "scenario": scenario,
                         "setup": name,
                         **got,
