@@ -158,5 +158,8 @@ def test_cheap_schemes_refuse_what_they_cannot_do(sets, fragment):
 
 
 def test_paper_scheme_ignores_the_cheap_keys():
-    cfg = load_config("leaders_coa", ["c3a.coarse_substeps=1"])
+    cfg = load_config("leaders_coa", ["c3a.coarse_substeps=1", "c3a.coarse_spacing=0.3"])
     assert cfg.c3a.scheme == "paper"
+    world = World(cfg)
+    assert world.c3a is not None and world.c3a.shape == (1, 101, 101)
+    assert world.c3a_coarse is None

@@ -184,10 +184,11 @@ class World:
         if self.n_own_c3a > nl:
             self._own_groups.append((slice(nl, nc), None))
         # The cheap schemes (c3a.scheme, docs/model.md 2.18): the shared field and one coarse
-        # field per sensing cell on the coarse grid, float32, and for 'window' one window of
-        # the grid per sensing cell with its lower-left node (-1 before its first step).
+        # field per sensing cell on the coarse grid, and for 'window' one window of the grid
+        # per sensing cell with its lower-left node (-1 before its first step).
         self.c3a_scheme = cfg.c3a.scheme if cfg.c3a.enabled else "paper"
-        self.coarse_grid = Grid(cfg.box.size, cfg.c3a.coarse_spacing)
+        cheap = self.c3a_scheme != "paper"
+        self.coarse_grid = Grid(cfg.box.size, cfg.c3a.coarse_spacing) if cheap else self.grid
         self.c3a_coarse: Array | None = None
         self.c3a_window: Array | None = None
         self.c3a_origin: NDArray[np.int64] | None = None
