@@ -18,11 +18,12 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields
+from typing import Literal
 
 import numpy as np
 
 from crestrl._numba_setup import use_simulator_threads
-from crestrl.config import Config
+from crestrl.config import Config, with_paper_fields
 from crestrl.errors import CrestrlError
 from crestrl.io.trajectory import Trajectory
 from crestrl.policies import Policy
@@ -158,8 +159,13 @@ def simulate(
     first_episode: int = 0,
     progress: Callable[[int, EpisodeResult], None] | None = None,
     edit_start: Callable[[World, list[int]], None] | None = None,
+    c3a_fields: Literal["paper", "declared"] = "paper",
 ) -> SimulationResult:
     """Run ``episodes`` episodes (indices ``first_episode ..``) and return them in order.
+
+    Every evaluation and every claim runs here, on the paper's C3a fields: a config that
+    declares a cheap ``c3a.scheme`` (for training) is run with ``c3a.scheme = 'paper'`` unless
+    ``c3a_fields = 'declared'``, which only the measurement of the cheap schemes asks for.
 
     Args:
         save_trajectories: keep the trajectory of the first this many episodes.
@@ -180,7 +186,9 @@ def simulate(
         progress=progress,
         edit_start=edit_start,
     )
-    return simulate_cases(config, [case], c3a_every=c3a_every, field_stride=field_stride)[0]
+    return simulate_cases(
+        config, [case], c3a_every=c3a_every, field_stride=field_stride, c3a_fields=c3a_fields
+    )[0]
 
 
 def _rows(s: Sensing, lo: int, hi: int) -> Sensing:
@@ -194,6 +202,7 @@ def simulate_cases(
     *,
     c3a_every: int = 0,
     field_stride: int = 2,
+    c3a_fields: Literal["paper", "declared"] = "paper",
 ) -> list[SimulationResult]:
     """Run several cases of one config together, as worlds of one batched world.
 
@@ -219,16 +228,20 @@ def simulate_cases(
     if not cases:
         return []
     with use_simulator_threads(config.train.sim_threads, c3a=config.c3a.enabled):
-        return _simulate_cases(config, list(cases), c3a_every, field_stride)
+        return _simulate_cases(config, list(cases), c3a_every, field_stride, c3a_fields)
 
 
 def _simulate_cases(
-    config: Config, cases: list[Case], c3a_every: int, field_stride: int
+    config: Config,
+    cases: list[Case],
+    c3a_every: int,
+    field_stride: int,
+    c3a_fields: Literal["paper", "declared"],
 ) -> list[SimulationResult]:
     sizes = [max(1, min(c.batch, c.episodes)) for c in cases]
     offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int).tolist()
     nb = offsets[-1]
-    world = World(config, n_worlds=nb)
+    world = World(config if c3a_fields == "declared" else with_paper_fields(config), n_worlds=nb)
     policies = [c.policy_factory(world) for c in cases]
     slot_case = np.repeat(np.arange(len(cases)), sizes)
     results: list[dict[int, EpisodeResult]] = [{} for _ in cases]
