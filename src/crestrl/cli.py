@@ -81,6 +81,24 @@ def _add_config_args(p: argparse.ArgumentParser) -> None:
 _CONFIG_SEED = "root seed (default: the config's seed)"
 
 
+def _add_ray_args(p: argparse.ArgumentParser, *, listen: bool) -> None:
+    p.add_argument(
+        "--address",
+        default=None,
+        metavar="HOST:PORT",
+        help="run on the Ray cluster started with `ray start --head` there (default: an "
+        "embedded Ray on this machine, listening on 127.0.0.1 only)",
+    )
+    if listen:
+        p.add_argument(
+            "--listen",
+            default=None,
+            metavar="ADDR",
+            help="start the embedded Ray with this machine's address ADDR so other machines "
+            "can join it; it then accepts unauthenticated connections from the network",
+        )
+
+
 def _shared(
     *,
     force: str,
@@ -170,6 +188,21 @@ def build_parser() -> argparse.ArgumentParser:
     _add_set_arg(tr, "--set train.total_env_steps=200000")
     tr.add_argument("--out", type=Path, help="run directory to create")
     tr.add_argument("--resume", type=Path, metavar="RUN", help="continue RUN from its checkpoint")
+    tr.add_argument(
+        "--rollout-workers",
+        type=_positive_int,
+        default=None,
+        metavar="N",
+        help="collect transitions with N Ray actors, each stepping train.n_worlds worlds with "
+        "the latest actor weights, while this process learns (needs the 'ray' extra)",
+    )
+    tr.add_argument(
+        "--deterministic",
+        action="store_true",
+        help="with --rollout-workers: rounds in lock step, so the same seed and N give the "
+        "same run (slower: the learner waits for every worker)",
+    )
+    _add_ray_args(tr, listen=False)
 
     ev = sub.add_parser(
         "evaluate",
@@ -185,6 +218,72 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("run", metavar="RUN", type=Path, help="a run directory made by crestrl train")
     ev.add_argument("--episodes", type=_positive_int, default=10000, help="episodes (10000)")
     ev.add_argument("--out", type=Path, default=None, help="output directory (RUN/eval)")
+
+    sw = sub.add_parser(
+        "sweep",
+        parents=[
+            _shared(
+                force="start over: delete what DIR holds (finished runs included)",
+                seed=(None, "root seed the run seeds are spawned from (default: the config's)"),
+            )
+        ],
+        help="train and evaluate every combination of a grid of config values, K seeds each",
+        description="Train and evaluate CONFIG for every combination of the --grid values, "
+        "with K seeds each (spawned from the root seed with numpy's SeedSequence). Each run is "
+        "a normal run directory DIR/runs/cCCC_sSS with its resolved config and evaluation; "
+        "DIR/sweep.csv has one row per run, DIR/sweep.md the mean and spread over seeds and "
+        "DIR/sweep.png each metric against each swept key. Running the same command again "
+        "(or --resume) continues a killed sweep without redoing finished runs. See "
+        "docs/distributed.md.",
+    )
+    sw.add_argument(
+        "config",
+        metavar="CONFIG",
+        nargs="?",
+        help="a scenario TOML file or a bundled scenario name; omit with --resume",
+    )
+    _add_set_arg(sw, "--set train.total_env_steps=200000")
+    sw.add_argument(
+        "--grid",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=V1,V2,...",
+        help="values of one config key to sweep (TOML syntax, bare words allowed); repeatable, "
+        "every combination runs, e.g. --grid leaders.w_local=0,0.5,1",
+    )
+    sw.add_argument(
+        "--seeds", type=_positive_int, default=1, metavar="K", help="seeds per combination (1)"
+    )
+    sw.add_argument("--out", type=Path, required=True, metavar="DIR", help="sweep directory")
+    sw.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the sweep in DIR (CONFIG and --grid may then be left out)",
+    )
+    sw.add_argument(
+        "--eval-episodes",
+        type=_positive_int,
+        default=1000,
+        help="evaluation episodes of every run (1000)",
+    )
+    sw.add_argument(
+        "--eval-seed", type=_nonneg_int, default=2020, help="seed of the evaluation starts (2020)"
+    )
+    sw.add_argument(
+        "--executor",
+        choices=("local", "ray"),
+        default="local",
+        help="local: a pool of --jobs processes (default); ray: Ray Tune trials on an embedded "
+        "Ray or on the cluster at --address (needs the 'ray' extra)",
+    )
+    sw.add_argument(
+        "--jobs",
+        type=_positive_int,
+        default=None,
+        metavar="N",
+        help="runs at once with --executor local (default: the CPUs / the CPUs a run uses)",
+    )
+    _add_ray_args(sw, listen=True)
 
     demo = sub.add_parser(
         "demo",
@@ -389,13 +488,24 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 def _cmd_train(args: argparse.Namespace) -> int:
     from crestrl.commands.runs import train_command
 
+    distributed = args.rollout_workers is not None
+    if not distributed and (args.address is not None or args.deterministic):
+        raise CrestrlError("--address and --deterministic are options of --rollout-workers N")
     if args.resume is not None:
         if args.config or args.out or args.overrides or args.seed is not None or args.force:
             raise CrestrlError(
                 "--resume RUN takes no CONFIG, --out, --set, --seed or --force: the run's own "
                 "config.toml is used"
             )
+        if distributed:
+            raise CrestrlError(
+                "--resume continues a run in this process; --rollout-workers starts new runs only"
+            )
         return train_command(None, args.resume, resume=True, progress=not args.quiet)
+    if distributed:
+        from crestrl.experiments.executors import require_ray
+
+        require_ray("--rollout-workers")
     if not args.config or args.out is None:
         raise CrestrlError("train needs CONFIG and --out RUN (or --resume RUN)")
     from crestrl.config import check_memory, load_config
@@ -406,9 +516,58 @@ def _cmd_train(args: argparse.Namespace) -> int:
     config = load_config(args.config, overrides)
     check_memory(config, "train", worlds=config.train.n_worlds, training=True)
     _check_out(args.out, args.force)
+    if distributed:
+        from crestrl.commands.runs import distributed_train_command
+
+        return distributed_train_command(
+            config,
+            args.out,
+            workers=args.rollout_workers,
+            address=args.address,
+            deterministic=args.deterministic,
+            force=args.force,
+            progress=not args.quiet,
+            command=_command_line(),
+        )
     return train_command(
         config, args.out, force=args.force, progress=not args.quiet, command=_command_line()
     )
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from crestrl.commands.runs import sweep_command
+    from crestrl.config import load_config
+    from crestrl.experiments.executors import available_cpus, make_executor
+    from crestrl.experiments.sweep import make_spec, plan_sweep, prepare_out
+
+    spec = None
+    if args.config is None:
+        if not args.resume:
+            raise CrestrlError("sweep needs CONFIG and --grid KEY=V1,V2,... (or --resume)")
+        if args.grid or args.overrides or args.seed is not None:
+            raise CrestrlError("--resume without CONFIG takes no --grid, --set or --seed")
+    else:
+        overrides = list(args.overrides)
+        if args.seed is not None:
+            overrides.append(f"seed={args.seed}")
+        spec = make_spec(
+            load_config(args.config, overrides),
+            args.grid,
+            seeds=args.seeds,
+            eval_episodes=args.eval_episodes,
+            eval_seed=args.eval_seed,
+            source=str(args.config),
+        )
+        plan_sweep(spec)  # every combination validated before DIR is looked at
+    jobs = args.jobs
+    if args.executor == "ray" or args.jobs is not None:
+        executor = make_executor(args.executor, jobs=jobs, address=args.address, listen=args.listen)
+    spec = prepare_out(args.out, spec, force=args.force, resume=args.resume)
+    if args.executor == "local" and jobs is None:
+        # as many runs at once as the CPUs hold, each with the CPUs its config uses
+        jobs = max(1, available_cpus() // max(t.cpus for t in plan_sweep(spec)))
+    executor = make_executor(args.executor, jobs=jobs, address=args.address, listen=args.listen)
+    return sweep_command(spec, args.out, executor, force=args.force, progress=not args.quiet)
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
@@ -565,6 +724,7 @@ COMMANDS: dict[str, Any] = {
     "simulate": _cmd_simulate,
     "train": _cmd_train,
     "evaluate": _cmd_evaluate,
+    "sweep": _cmd_sweep,
     "demo": _cmd_demo,
     "render": _cmd_render,
     "reproduce": _cmd_reproduce,

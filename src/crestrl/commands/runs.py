@@ -3,6 +3,7 @@ their locks, what is written into them and what is printed."""
 
 from __future__ import annotations
 
+import math
 import os
 import zipfile
 from contextlib import nullcontext
@@ -436,4 +437,42 @@ def _evaluate_command(
     print(line)
     where = shown_as if shown_as is not None else out
     print(f"summary: {where / 'summary.json'}; figures: {where}")
+    return 0
+
+
+def sweep_command(
+    spec: Any,
+    out: Path,
+    executor: Any,
+    *,
+    force: bool = False,
+    progress: bool = True,
+) -> int:
+    """``crestrl sweep``: run the missing runs of ``spec`` into ``out`` and aggregate them."""
+    from crestrl.experiments.sweep import run_sweep
+
+    bar: list[tqdm[Any]] = []
+    combos = math.prod(len(a.values) for a in spec.grid)
+
+    def start(total: int, skipped: int) -> None:
+        where = executor.name + (f", {executor.jobs} jobs" if executor.name == "local" else "")
+        print(
+            f"sweep: {total} runs ({combos} combinations x {spec.seeds} seeds); {skipped} "
+            f"finished before (skipped), {total - skipped} to run ({where})"
+        )
+        bar.append(tqdm(total=total - skipped, desc="sweep", unit="run", disable=not progress))
+
+    def done(result: Any) -> None:
+        bar[0].update(1)
+
+    try:
+        outcome = run_sweep(spec, out, executor, force=force, on_done=done, on_start=start)
+    finally:
+        for b in bar:
+            b.close()
+    print(
+        f"{outcome.ran} runs done in {outcome.seconds:.1f} s, {outcome.skipped} finished "
+        f"before; {outcome.runs} runs on {len(outcome.nodes)} node(s) -> "
+        f"{', '.join(str(p) for p in outcome.written)}"
+    )
     return 0

@@ -1,0 +1,466 @@
+"""Run many independent jobs at once: a local process pool or Ray (an optional extra).
+
+A :class:`Job` is a top-level function with picklable arguments, the CPUs it needs and the keys
+of the jobs that must finish before it starts. An executor runs a list of them and returns one
+:class:`JobResult` per job, keyed by the job's key::
+
+    executor = make_executor("local", jobs=4)         # or "ray", address=..., listen=...
+    results = executor.run([Job("a", f, (1,)), Job("b", g, after=("a",))], on_done=print)
+
+Every job runs with its numba and torch threads set to its CPUs (:func:`limit_threads`), so
+the same job gives the same numbers whichever executor ran it, and reads its context
+(executor, node, CPUs) from :func:`current_job`.
+
+- ``local``: a :class:`concurrent.futures.ProcessPoolExecutor` of ``jobs`` worker processes
+  started with ``spawn`` (fresh interpreters: nothing of the parent's numba or torch thread
+  pools is inherited), each job submitted once its dependencies have finished.
+- ``ray``: Ray on this machine (embedded, listening on 127.0.0.1 only: :func:`ray_session`) or
+  on the cluster at ``address``. Independent jobs with a ``storage`` folder run as the trials
+  of a Ray Tune ``Tuner``, restored from that folder when a killed run is started again
+  (finished trials are not run again); otherwise each job is a Ray task whose dependencies are
+  passed as object references, so Ray starts it when they are done.
+
+A job that raises stops the run: jobs not yet started are cancelled and the error propagates.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import multiprocessing
+import os
+import socket
+import sys
+import time
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from crestrl.errors import CrestrlError
+
+__all__ = [
+    "EXECUTORS",
+    "Executor",
+    "Job",
+    "JobContext",
+    "JobResult",
+    "LocalExecutor",
+    "RayExecutor",
+    "available_cpus",
+    "current_job",
+    "limit_threads",
+    "make_executor",
+    "ray_session",
+    "require_ray",
+]
+
+EXECUTORS = ("local", "ray")
+RAY_INSTALL = "pip install 'crestrl[ray]'"
+
+
+@dataclass(frozen=True)
+class Job:
+    """One unit of work: ``fn(*args, **kwargs)`` once the jobs named in ``after`` finished."""
+
+    key: str
+    fn: Callable[..., Any]
+    args: tuple[Any, ...] = ()
+    kwargs: Mapping[str, Any] = field(default_factory=dict)
+    cpus: int = 1
+    after: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class JobResult:
+    """What a job returned, where it ran and how long it took (seconds of wall time)."""
+
+    key: str
+    value: Any
+    executor: str
+    node: str
+    seconds: float
+
+
+@dataclass(frozen=True)
+class JobContext:
+    """The job running in this process: its key, executor, node id and CPUs."""
+
+    key: str
+    executor: str
+    node: str
+    cpus: int
+
+
+_CURRENT: list[JobContext] = []
+
+
+def current_job() -> JobContext | None:
+    """The context of the job this process is running, or None outside a job."""
+    return _CURRENT[-1] if _CURRENT else None
+
+
+def available_cpus() -> int:
+    """CPUs this process may run on (its affinity mask where the OS has one)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def limit_threads(cpus: int) -> None:
+    """Let numba, torch and OpenMP use ``cpus`` threads in this process (and its children).
+
+    A job given one CPU that runs numba's parallel kernels or torch on every core of the node
+    slows every other job on it; this also makes a job's thread counts, hence its numbers,
+    the same on every executor.
+    """
+    n = max(1, int(cpus))
+    os.environ["OMP_NUM_THREADS"] = str(n)
+    import numba
+
+    numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
+    if "torch" in sys.modules or _has_torch():
+        import torch
+
+        torch.set_num_threads(n)
+
+
+def _has_torch() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("torch") is not None
+
+
+def _local_node() -> str:
+    return f"local:{socket.gethostname()}"
+
+
+def _ray_node() -> str:
+    import ray
+
+    return str(ray.get_runtime_context().get_node_id())
+
+
+def _call(job: Job, executor: str, *_dependencies: Any) -> tuple[Any, str, float]:
+    """Run ``job`` under its thread limit and context; (value, node, seconds)."""
+    node = _ray_node() if executor == "ray" else _local_node()
+    limit_threads(job.cpus)
+    _CURRENT.append(JobContext(job.key, executor, node, job.cpus))
+    start = time.perf_counter()
+    try:
+        value = job.fn(*job.args, **dict(job.kwargs))
+    finally:
+        _CURRENT.pop()
+    return value, node, time.perf_counter() - start
+
+
+def _check_jobs(jobs: Sequence[Job]) -> list[Job]:
+    """The jobs in an order where every job comes after its dependencies; refuses unknown or
+    repeated keys and cycles."""
+    by_key: dict[str, Job] = {}
+    for job in jobs:
+        if job.key in by_key:
+            raise ValueError(f"two jobs have the key {job.key!r}")
+        by_key[job.key] = job
+    order: list[Job] = []
+    state: dict[str, int] = {}  # 1: visiting, 2: placed
+
+    def visit(job: Job, chain: tuple[str, ...]) -> None:
+        if state.get(job.key) == 2:
+            return
+        if state.get(job.key) == 1:
+            raise ValueError(f"jobs depend on each other in a cycle: {' -> '.join(chain)}")
+        state[job.key] = 1
+        for dep in job.after:
+            if dep not in by_key:
+                raise ValueError(f"job {job.key!r} waits for {dep!r}, which is not a job")
+            visit(by_key[dep], (*chain, dep))
+        state[job.key] = 2
+        order.append(job)
+
+    for job in jobs:
+        visit(job, (job.key,))
+    return order
+
+
+OnDone = Callable[[JobResult], None]
+
+
+class Executor:
+    """Runs jobs; see the module docstring. ``name`` is recorded with every result."""
+
+    name = "executor"
+
+    def run(
+        self,
+        jobs: Sequence[Job],
+        on_done: OnDone | None = None,
+        *,
+        storage: Path | None = None,
+    ) -> dict[str, JobResult]:
+        """Run ``jobs`` (dependencies first), calling ``on_done`` in the driver as each one
+        finishes; ``storage``: a folder an executor may keep its own state in (Ray Tune's
+        experiment, for resuming), ignored by the others."""
+        raise NotImplementedError
+
+
+class LocalExecutor(Executor):
+    """A pool of ``jobs`` spawned worker processes on this machine."""
+
+    name = "local"
+
+    def __init__(self, jobs: int | None = None) -> None:
+        self.jobs = max(1, jobs if jobs is not None else available_cpus())
+
+    def run(
+        self,
+        jobs: Sequence[Job],
+        on_done: OnDone | None = None,
+        *,
+        storage: Path | None = None,
+    ) -> dict[str, JobResult]:
+        order = _check_jobs(jobs)
+        results: dict[str, JobResult] = {}
+        if not order:
+            return results
+        ctx = multiprocessing.get_context("spawn")
+        waiting = list(order)
+        running: dict[Future[tuple[Any, str, float]], Job] = {}
+        with ProcessPoolExecutor(max_workers=min(self.jobs, len(order)), mp_context=ctx) as pool:
+            try:
+                while waiting or running:
+                    for job in [j for j in waiting if all(d in results for d in j.after)]:
+                        waiting.remove(job)
+                        running[pool.submit(_call, job, self.name)] = job
+                    finished, _ = wait(running, return_when=FIRST_COMPLETED)
+                    for fut in finished:
+                        job = running.pop(fut)
+                        value, node, seconds = fut.result()
+                        results[job.key] = JobResult(job.key, value, self.name, node, seconds)
+                        if on_done is not None:
+                            on_done(results[job.key])
+            except BaseException:
+                for fut in running:
+                    fut.cancel()
+                pool.shutdown(wait=False, cancel_futures=True)
+                raise
+        return results
+
+
+# ----------------------------------------------------------------------------- Ray
+
+
+def require_ray(what: str = "--executor ray") -> Any:
+    """The ``ray`` module, or a one-line :class:`CrestrlError` saying how to install it."""
+    try:
+        import ray
+    except ImportError:
+        raise CrestrlError(f"{what} needs Ray, an optional extra: {RAY_INSTALL}") from None
+    return ray
+
+
+#: Environment of an embedded Ray: no usage statistics sent anywhere, and (Ray's switch for
+#: clusters) the node's address resolved to the loopback one rather than the external one, so
+#: that every Ray server binds 127.0.0.1; trials keep the driver's working directory.
+_EMBEDDED_ENV = {
+    "RAY_USAGE_STATS_ENABLED": "0",
+    "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0",
+    "RAY_CHDIR_TO_TRIAL_DIR": "0",
+    "TUNE_DISABLE_AUTO_CALLBACK_LOGGERS": "1",
+}
+_CLUSTER_ENV = {"RAY_USAGE_STATS_ENABLED": "0", "RAY_CHDIR_TO_TRIAL_DIR": "0"}
+
+
+@contextlib.contextmanager
+def ray_session(
+    *,
+    address: str | None = None,
+    listen: str | None = None,
+    num_cpus: int | None = None,
+) -> Iterator[Any]:
+    """Connect to Ray for the block and disconnect after it; yields the ``ray`` module.
+
+    - neither: start Ray embedded in this process, with ``num_cpus`` CPUs (default all), its
+      servers listening on 127.0.0.1 only and no dashboard;
+    - ``address`` (``HOST:PORT`` of ``ray start --head``, or ``auto``): join that cluster;
+    - ``listen`` (an address of this machine): start Ray embedded with that node address, so
+      that other machines can join it with ``ray start --address``; its servers then accept
+      connections from the network, without authentication (see docs/distributed.md).
+
+    A Ray already connected in this process (a test's cluster) is used as it is and left
+    running.
+    """
+    ray = require_ray()
+    if address is not None and listen is not None:
+        raise CrestrlError("--address joins a running cluster and --listen starts one; give one")
+    if ray.is_initialized():
+        yield ray
+        return
+    env = _CLUSTER_ENV if (address or listen) else _EMBEDDED_ENV
+    for key, value in env.items():
+        os.environ.setdefault(key, value)
+    kwargs: dict[str, Any] = {"log_to_driver": False, "configure_logging": False}
+    if address is not None:
+        kwargs["address"] = address
+    else:
+        kwargs.update(
+            num_cpus=num_cpus,
+            include_dashboard=False,
+            _node_ip_address=listen if listen is not None else "127.0.0.1",
+        )
+    try:
+        ray.init(**kwargs)
+    except (ConnectionError, ValueError, RuntimeError) as exc:
+        where = f"the Ray cluster at {address}" if address else "an embedded Ray"
+        text = " ".join(str(exc).split())[:200]
+        raise CrestrlError(f"cannot start {where}: {text}") from None
+    try:
+        yield ray
+    finally:
+        ray.shutdown()
+
+
+def _tune_trainable(config: dict[str, Any], jobs: dict[str, Job]) -> None:
+    """A Ray Tune function trainable: run the job named by the trial's config."""
+    from ray import tune
+
+    job = jobs.get(config["key"])
+    if job is None:  # a restored trial whose job is done already (the driver knows)
+        tune.report({"value_json": "null", "node": "", "job_seconds": 0.0})
+        return
+    value, node, seconds = _call(job, "ray")
+    tune.report({"value_json": json.dumps(value), "node": node, "job_seconds": seconds})
+
+
+class RayExecutor(Executor):
+    """Jobs on Ray: Ray Tune trials (independent jobs with ``storage``) or Ray tasks.
+
+    ``address`` / ``listen`` / ``num_cpus``: as :func:`ray_session`, which each :meth:`run`
+    opens (a Ray already connected in this process is used instead).
+    """
+
+    name = "ray"
+
+    def __init__(
+        self,
+        *,
+        address: str | None = None,
+        listen: str | None = None,
+        num_cpus: int | None = None,
+    ) -> None:
+        require_ray()
+        self.address, self.listen, self.num_cpus = address, listen, num_cpus
+
+    def run(
+        self,
+        jobs: Sequence[Job],
+        on_done: OnDone | None = None,
+        *,
+        storage: Path | None = None,
+    ) -> dict[str, JobResult]:
+        order = _check_jobs(jobs)
+        if not order:
+            return {}
+        with ray_session(address=self.address, listen=self.listen, num_cpus=self.num_cpus):
+            if storage is not None and not any(j.after for j in order):
+                return self._run_tune(order, on_done, storage)
+            return self._run_tasks(order, on_done)
+
+    def _run_tasks(self, order: list[Job], on_done: OnDone | None) -> dict[str, JobResult]:
+        import ray
+
+        remote = ray.remote(_call)
+        refs: dict[str, Any] = {}
+        for job in order:
+            deps = [refs[k] for k in job.after]
+            refs[job.key] = remote.options(num_cpus=job.cpus).remote(job, self.name, *deps)
+        keys = {ref: key for key, ref in refs.items()}
+        results: dict[str, JobResult] = {}
+        pending = list(refs.values())
+        try:
+            while pending:
+                ready, pending = ray.wait(pending, num_returns=1)
+                for ref in ready:
+                    value, node, seconds = ray.get(ref)
+                    key = keys[ref]
+                    results[key] = JobResult(key, value, self.name, node, seconds)
+                    if on_done is not None:
+                        on_done(results[key])
+        except BaseException:
+            for ref in pending:
+                ray.cancel(ref, force=True)
+            raise
+        return results
+
+    def _run_tune(
+        self, order: list[Job], on_done: OnDone | None, storage: Path
+    ) -> dict[str, JobResult]:
+        from ray import tune
+
+        by_key = {j.key: j for j in order}
+        cpus = max(j.cpus for j in order)
+        trainable = tune.with_resources(
+            tune.with_parameters(_tune_trainable, jobs=by_key), {"cpu": cpus}
+        )
+        storage = Path(os.path.abspath(storage))
+        results: dict[str, JobResult] = {}
+        todo = list(by_key)
+        for attempt in range(2):
+            path = storage / f"tune-{attempt}"
+            if tune.Tuner.can_restore(str(path)):
+                # A killed run: Tune runs again only the trials it had not finished.
+                tuner = tune.Tuner.restore(
+                    str(path), trainable=trainable, resume_errored=False, restart_errored=True
+                )
+            else:
+                tuner = tune.Tuner(
+                    trainable,
+                    param_space={"key": tune.grid_search(todo)},
+                    tune_config=tune.TuneConfig(reuse_actors=False),
+                    run_config=tune.RunConfig(name=path.name, storage_path=str(storage), verbose=0),
+                )
+            grid = tuner.fit()
+            for i in range(len(grid)):
+                res = grid[i]
+                if res.error is not None:
+                    raise res.error
+                key = res.config["key"]
+                if key not in by_key or key in results:
+                    continue
+                m = res.metrics
+                value = json.loads(m["value_json"])
+                results[key] = JobResult(key, value, self.name, m["node"], m["job_seconds"])
+                if on_done is not None:
+                    on_done(results[key])
+            todo = [k for k in by_key if k not in results]
+            if not todo:
+                break
+            # The stored experiment was made for other jobs (an earlier run of fewer): the
+            # rest go into a new one.
+        if todo:
+            raise RuntimeError(f"Ray Tune returned no result for {', '.join(todo)}")
+        return results
+
+
+def make_executor(
+    name: str,
+    *,
+    jobs: int | None = None,
+    address: str | None = None,
+    listen: str | None = None,
+    num_cpus: int | None = None,
+) -> Executor:
+    """The executor ``name`` (``local`` or ``ray``); options that do not apply are refused."""
+    if name == "local":
+        if address is not None or listen is not None:
+            raise CrestrlError("--address and --listen are options of --executor ray")
+        return LocalExecutor(jobs)
+    if name == "ray":
+        if jobs is not None:
+            raise CrestrlError(
+                "--jobs sets the local pool; Ray runs as many trials as its CPUs allow"
+            )
+        return RayExecutor(address=address, listen=listen, num_cpus=num_cpus)
+    raise CrestrlError(f"--executor {name!r}: expected one of {', '.join(EXECUTORS)}")

@@ -1,0 +1,615 @@
+"""Sweeps: every combination of a grid of config values, each trained and evaluated with K seeds.
+
+A sweep of CONFIG over ``--grid KEY=V1,V2,...`` (repeatable) and ``--seeds K`` writes into DIR:
+
+- ``sweep.json``: what the sweep is (the resolved base config, the grid, K, the root seed and
+  the evaluation settings); a later run into DIR continues it only if it is the same sweep;
+- ``runs/cCCC_sSS/``: one normal training run directory per combination CCC and seed SS, with
+  its resolved config (seed included), training logs and networks, ``eval/`` (the evaluation
+  summary and arrival tables of ``crestrl evaluate``) and ``trial.json`` (where and how long it
+  ran), which is written last and marks the run finished;
+- ``sweep.csv`` (one row per run: the swept values, the seed, the evaluation and training
+  numbers, the node and executor it ran on), ``sweep.md`` (mean and spread over seeds per
+  combination) and ``sweep.png`` (each metric against each swept key).
+
+Seeds: run SS of every combination gets seed ``SeedSequence(root).spawn(K)[SS]`` (its first
+32-bit word), so all combinations are compared on the same K seeds, and seed SS does not
+depend on K. Every combination's config is built and validated by the config loader itself
+(the grid values are applied as ``--set`` overrides), before anything runs.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import os
+import shutil
+import time
+import tomllib
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from crestrl.config import Config, apply_overrides, check_memory, resolve_config
+from crestrl.errors import ConfigError, CrestrlError, OutputExistsError
+from crestrl.experiments.executors import Executor, Job, JobResult, current_job, limit_threads
+from crestrl.io import atomic
+
+__all__ = [
+    "METRICS",
+    "GridAxis",
+    "SweepSpec",
+    "Trial",
+    "parse_grid",
+    "plan_sweep",
+    "run_sweep",
+    "run_trial",
+    "trial_seeds",
+]
+
+SPEC_FILE = "sweep.json"
+RUNS_DIR = "runs"
+TRIAL_FILE = "trial.json"
+SPEC_FORMAT = 1
+
+#: Numbers of a run in sweep.csv: its evaluation (crestrl evaluate's summary) and training.
+METRICS = (
+    "mean_arrival_steps",
+    "baseline_mean_arrival_steps",
+    "relative_difference",
+    "mannwhitney_p",
+    "arrived_fraction",
+    "baseline_arrived_fraction",
+    "direction_error_deg",
+    "train_env_steps",
+    "train_episodes",
+)
+#: The metrics drawn in sweep.png and summarised in sweep.md (when a run has them).
+SHOWN = ("mean_arrival_steps", "arrived_fraction", "relative_difference", "direction_error_deg")
+
+
+# ----------------------------------------------------------------------------- the grid
+
+
+@dataclass(frozen=True)
+class GridAxis:
+    """One swept key and its values, as written on the command line (TOML syntax)."""
+
+    key: str
+    values: tuple[str, ...]
+
+    @property
+    def option(self) -> str:
+        return f"--grid {self.key}={','.join(self.values)}"
+
+
+def _split_values(text: str) -> list[str]:
+    """``V1,V2,...`` split at the commas outside brackets and quotes (values may be lists)."""
+    parts, depth, quote, start = [], 0, "", 0
+    for i, ch in enumerate(text):
+        if quote:
+            if ch == quote:
+                quote = ""
+        elif ch in "\"'":
+            quote = ch
+        elif ch in "[{":
+            depth += 1
+        elif ch in "]}":
+            depth -= 1
+        elif ch == "," and depth == 0:
+            parts.append(text[start:i])
+            start = i + 1
+    parts.append(text[start:])
+    return [p.strip() for p in parts]
+
+
+def parse_grid(items: Sequence[str]) -> tuple[GridAxis, ...]:
+    """``KEY=V1,V2,...`` strings as grid axes; refuses malformed, empty and repeated ones.
+
+    Whether a key exists and its values are allowed is the config loader's to say
+    (:func:`plan_sweep`).
+    """
+    axes: list[GridAxis] = []
+    for item in items:
+        key, sep, rest = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ConfigError(f"--grid {item!r}: expected SECTION.KEY=V1,V2,...")
+        values = [v for v in _split_values(rest) if v]
+        if not values:
+            raise ConfigError(f"--grid {item!r} lists no values; give KEY=V1,V2,...")
+        if key == "seed":
+            raise ConfigError("--grid seed: seeds come from --seeds K, spawned from the root seed")
+        if any(a.key == key for a in axes):
+            raise ConfigError(f"--grid {key} is given twice; list all its values in one --grid")
+        repeated = sorted({v for v in values if values.count(v) > 1})
+        if repeated:
+            raise ConfigError(f"--grid {item!r} lists {repeated[0]} more than once")
+        axes.append(GridAxis(key, tuple(values)))
+    if not axes:
+        raise ConfigError("sweep needs at least one --grid KEY=V1,V2,...")
+    return tuple(axes)
+
+
+def trial_seeds(root: int, k: int) -> list[int]:
+    """The K run seeds of a sweep with root seed ``root`` (seed i does not depend on K)."""
+    return [int(s.generate_state(1, np.uint32)[0]) for s in np.random.SeedSequence(root).spawn(k)]
+
+
+def trial_cpus(config: Config) -> int:
+    """CPUs one run of ``config`` uses: the most threads its simulator or learners are set to."""
+    return max(
+        1,
+        config.train.sim_threads,
+        config.leader_agent.torch_threads,
+        config.follower_agent.torch_threads,
+    )
+
+
+# ----------------------------------------------------------------------------- the plan
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """Everything that decides a sweep's runs; two runs into DIR must agree on all of it."""
+
+    base_toml: str
+    grid: tuple[GridAxis, ...]
+    seeds: int
+    eval_episodes: int
+    eval_seed: int
+    source: str = ""
+
+    @property
+    def root_seed(self) -> int:
+        return int(tomllib.loads(self.base_toml).get("seed", 0))
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "format": SPEC_FORMAT,
+            "source": self.source,
+            "grid": [[a.key, list(a.values)] for a in self.grid],
+            "seeds": self.seeds,
+            "root_seed": self.root_seed,
+            "eval_episodes": self.eval_episodes,
+            "eval_seed": self.eval_seed,
+            "base_config": self.base_toml,
+        }
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> SweepSpec:
+        return cls(
+            base_toml=data["base_config"],
+            grid=tuple(GridAxis(k, tuple(v)) for k, v in data["grid"]),
+            seeds=int(data["seeds"]),
+            eval_episodes=int(data["eval_episodes"]),
+            eval_seed=int(data["eval_seed"]),
+            source=data.get("source", ""),
+        )
+
+    def differences(self, other: SweepSpec) -> list[str]:
+        """What differs between two specs, in words (empty: the same sweep)."""
+        out = []
+        if self.grid != other.grid:
+            out.append(
+                f"grid {' '.join(a.option for a in self.grid)} there, "
+                f"{' '.join(a.option for a in other.grid)} now"
+            )
+        for name in ("seeds", "eval_episodes", "eval_seed"):
+            if getattr(self, name) != getattr(other, name):
+                out.append(f"{name} {getattr(self, name)} there, {getattr(other, name)} now")
+        if self.base_toml != other.base_toml:
+            mine, theirs = (
+                _flat(tomllib.loads(self.base_toml)),
+                _flat(tomllib.loads(other.base_toml)),
+            )
+            keys = [k for k in sorted(mine.keys() | theirs.keys()) if mine.get(k) != theirs.get(k)]
+            out.append(
+                "config "
+                + ", ".join(f"{k} = {mine.get(k)} there, {theirs.get(k)} now" for k in keys[:3])
+            )
+        return out
+
+
+def _flat(table: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in table.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One run of a sweep: combination ``combo`` with seed number ``seed_index``."""
+
+    name: str
+    combo: int
+    seed_index: int
+    seed: int
+    values: tuple[tuple[str, Any], ...]  # (key, resolved value) per grid axis
+    config_toml: str
+    cpus: int
+    eval_episodes: int
+    eval_seed: int
+
+
+def _value_at(config: Config, key: str) -> Any:
+    obj: Any = config
+    for part in key.split("."):
+        obj = getattr(obj, part)
+    return list(obj) if isinstance(obj, tuple) else obj
+
+
+def _resolve(base: dict[str, Any], sets: list[str], label: str) -> Config:
+    return resolve_config(apply_overrides(base, sets), label=label)
+
+
+def plan_sweep(spec: SweepSpec) -> list[Trial]:
+    """Every run of the sweep, each config built and validated by the config loader.
+
+    Refuses (:class:`ConfigError`, one line naming the combination) a combination the loader
+    refuses, before anything runs.
+    """
+    base = tomllib.loads(spec.base_toml)
+    label = spec.source or "config"
+    seeds = trial_seeds(spec.root_seed, spec.seeds)
+    trials: list[Trial] = []
+    combos = itertools.product(*(axis.values for axis in spec.grid))
+    for c, texts in enumerate(combos):
+        sets = [f"{a.key}={t}" for a, t in zip(spec.grid, texts, strict=True)]
+        try:
+            cfg = _resolve(base, sets, label)
+        except ConfigError as exc:
+            what = (
+                f"--grid {sets[0]}" if len(sets) == 1 else f"--grid combination {', '.join(sets)}"
+            )
+            raise ConfigError(f"{what}: {exc}") from None
+        check_memory(cfg, "a sweep run", worlds=cfg.train.n_worlds, training=True)
+        values = tuple((a.key, _value_at(cfg, a.key)) for a in spec.grid)
+        for k, seed in enumerate(seeds):
+            run_cfg = cfg.replace(seed=seed)
+            trials.append(
+                Trial(
+                    name=f"c{c:03d}_s{k:02d}",
+                    combo=c,
+                    seed_index=k,
+                    seed=seed,
+                    values=values,
+                    config_toml=run_cfg.to_toml(),
+                    cpus=trial_cpus(run_cfg),
+                    eval_episodes=spec.eval_episodes,
+                    eval_seed=spec.eval_seed,
+                )
+            )
+    return trials
+
+
+# ----------------------------------------------------------------------------- one run
+
+
+def trial_finished(run: Path) -> bool:
+    return (run / TRIAL_FILE).is_file()
+
+
+def run_trial(trial: Trial, run_dir: str) -> dict[str, Any]:
+    """Train and evaluate one sweep run into ``run_dir``; returns its sweep.csv row.
+
+    The job function of both executors. A run killed midway continues from its last training
+    checkpoint (the trainer ends exactly where the uninterrupted run would); a finished one
+    (``trial.json`` present) is only read.
+    """
+    from crestrl.experiments.evaluate import (
+        DIRECTION_ARRAYS,
+        evaluate_agents,
+        quick_evaluation,
+        write_evaluation_tables,
+    )
+    from crestrl.experiments.metadata import write_run_metadata
+    from crestrl.io.lock import locked
+    from crestrl.io.rundir import staged_run_dir
+    from crestrl.training.trainer import load_agents, train_run
+
+    run = Path(run_dir)
+    if trial_finished(run):
+        return trial_row(trial, run)
+    config = resolve_config(tomllib.loads(trial.config_toml), label=trial.name)
+    ctx = current_job()
+    with locked(run, note=f"sweep run {trial.name}"):
+        started = time.perf_counter()
+        if not (run / "final" / "training.json").is_file():
+            resume = (run / "config.toml").is_file()
+            if not resume:
+                run.mkdir(parents=True, exist_ok=True)
+                write_run_metadata(
+                    run, config, kind="train", sweep={"run": trial.name, "values": trial.values}
+                )
+            evaluate = quick_evaluation(config) if config.train.eval_every else None
+            train_run(config, run, resume=resume, evaluate=evaluate)
+        trained = time.perf_counter()
+        limit_threads(trial.cpus)  # training set the simulator's own thread count
+        agents = load_agents(run)
+        target = config.train.use_target_actor
+        result = evaluate_agents(
+            config, agents, trial.eval_episodes, trial.eval_seed, target=target
+        )
+        summary = {k: v for k, v in result.items() if k not in DIRECTION_ARRAYS}
+        summary["actor"] = "target" if target else "online"
+        with staged_run_dir(run / "eval", force=True) as stage:
+            atomic.write_json(stage / "summary.json", summary)
+            write_evaluation_tables(result, stage)
+        done = time.perf_counter()
+        atomic.write_json(
+            run / TRIAL_FILE,
+            {
+                "name": trial.name,
+                "executor": ctx.executor if ctx else "inline",
+                "node": ctx.node if ctx else "",
+                "cpus": trial.cpus,
+                "train_seconds": trained - started,
+                "eval_seconds": done - trained,
+            },
+        )
+    return trial_row(trial, run)
+
+
+def trial_row(trial: Trial, run: Path) -> dict[str, Any]:
+    """The sweep.csv row of a finished run, read from its files."""
+    info = json.loads((run / TRIAL_FILE).read_text("utf-8"))
+    summary = json.loads((run / "eval" / "summary.json").read_text("utf-8"))
+    training = json.loads((run / "final" / "training.json").read_text("utf-8"))
+    row: dict[str, Any] = {
+        "run": f"{RUNS_DIR}/{trial.name}",
+        "combo": trial.combo,
+        "seed_index": trial.seed_index,
+        "seed": trial.seed,
+    }
+    for key, value in trial.values:
+        row[key] = value
+    for m in METRICS:
+        row[m] = summary.get(m)
+    row["train_env_steps"] = training.get("env_steps")
+    row["train_episodes"] = training.get("episodes")
+    for key in ("node", "executor", "train_seconds", "eval_seconds"):
+        row[key] = info.get(key)
+    return row
+
+
+# ----------------------------------------------------------------------------- outputs
+
+
+def _csv_cell(value: Any) -> Any:
+    if isinstance(value, list | tuple):
+        return json.dumps(list(value))
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _stats(values: list[Any]) -> tuple[float, float, int] | None:
+    xs = [float(v) for v in values if isinstance(v, int | float) and math.isfinite(v)]
+    if not xs:
+        return None
+    sd = float(np.std(xs, ddof=1)) if len(xs) > 1 else 0.0
+    return float(np.mean(xs)), sd, len(xs)
+
+
+def write_outputs(out: Path, spec: SweepSpec, rows: list[dict[str, Any]]) -> list[Path]:
+    """``sweep.csv``, ``sweep.md`` and ``sweep.png`` of the finished rows."""
+    keys = [a.key for a in spec.grid]
+    header = ["run", "combo", "seed_index", "seed", *keys, *METRICS]
+    header += ["node", "executor", "train_seconds", "eval_seconds"]
+    atomic.write_csv(
+        out / "sweep.csv", header, [[_csv_cell(r.get(h)) for h in header] for r in rows]
+    )
+    shown = [m for m in SHOWN if any(r.get(m) is not None for r in rows)]
+    atomic.write_text(out / "sweep.md", _markdown(spec, rows, keys, shown))
+    written = [out / "sweep.csv", out / "sweep.md"]
+    if rows and shown:
+        written.append(_figure(out / "sweep.png", spec, rows, shown))
+    return written
+
+
+def _fmt(stats: tuple[float, float, int] | None) -> str:
+    if stats is None:
+        return "n/a"
+    mean, sd, n = stats
+    return f"{mean:.4g} ± {sd:.2g}" if n > 1 else f"{mean:.4g}"
+
+
+def _markdown(
+    spec: SweepSpec, rows: list[dict[str, Any]], keys: list[str], shown: list[str]
+) -> str:
+    combos: dict[int, list[dict[str, Any]]] = {}
+    for r in rows:
+        combos.setdefault(r["combo"], []).append(r)
+    nodes = sorted({str(r.get("node")) for r in rows})
+    lines = [
+        "# Sweep",
+        "",
+        f"Config {spec.source or 'config'}; {' '.join(a.option for a in spec.grid)}; "
+        f"{spec.seeds} seeds from root seed {spec.root_seed}; evaluation on "
+        f"{spec.eval_episodes} starts (seed {spec.eval_seed}) against the agent-based model.",
+        f"{len(rows)} runs on {len(nodes)} node(s). Each cell: mean ± standard deviation over "
+        "seeds.",
+        "",
+        "| " + " | ".join([*keys, "runs", *shown]) + " |",
+        "|" + "---|" * (len(keys) + 1 + len(shown)),
+    ]
+    for c in sorted(combos):
+        group = combos[c]
+        cells = [str(group[0].get(k)) for k in keys] + [str(len(group))]
+        cells += [_fmt(_stats([r.get(m) for r in group])) for m in shown]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _numeric(values: list[Any]) -> bool:
+    return all(isinstance(v, int | float) and not isinstance(v, bool) for v in values)
+
+
+def _figure(path: Path, spec: SweepSpec, rows: list[dict[str, Any]], shown: list[str]) -> Path:
+    import matplotlib.pyplot as plt
+
+    from crestrl.drawing.figures import save_png
+
+    keys = [a.key for a in spec.grid]
+    fig, axes = plt.subplots(
+        len(shown), len(keys), figsize=(4.6 * len(keys), 3.2 * len(shown)), squeeze=False
+    )
+    for j, key in enumerate(keys):
+        values: list[Any] = []
+        for r in rows:
+            if r[key] not in values:
+                values.append(r[key])
+        others = [k for k in keys if k != key]
+        groups: dict[tuple[str, ...], list[dict[str, Any]]] = {}
+        for r in rows:
+            groups.setdefault(tuple(str(r[k]) for k in others), []).append(r)
+        if len(groups) > 6:  # too many lines: one, over all the other keys' values
+            groups = {("all",): rows}
+        xs = values if _numeric(values) else list(range(len(values)))
+        for i, metric in enumerate(shown):
+            ax = axes[i][j]
+            for label, group in groups.items():
+                pts = []
+                for x, v in zip(xs, values, strict=True):
+                    s = _stats([r.get(metric) for r in group if r[key] == v])
+                    if s is not None:
+                        pts.append((x, s[0], s[1]))
+                if not pts:
+                    continue
+                x, m, sd = zip(*pts, strict=True)
+                text = ", ".join(f"{k}={v}" for k, v in zip(others, label, strict=False))
+                ax.errorbar(x, m, yerr=sd, marker="o", capsize=3, label=text or None)
+            if not _numeric(values):
+                ax.set_xticks(xs, [str(v) for v in values])
+            ax.set_xlabel(key)
+            ax.set_ylabel(metric)
+            if others and len(groups) > 1 and i == 0:
+                ax.legend(fontsize=7)
+    fig.suptitle(f"mean ± sd over {spec.seeds} seeds", fontsize=10)
+    fig.tight_layout()
+    return save_png(fig, path)
+
+
+# ----------------------------------------------------------------------------- the driver
+
+
+@dataclass(frozen=True)
+class SweepOutcome:
+    runs: int
+    skipped: int
+    ran: int
+    seconds: float
+    nodes: tuple[str, ...]
+    written: tuple[Path, ...]
+
+
+def prepare_out(out: Path, spec: SweepSpec | None, *, force: bool, resume: bool) -> SweepSpec:
+    """Check DIR before any work and return the sweep to run into it.
+
+    A DIR holding the same sweep (``sweep.json``) is continued; one holding another sweep is
+    refused, naming what differs; any other non-empty DIR is refused unless ``force``
+    (which also starts a sweep in DIR over). ``spec`` None (``--resume`` without CONFIG):
+    the sweep in DIR.
+    """
+    from crestrl.io.rundir import check_can_write, check_writable
+
+    check_writable(out)
+    stored_path = out / SPEC_FILE
+    stored: SweepSpec | None = None
+    if stored_path.is_file() and not force:
+        try:
+            stored = SweepSpec.from_json(json.loads(stored_path.read_text("utf-8")))
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise CrestrlError(f"{stored_path} is not a readable sweep file ({exc})") from None
+    if spec is None:
+        if stored is None:
+            raise CrestrlError(
+                f"--resume: {out} holds no sweep ({SPEC_FILE}); give CONFIG and --grid"
+            )
+        return stored
+    if stored is not None:
+        diff = stored.differences(spec)
+        if diff:
+            raise OutputExistsError(
+                f"{out} holds another sweep ({'; '.join(diff)}); rerun that one, choose another "
+                "--out or pass --force to start over"
+            )
+        return spec
+    if resume:
+        raise CrestrlError(f"--resume: {out} holds no sweep ({SPEC_FILE}) to continue")
+    check_can_write(out, force)
+    return spec
+
+
+def run_sweep(
+    spec: SweepSpec,
+    out: Path,
+    executor: Executor,
+    *,
+    force: bool = False,
+    on_done: Callable[[JobResult], None] | None = None,
+    on_start: Callable[[int, int], None] | None = None,
+) -> SweepOutcome:
+    """Run the sweep's missing runs on ``executor`` and write its tables and figure.
+
+    ``on_start(total, finished_before)`` is called before the work starts and ``on_done`` as
+    each run finishes. Holds DIR's lock for the whole sweep.
+    """
+    from crestrl.io.lock import locked
+
+    trials = plan_sweep(spec)
+    with locked(out, note="crestrl sweep"):
+        if force and os.path.lexists(out):  # start over: nothing of DIR is kept
+            shutil.rmtree(out) if out.is_dir() and not out.is_symlink() else out.unlink()
+        (out / RUNS_DIR).mkdir(parents=True, exist_ok=True)
+        atomic.write_json(out / SPEC_FILE, spec.to_json())
+        runs = {t.name: out / RUNS_DIR / t.name for t in trials}
+        todo = [t for t in trials if not trial_finished(runs[t.name])]
+        skipped = len(trials) - len(todo)
+        if on_start is not None:
+            on_start(len(trials), skipped)
+        started = time.perf_counter()
+        jobs = [
+            Job(t.name, run_trial, (t, os.path.abspath(runs[t.name])), cpus=t.cpus) for t in todo
+        ]
+        executor.run(jobs, on_done, storage=out / "ray")
+        seconds = time.perf_counter() - started
+        rows = [trial_row(t, runs[t.name]) for t in trials]
+        written = write_outputs(out, spec, rows)
+    return SweepOutcome(
+        runs=len(trials),
+        skipped=skipped,
+        ran=len(todo),
+        seconds=seconds,
+        nodes=tuple(sorted({str(r["node"]) for r in rows})),
+        written=tuple(written),
+    )
+
+
+def make_spec(
+    config: Config,
+    grid: Sequence[str],
+    *,
+    seeds: int,
+    eval_episodes: int,
+    eval_seed: int,
+    source: str,
+) -> SweepSpec:
+    """The spec of a sweep of ``config`` (resolved, --set and --seed applied)."""
+    return SweepSpec(
+        base_toml=config.to_toml(),
+        grid=parse_grid(grid),
+        seeds=seeds,
+        eval_episodes=eval_episodes,
+        eval_seed=eval_seed,
+        source=source,
+    )
