@@ -72,7 +72,7 @@ def listening_addresses(pids):
 
 
 @pytest.fixture
-def ray_env(monkeypatch):
+def ray_env(monkeypatch, request):
     """A short RAY_TMPDIR of its own (Ray's socket paths must stay under 107 characters); at
     the end Ray is shut down and whatever it left running is killed by PID."""
     import os
@@ -85,7 +85,16 @@ def ray_env(monkeypatch):
     tmp = tempfile.mkdtemp(prefix="cr", dir="/tmp")
     monkeypatch.setenv("RAY_TMPDIR", tmp)
     monkeypatch.setenv("RAY_USAGE_STATS_ENABLED", "0")
-    monkeypatch.setenv("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")  # loopback node address
+    # Ray's switch that keeps a node's address on the loopback: read by the processes Ray
+    # starts from the environment, and by this one from its constant (ray is imported)
+    monkeypatch.setenv("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", "0")
+    from ray._private import ray_constants
+
+    monkeypatch.setattr(ray_constants, "ENABLE_RAY_CLUSTER", False)
+    # Ray's workers import the test's own job functions by module name
+    here = os.path.dirname(str(request.fspath))
+    path = os.pathsep.join(p for p in (here, os.environ.get("PYTHONPATH", "")) if p)
+    monkeypatch.setenv("PYTHONPATH", path)
     yield tmp
     if ray.is_initialized():
         ray.shutdown()

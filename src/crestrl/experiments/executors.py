@@ -298,9 +298,18 @@ def ray_session(
     if ray.is_initialized():
         yield ray
         return
-    env = _CLUSTER_ENV if (address or listen) else _EMBEDDED_ENV
+    embedded = address is None and listen is None
+    env = _EMBEDDED_ENV if embedded else _CLUSTER_ENV
+    saved_env = {key: os.environ.get(key) for key in env}
     for key, value in env.items():
         os.environ.setdefault(key, value)
+    # Ray reads the cluster switch when it is imported (the processes it starts see the
+    # variable); in this process, already importing ray, it is its module constant.
+    from ray._private import ray_constants
+
+    saved_switch = ray_constants.ENABLE_RAY_CLUSTER
+    if embedded:
+        ray_constants.ENABLE_RAY_CLUSTER = False
     kwargs: dict[str, Any] = {"log_to_driver": False, "configure_logging": False}
     if address is not None:
         kwargs["address"] = address
@@ -311,15 +320,23 @@ def ray_session(
             _node_ip_address=listen if listen is not None else "127.0.0.1",
         )
     try:
-        ray.init(**kwargs)
-    except (ConnectionError, ValueError, RuntimeError) as exc:
-        where = f"the Ray cluster at {address}" if address else "an embedded Ray"
-        text = " ".join(str(exc).split())[:200]
-        raise CrestrlError(f"cannot start {where}: {text}") from None
-    try:
-        yield ray
+        try:
+            ray.init(**kwargs)
+        except (ConnectionError, ValueError, RuntimeError) as exc:
+            where = f"the Ray cluster at {address}" if address else "an embedded Ray"
+            text = " ".join(str(exc).split())[:200]
+            raise CrestrlError(f"cannot start {where}: {text}") from None
+        try:
+            yield ray
+        finally:
+            ray.shutdown()
     finally:
-        ray.shutdown()
+        ray_constants.ENABLE_RAY_CLUSTER = saved_switch
+        for key, old in saved_env.items():
+            if old is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = old
 
 
 def _tune_trainable(config: dict[str, Any], jobs: dict[str, Job]) -> None:

@@ -1,0 +1,128 @@
+"""The executor layer: dependencies respected, threads limited per job, errors propagated, the
+same results on every executor; an embedded Ray listens on the loopback only."""
+
+import os
+import time
+
+import pytest
+
+from crestrl.errors import CrestrlError
+from crestrl.experiments.executors import (
+    Job,
+    LocalExecutor,
+    current_job,
+    make_executor,
+    ray_session,
+)
+
+
+def stamp(path, value):
+    """Job: append value to a file after a short wait, and report the context it ran in."""
+    time.sleep(0.05)
+    with open(path, "a") as fh:
+        fh.write(f"{value}\n")
+    import numba
+    import torch
+
+    ctx = current_job()
+    return {
+        "value": value,
+        "numba": numba.get_num_threads(),
+        "torch": torch.get_num_threads(),
+        "key": ctx.key,
+        "pid": os.getpid(),
+    }
+
+
+def fail():
+    raise ValueError("job failed on purpose")
+
+
+def _diamond(path):
+    # a -> (b, c) -> d: d only after b and c, b and c only after a
+    return [
+        Job("d", stamp, (path, "d"), after=("b", "c")),
+        Job("b", stamp, (path, "b"), after=("a",)),
+        Job("c", stamp, (path, "c"), after=("a",)),
+        Job("a", stamp, (path, "a")),
+    ]
+
+
+def _check_diamond(results, path):
+    order = path.read_text().split()
+    assert order[0] == "a" and order[-1] == "d" and sorted(order[1:3]) == ["b", "c"]
+    assert {k: r.value["value"] for k, r in results.items()} == {k: k for k in "abcd"}
+    assert all(r.value["key"] == k for k, r in results.items())
+
+
+def test_local_jobs_run_after_their_dependencies_in_worker_processes(tmp_path):
+    path = tmp_path / "order.txt"
+    seen = []
+    results = LocalExecutor(2).run(_diamond(path), on_done=lambda r: seen.append(r.key))
+    _check_diamond(results, path)
+    assert seen[0] == "a" and seen[-1] == "d"
+    assert os.getpid() not in {r.value["pid"] for r in results.values()}
+    assert all(r.executor == "local" and r.node.startswith("local:") for r in results.values())
+    assert {(r.value["numba"], r.value["torch"]) for r in results.values()} == {(1, 1)}
+
+
+def test_jobs_get_the_threads_of_their_cpus(tmp_path):
+    results = LocalExecutor(1).run([Job("a", stamp, (tmp_path / "x", 1), cpus=2)])
+    import numba
+
+    want = min(2, numba.config.NUMBA_NUM_THREADS)
+    assert (results["a"].value["numba"], results["a"].value["torch"]) == (want, 2)
+
+
+def test_a_failing_job_stops_the_run(tmp_path):
+    jobs = [Job("bad", fail), Job("later", stamp, (tmp_path / "x", 1), after=("bad",))]
+    with pytest.raises(ValueError, match="on purpose"):
+        LocalExecutor(2).run(jobs)
+    assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize(
+    ("jobs", "fragment"),
+    [
+        ([Job("a", fail, after=("b",)), Job("b", fail, after=("a",))], "cycle"),
+        ([Job("a", fail, after=("zz",))], "not a job"),
+        ([Job("a", fail), Job("a", fail)], "two jobs"),
+    ],
+)
+def test_malformed_job_lists_are_refused_before_running(jobs, fragment):
+    with pytest.raises(ValueError, match=fragment):
+        LocalExecutor(1).run(jobs)
+
+
+def test_unknown_executors_and_misplaced_options_are_refused():
+    with pytest.raises(CrestrlError, match="expected one of local, ray"):
+        make_executor("dask")
+    with pytest.raises(CrestrlError, match="options of --executor ray"):
+        make_executor("local", listen="0.0.0.0")
+
+
+@pytest.mark.ray
+def test_ray_tasks_respect_dependencies(tmp_path, ray_env):
+    path = tmp_path / "order.txt"
+    results = make_executor("ray", num_cpus=2).run(_diamond(path))
+    _check_diamond(results, path)
+    assert all(r.executor == "ray" and len(r.node) > 20 for r in results.values())
+    assert {(r.value["numba"], r.value["torch"]) for r in results.values()} == {(1, 1)}
+
+
+@pytest.mark.ray
+def test_embedded_ray_listens_on_the_loopback_only(ray_env, monkeypatch):
+    from conftest import listening_addresses, ray_pids
+    from ray._private import ray_constants
+
+    # what the product must set itself: Ray's defaults bind every interface
+    monkeypatch.delenv("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER")
+    monkeypatch.setattr(ray_constants, "ENABLE_RAY_CLUSTER", True)
+    with ray_session(num_cpus=1) as ray:
+        assert ray.get(ray.remote(lambda: 1).remote()) == 1
+        pids = [os.getpid(), *ray_pids(ray_env)]
+        assert len(pids) >= 3  # this driver, the GCS, the raylet, workers
+        sockets = listening_addresses(pids)
+    assert len(sockets) >= 3
+    outside = [(str(a), p) for a, p in sockets if not a.is_loopback]
+    assert outside == []
