@@ -476,3 +476,62 @@ def sweep_command(
         f"{', '.join(str(p) for p in outcome.written)}"
     )
     return 0
+
+
+def distributed_train_command(
+    config: Config,
+    out: Path,
+    *,
+    workers: int,
+    address: str | None = None,
+    deterministic: bool = False,
+    force: bool = False,
+    progress: bool = True,
+    command: list[str] | None = None,
+) -> int:
+    """``crestrl train --rollout-workers N``: the learner here, N rollout actors on Ray."""
+    import shutil
+
+    from crestrl.experiments.evaluate import quick_evaluation
+    from crestrl.experiments.executors import ray_session
+    from crestrl.training.rollouts import train_distributed
+
+    with claim_run_dir(out, force=force), ray_session(address=address):
+        if out.exists() and force:
+            shutil.rmtree(out) if out.is_dir() else out.unlink()
+        out.mkdir(parents=True, exist_ok=True)
+        write_run_metadata(
+            out,
+            config,
+            command=command,
+            kind="train",
+            rollout_workers=workers,
+            deterministic=deterministic,
+        )
+        bar = _progress_bar(config.train.total_env_steps, config.scenario.name, progress)
+        seen = [0]
+
+        def tick(trainer: Any) -> None:
+            bar.update(trainer.c.env_steps - seen[0])
+            seen[0] = trainer.c.env_steps
+            sps = trainer.last_logs.get("charts/steps_per_second", float("nan"))
+            bar.set_postfix(episodes=trainer.c.episodes, sps=f"{sps:.0f}")
+
+        with bar:
+            evaluate = quick_evaluation(config) if config.train.eval_every else None
+            trainer = train_distributed(
+                config,
+                out,
+                workers=workers,
+                deterministic=deterministic,
+                progress=tick,
+                evaluate=evaluate,
+            )
+    c = trainer.c
+    print(
+        f"trained {config.scenario.name} with {workers} rollout workers: {c.env_steps} env "
+        f"steps ({c.env_steps / max(c.wall_seconds, 1e-9):.0f}/s), {c.episodes} episodes, "
+        f"{sum(a.updates for a in trainer.agents.values())} updates, "
+        f"{c.wall_seconds / 60:.1f} min -> {out / 'final'}"
+    )
+    return 0

@@ -30,7 +30,6 @@ import json
 import multiprocessing
 import os
 import socket
-import sys
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -39,6 +38,7 @@ from pathlib import Path
 from typing import Any
 
 from crestrl.errors import CrestrlError
+from crestrl.threads import limit_threads
 
 __all__ = [
     "EXECUTORS",
@@ -107,30 +107,6 @@ def available_cpus() -> int:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # pragma: no cover - not Linux
         return os.cpu_count() or 1
-
-
-def limit_threads(cpus: int) -> None:
-    """Let numba, torch and OpenMP use ``cpus`` threads in this process (and its children).
-
-    A job given one CPU that runs numba's parallel kernels or torch on every core of the node
-    slows every other job on it; this also makes a job's thread counts, hence its numbers,
-    the same on every executor.
-    """
-    n = max(1, int(cpus))
-    os.environ["OMP_NUM_THREADS"] = str(n)
-    import numba
-
-    numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
-    if "torch" in sys.modules or _has_torch():
-        import torch
-
-        torch.set_num_threads(n)
-
-
-def _has_torch() -> bool:
-    import importlib.util
-
-    return importlib.util.find_spec("torch") is not None
 
 
 def _local_node() -> str:
@@ -443,10 +419,10 @@ class RayExecutor(Executor):
                 res = grid[i]
                 if res.error is not None:
                     raise res.error
-                key = res.config["key"]
+                key = (res.config or {}).get("key")
                 if key not in by_key or key in results:
                     continue
-                m = res.metrics
+                m = res.metrics or {}
                 value = json.loads(m["value_json"])
                 results[key] = JobResult(key, value, self.name, m["node"], m["job_seconds"])
                 if on_done is not None:

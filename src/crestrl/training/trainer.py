@@ -332,7 +332,9 @@ class Trainer:
             if close.any():
                 nxt = info["final_obs"][g.name]
                 disc = agent.discount(op.steps[close], term[close])
-                agent.store(op.obs[close], op.raw[close], op.reward[close], nxt[close], disc)
+                self._store(
+                    g.name, op.obs[close], op.raw[close], op.reward[close], nxt[close], disc
+                )
                 op.live &= ~close
         for b in np.flatnonzero(ended).tolist():
             self._episode_done(b, info)
@@ -345,6 +347,10 @@ class Trainer:
         # mid-round are out of phase, so the round is counted on the loop, not on them).
         if (self.c.env_steps // self.env.n_worlds) % self.k == 0:
             self._learn()
+
+    def _store(self, name: str, *transitions: NDArray[Any]) -> None:
+        """Hand closed decisions (obs, raw, reward, next_obs, discount) to learner ``name``."""
+        self.agents[name].store(*transitions)
 
     def _act_frozen(self) -> None:
         """Directions of the types that do not learn, decided every step without noise."""
