@@ -128,6 +128,7 @@ class DistributedTrainer(Trainer):
         self.workers: list[Any] = [remote.remote(config.to_toml(), i) for i in range(workers)]
         self._inflight: dict[Any, int] = {}
         self._rounds_due = 0
+        self._collected = self._rounds_counted = 0
         self.collect_seconds = 0.0  # summed over workers: their own stepping time
         self.nodes: set[str] = set()
 
@@ -157,7 +158,10 @@ class DistributedTrainer(Trainer):
         self.c.env_steps += out["env_steps"]
         self.collect_seconds += out["seconds"]
         # as many learning rounds as the single-process loop would do for this much data
-        self._rounds_due += out["env_steps"] // (self.env.n_worlds * self.k)
+        self._collected += out["env_steps"]
+        rounds = self._collected // (self.env.n_worlds * self.k)
+        self._rounds_due += rounds - self._rounds_counted
+        self._rounds_counted = rounds
 
     def _learn_due(self, at_most: int | None = None) -> None:
         n = self._rounds_due if at_most is None else min(at_most, self._rounds_due)
