@@ -8,7 +8,7 @@ BIN    := $(VENV)/bin
 PIP    := $(BIN)/python -m pip
 export OMP_NUM_THREADS ?= 1
 
-.PHONY: demo test lint typecheck pytest bench bench-quick clean
+.PHONY: demo test test-ray lint typecheck pytest bench bench-quick clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -42,6 +42,15 @@ pytest: $(VENV)/.installed-dev
 	$(BIN)/pytest -q
 
 test: lint typecheck pytest
+
+# The optional 'ray' extra (Ray Tune sweeps, rollout workers) and the tests that need it, which
+# `make test` skips without it.
+$(VENV)/.installed-ray: $(VENV)/.installed-dev
+	$(PIP) install -q -c constraints.txt -e '.[dev,ray]'
+	touch $@
+
+test-ray: $(VENV)/.installed-ray
+	$(BIN)/pytest -q -m ray
 
 # Stable-Baselines3 (the optional 'bench' extra) is installed if it can be; without it the
 # training comparison is recorded as skipped.

@@ -163,6 +163,9 @@ def test_rerunning_a_finished_sweep_runs_nothing(local_sweep, capsys):
     out = capsys.readouterr().out
     assert "8 finished before (skipped), 0 to run" in out
     assert read_rows(local_sweep) == before
+    # --resume reads the sweep from DIR
+    assert main(["sweep", "--resume", "--out", str(local_sweep), "--quiet"]) == 0
+    assert "8 finished before (skipped), 0 to run" in capsys.readouterr().out
 
 
 def test_another_sweep_into_the_same_directory_is_refused(local_sweep, capsys):
@@ -177,22 +180,7 @@ def test_a_killed_sweep_finishes_only_the_missing_runs(local_sweep, tmp_path, ca
     # the gamma = 0.9 half of the fixture's sweep, one run at a time
     grid = ["--grid", "leader_agent.actor_lr=1e-3,1e-2"]
     args = sweep_args(out, "--jobs", "1", grid=grid, sets=["leader_agent.gamma=0.9"])
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "crestrl", *args],
-        start_new_session=True,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    try:
-        deadline = time.monotonic() + 240
-        while not list(out.glob("runs/*/trial.json")):
-            assert proc.poll() is None, "the sweep ended before it could be killed"
-            assert time.monotonic() < deadline
-            time.sleep(0.2)
-    finally:
-        os.killpg(proc.pid, signal.SIGKILL)  # the driver and its pool's workers
-        proc.wait()
-    finished = sorted(p.parent.name for p in out.glob("runs/*/trial.json"))
+    finished = _kill_after_first_run(args, out)
     assert 1 <= len(finished) < 4
     stamps = {n: (out / "runs" / n / "trial.json").stat().st_mtime_ns for n in finished}
 
@@ -212,11 +200,46 @@ def test_a_killed_sweep_finishes_only_the_missing_runs(local_sweep, tmp_path, ca
 # ----------------------------------------------------------------------------- Ray
 
 
+def _kill_after_first_run(args, out, also=()):
+    """Start ``crestrl ARGS`` in its own session, SIGKILL it (and its process group) once a
+    run has finished, then the PIDs in ``also()``; returns the finished runs' names."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "crestrl", *args],
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        deadline = time.monotonic() + 300
+        while not list(out.glob("runs/*/trial.json")):
+            assert proc.poll() is None, "the sweep ended before it could be killed"
+            assert time.monotonic() < deadline
+            time.sleep(0.2)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)  # the driver and its pool's workers
+        proc.wait()
+        for pid in also():
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+    return sorted(p.parent.name for p in out.glob("runs/*/trial.json"))
+
+
 @pytest.mark.ray
 def test_ray_tune_gives_the_same_numbers_as_the_local_pool(local_sweep, tmp_path, ray_env):
+    from conftest import ray_pids
+
     out = tmp_path / "ray"
-    assert main(sweep_args(out, "--executor", "ray")) == 0
+    # killed midway, then run again: Tune restores its experiment or starts the missing runs
+    finished = _kill_after_first_run(
+        sweep_args(out, "--executor", "ray"), out, also=lambda: ray_pids(ray_env)
+    )
+    assert 1 <= len(finished) < 8
+    capsys_free = main(sweep_args(out, "--executor", "ray"))
+    assert capsys_free == 0
     rows = read_rows(out)
+    assert len(rows) == 8
     assert {r["executor"] for r in rows} == {"ray"}
     assert all(len(r["node"]) > 20 for r in rows)  # Ray node ids
     assert metrics_by_run(rows) == metrics_by_run(read_rows(local_sweep))

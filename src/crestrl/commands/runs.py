@@ -493,10 +493,20 @@ def distributed_train_command(
     import shutil
 
     from crestrl.experiments.evaluate import quick_evaluation
-    from crestrl.experiments.executors import ray_session
-    from crestrl.training.rollouts import train_distributed
+    from crestrl.experiments.executors import available_cpus, ray_session
+    from crestrl.training.rollouts import train_distributed, worker_cpus
 
-    with claim_run_dir(out, force=force), ray_session(address=address):
+    need = workers * worker_cpus(config)
+    # An embedded Ray gets a CPU for every worker, even if they share the cores (as measured).
+    cpus = None if address is not None else max(available_cpus(), need)
+    with claim_run_dir(out, force=force), ray_session(address=address, num_cpus=cpus) as ray:
+        have = int(ray.cluster_resources().get("CPU", 0))
+        if have < need:
+            from crestrl.errors import CrestrlError
+
+            raise CrestrlError(
+                f"--rollout-workers {workers} need {need} CPUs; the Ray cluster has {have}"
+            )
         if out.exists() and force:
             shutil.rmtree(out) if out.is_dir() else out.unlink()
         out.mkdir(parents=True, exist_ok=True)
