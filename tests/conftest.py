@@ -110,6 +110,16 @@ def ray_env(monkeypatch, request):
 
 
 @pytest.fixture
+def ray_procs(ray_env):
+    """The processes of this test's Ray: ``.pids()`` and ``.listening(pids)``."""
+    import types
+
+    return types.SimpleNamespace(
+        pids=lambda: ray_pids(ray_env), listening=listening_addresses, tmpdir=ray_env
+    )
+
+
+@pytest.fixture
 def ray_cluster(ray_env):
     """A simulated two-node Ray cluster (1 CPU each) that this process is connected to;
     yields the node ids."""

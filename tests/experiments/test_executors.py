@@ -111,8 +111,7 @@ def test_ray_tasks_respect_dependencies(tmp_path, ray_env):
 
 
 @pytest.mark.ray
-def test_embedded_ray_listens_on_the_loopback_only(ray_env, monkeypatch):
-    from conftest import listening_addresses, ray_pids
+def test_embedded_ray_listens_on_the_loopback_only(ray_procs, monkeypatch):
     from ray._private import ray_constants
 
     # what the product must set itself: Ray's defaults bind every interface
@@ -120,9 +119,9 @@ def test_embedded_ray_listens_on_the_loopback_only(ray_env, monkeypatch):
     monkeypatch.setattr(ray_constants, "ENABLE_RAY_CLUSTER", True)
     with ray_session(num_cpus=1) as ray:
         assert ray.get(ray.remote(lambda: 1).remote()) == 1
-        pids = [os.getpid(), *ray_pids(ray_env)]
+        pids = [os.getpid(), *ray_procs.pids()]
         assert len(pids) >= 3  # this driver, the GCS, the raylet, workers
-        sockets = listening_addresses(pids)
+        sockets = ray_procs.listening(pids)
     assert len(sockets) >= 3
     outside = [(str(a), p) for a, p in sockets if not a.is_loopback]
     assert outside == []

@@ -227,17 +227,16 @@ def _kill_after_first_run(args, out, also=()):
 
 
 @pytest.mark.ray
-def test_ray_tune_gives_the_same_numbers_as_the_local_pool(local_sweep, tmp_path, ray_env):
-    from conftest import ray_pids
-
+def test_ray_tune_gives_the_same_numbers_as_the_local_pool(
+    local_sweep, tmp_path, ray_procs, capsys
+):
     out = tmp_path / "ray"
     # killed midway, then run again: Tune restores its experiment or starts the missing runs
-    finished = _kill_after_first_run(
-        sweep_args(out, "--executor", "ray"), out, also=lambda: ray_pids(ray_env)
-    )
+    finished = _kill_after_first_run(sweep_args(out, "--executor", "ray"), out, ray_procs.pids)
     assert 1 <= len(finished) < 8
-    capsys_free = main(sweep_args(out, "--executor", "ray"))
-    assert capsys_free == 0
+    assert main(sweep_args(out, "--executor", "ray")) == 0
+    printed = capsys.readouterr().out
+    assert f"{len(finished)} finished before (skipped), {8 - len(finished)} to run" in printed
     rows = read_rows(out)
     assert len(rows) == 8
     assert {r["executor"] for r in rows} == {"ray"}
