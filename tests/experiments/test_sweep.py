@@ -200,7 +200,7 @@ def test_a_killed_sweep_finishes_only_the_missing_runs(local_sweep, tmp_path, ca
 # ----------------------------------------------------------------------------- Ray
 
 
-def _kill_after_first_run(args, out, also=()):
+def _kill_after_first_run(args, out, also=lambda: ()):
     """Start ``crestrl ARGS`` in its own session, SIGKILL it (and its process group) once a
     run has finished, then the PIDs in ``also()``; returns the finished runs' names."""
     proc = subprocess.Popen(
