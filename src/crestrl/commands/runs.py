@@ -3,6 +3,7 @@ their locks, what is written into them and what is printed."""
 
 from __future__ import annotations
 
+import math
 import os
 import zipfile
 from contextlib import nullcontext
@@ -439,4 +440,111 @@ def _evaluate_command(
     print(line)
     where = shown_as if shown_as is not None else out
     print(f"summary: {where / 'summary.json'}; figures: {where}")
+    return 0
+
+
+def sweep_command(
+    spec: Any,
+    out: Path,
+    executor: Any,
+    *,
+    force: bool = False,
+    progress: bool = True,
+) -> int:
+    """``crestrl sweep``: run the missing runs of ``spec`` into ``out`` and aggregate them."""
+    from crestrl.experiments.sweep import run_sweep
+
+    bar: list[tqdm[Any]] = []
+    combos = math.prod(len(a.values) for a in spec.grid)
+
+    def start(total: int, skipped: int) -> None:
+        where = executor.name + (f", {executor.jobs} jobs" if executor.name == "local" else "")
+        print(
+            f"sweep: {total} runs ({combos} combinations x {spec.seeds} seeds); {skipped} "
+            f"finished before (skipped), {total - skipped} to run ({where})"
+        )
+        bar.append(tqdm(total=total - skipped, desc="sweep", unit="run", disable=not progress))
+
+    def done(result: Any) -> None:
+        bar[0].update(1)
+
+    try:
+        outcome = run_sweep(spec, out, executor, force=force, on_done=done, on_start=start)
+    finally:
+        for b in bar:
+            b.close()
+    print(
+        f"{outcome.ran} runs done in {outcome.seconds:.1f} s, {outcome.skipped} finished "
+        f"before; {outcome.runs} runs on {len(outcome.nodes)} node(s) -> "
+        f"{', '.join(str(p) for p in outcome.written)}"
+    )
+    return 0
+
+
+def distributed_train_command(
+    config: Config,
+    out: Path,
+    *,
+    workers: int,
+    address: str | None = None,
+    deterministic: bool = False,
+    force: bool = False,
+    progress: bool = True,
+    command: list[str] | None = None,
+) -> int:
+    """``crestrl train --rollout-workers N``: the learner here, N rollout actors on Ray."""
+    import shutil
+
+    from crestrl.experiments.evaluate import quick_evaluation
+    from crestrl.experiments.executors import available_cpus, ray_session
+    from crestrl.training.rollouts import train_distributed, worker_cpus
+
+    need = workers * worker_cpus(config)
+    # An embedded Ray gets a CPU for every worker, even if they share the cores (as measured).
+    cpus = None if address is not None else max(available_cpus(), need)
+    with claim_run_dir(out, force=force), ray_session(address=address, num_cpus=cpus) as ray:
+        have = int(ray.cluster_resources().get("CPU", 0))
+        if have < need:
+            from crestrl.errors import CrestrlError
+
+            raise CrestrlError(
+                f"--rollout-workers {workers} need {need} CPUs; the Ray cluster has {have}"
+            )
+        if out.exists() and force:
+            shutil.rmtree(out) if out.is_dir() else out.unlink()
+        out.mkdir(parents=True, exist_ok=True)
+        write_run_metadata(
+            out,
+            config,
+            command=command,
+            kind="train",
+            rollout_workers=workers,
+            deterministic=deterministic,
+        )
+        bar = _progress_bar(config.train.total_env_steps, config.scenario.name, progress)
+        seen = [0]
+
+        def tick(trainer: Any) -> None:
+            bar.update(trainer.c.env_steps - seen[0])
+            seen[0] = trainer.c.env_steps
+            sps = trainer.last_logs.get("charts/steps_per_second", float("nan"))
+            bar.set_postfix(episodes=trainer.c.episodes, sps=f"{sps:.0f}")
+
+        with bar:
+            evaluate = quick_evaluation(config) if config.train.eval_every else None
+            trainer = train_distributed(
+                config,
+                out,
+                workers=workers,
+                deterministic=deterministic,
+                progress=tick,
+                evaluate=evaluate,
+            )
+    c = trainer.c
+    print(
+        f"trained {config.scenario.name} with {workers} rollout workers: {c.env_steps} env "
+        f"steps ({c.env_steps / max(c.wall_seconds, 1e-9):.0f}/s), {c.episodes} episodes, "
+        f"{sum(a.updates for a in trainer.agents.values())} updates, "
+        f"{c.wall_seconds / 60:.1f} min -> {out / 'final'}"
+    )
     return 0
