@@ -441,6 +441,21 @@ def build_parser() -> argparse.ArgumentParser:
         "seed and budget-study run) instead of training",
     )
     rep.add_argument(
+        "--executor",
+        choices=("local", "ray"),
+        default=None,
+        help="train the stages on a pool of --jobs processes (local) or on Ray (needs the "
+        "'ray' extra), independent stages and seeds at once (default: one after another here)",
+    )
+    rep.add_argument(
+        "--jobs",
+        type=_positive_int,
+        default=None,
+        metavar="N",
+        help="stages trained at once with --executor local (default: the CPUs)",
+    )
+    _add_ray_args(rep, listen=True)
+    rep.add_argument(
         "--runs",
         action="append",
         default=[],
@@ -735,6 +750,15 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     if pretrained and args.rule_only:
         raise ConfigError("--pretrained and --rule-only exclude each other")
     pset = _pretrained_set(args) if pretrained else None
+    executor = None
+    if args.executor is None and (args.jobs, args.address, args.listen) != (None, None, None):
+        raise ConfigError("--jobs, --address and --listen need --executor local or ray")
+    if args.executor is not None:
+        from crestrl.experiments.executors import make_executor
+
+        executor = make_executor(
+            args.executor, jobs=args.jobs, address=args.address, listen=args.listen
+        )
     report = reproduce(
         targets,
         args.out,
@@ -745,6 +769,7 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         learned=not args.rule_only,
         train_seeds=args.train_seeds,
         pretrained=pset,
+        executor=executor,
     )
     failed = [c for c in report["claims"] if c["holds"] is False]
     print(

@@ -41,6 +41,24 @@ def test_runs_must_name_a_stage_and_a_finished_run(tmp_path):
         parse_runs([f"single_leader={tmp_path}"])
 
 
+@pytest.mark.parametrize(
+    ("flags", "said"),
+    [
+        (["--jobs", "2"], "need --executor local or ray"),
+        (["--executor", "local", "--address", "h:1"], "options of --executor ray"),
+        (["--executor", "ray", "--jobs", "2"], "--jobs sets the local pool"),
+    ],
+)
+def test_executor_options_that_do_not_fit_are_one_line(tmp_path, capsys, flags, said):
+    from crestrl.cli import main
+
+    out = tmp_path / "rep"
+    assert main(["reproduce", "fig5", "--budget", "tiny", "--out", str(out), *flags]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and said in err[0], err
+    assert not out.exists()
+
+
 @pytest.mark.slow
 def test_reproduce_all_tiny_writes_report_figures_and_videos(tmp_path):
     out = tmp_path / "rep"

@@ -142,3 +142,82 @@ def test_report_shows_per_seed_rows_the_budget_table_and_the_paper_budget(tmp_pa
     assert "holds for 1 of 2 seeds (fails for 1)" in md
     assert "| yes -> yes -> no |" in md
     assert "| seed0/leaders_coa | 360,000 | 812 | 100,000 episodes |" in md
+
+
+class _InProcess:
+    """An executor that runs each job in this process once the jobs it waits for are done,
+    recording the order (so the stand-in trainer above sees every stage)."""
+
+    name = "in-process"
+
+    def __init__(self):
+        self.order = []
+
+    def run(self, jobs, on_done=None, storage=None):
+        from crestrl.experiments.executors import JobResult
+
+        done, todo = {}, list(jobs)
+        while todo:
+            job = next(j for j in todo if all(d in done for d in j.after))
+            todo.remove(job)
+            self.order.append((job.key, job.after))
+            done[job.key] = JobResult(job.key, job.fn(*job.args, **job.kwargs), self.name, "", 0)
+            if on_done is not None:
+                on_done(done[job.key])
+        return done
+
+
+def test_an_executor_gets_every_stage_after_the_one_it_starts_from(tmp_path, fake_training):
+    seeds = training_seeds(1, 2)
+    budget = planning.BUDGETS["tiny"]
+    ex = _InProcess()
+    targets = ["fig5", "fig6", "budget"]
+    by_seed, _ = _learned_runs(targets, tmp_path, budget, seeds, {}, None, print, ex)
+    trained = dict(fake_training)
+    after = dict(ex.order)
+    assert set(after) == set(trained)  # every stage is one job, none trained outside it
+    for key, cfg in trained.items():
+        stage = key.split("/")[1]
+        parent = planning.STAGES[stage].init
+        if parent is None:
+            assert after[key] == (), key
+            continue
+        # the job waits for the planned stage whose run it starts from, in its own prefix or
+        # (budget study, stages outside it) the first seed's
+        (wait,) = after[key]
+        assert cfg.train.init_from == str((tmp_path / "runs" / wait).resolve()), key
+        assert wait.endswith(f"/{parent}")
+    # the same runs and configs as training one stage after another in this process
+    fake_training.clear()
+    again = tmp_path / "sequential"
+    seq_seed, _ = _learned_runs(targets, again, budget, seeds, {}, None, print)
+    assert {k: c.to_toml().replace(str(again), "") for k, c in fake_training.items()} == {
+        k: c.to_toml().replace(str(tmp_path), "") for k, c in trained.items()
+    }
+    assert [sorted(r) for r in seq_seed] == [sorted(r) for r in by_seed]
+
+
+@pytest.mark.slow
+def test_stages_trained_on_a_process_pool_equal_those_trained_in_turn(tmp_path):
+    import hashlib
+
+    from crestrl.experiments.executors import LocalExecutor
+
+    budget = planning.BUDGETS["tiny"]
+    names = planning.stages_for(["fig5"])[:2]  # single_leader, then leaders_cil from it
+    prints = []
+    for where, executor in (("pool", LocalExecutor(jobs=2)), ("turn", None)):
+        todo = []
+        for i, seed in enumerate(training_seeds(3, 2)):
+            _, planned = planning.plan_stages(
+                names, tmp_path / where, budget, seed, {}, print, f"seed{i}", planned=todo
+            )
+            todo += planned
+        planning.run_planned(todo, tmp_path / where, print, executor)
+        prints.append(
+            {
+                p.relative_to(tmp_path / where).as_posix(): hashlib.sha256(p.read_bytes()).digest()
+                for p in sorted((tmp_path / where / "runs").glob("*/*/final/*.pt"))
+            }
+        )
+    assert len(prints[0]) == 4 and prints[0] == prints[1]

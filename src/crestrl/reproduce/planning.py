@@ -38,13 +38,17 @@ __all__ = [
     "START_KINDS",
     "TARGETS",
     "Budget",
+    "PlannedStage",
     "Stage",
     "parse_runs",
+    "plan_stages",
     "relative",
     "run_key",
+    "run_planned",
     "scaled",
     "stage_config",
     "stages_for",
+    "train_stage",
     "train_stages",
 ]
 
@@ -294,6 +298,110 @@ def relative(path: Path, out: Path) -> str:
         return str(path)
 
 
+@dataclass(frozen=True)
+class PlannedStage:
+    """A stage to train: its key (``PREFIX/STAGE``), resolved config, run directory and the
+    key of the planned stage it starts from (None: its parent is trained already or given)."""
+
+    key: str
+    config: Config
+    run: Path
+    after: str | None
+
+
+def plan_stages(
+    names: Sequence[str],
+    out: Path,
+    budget: Budget,
+    seed: int,
+    given: dict[str, Path],
+    log: Callable[[str], None],
+    prefix: str = "seed0",
+    planned: Sequence[PlannedStage] = (),
+) -> tuple[dict[str, Path], list[PlannedStage]]:
+    """The run directory of every stage in ``names`` (``out/runs/PREFIX/STAGE``, or given),
+    and the stages among them still to train, each after the stage it starts from (planned
+    here or in ``planned``, the plans made before: a given run may still be one of those)."""
+    runs: dict[str, Path] = {}
+    todo: list[PlannedStage] = []
+    for name in names:
+        key = run_key(prefix, name)
+        if name in given:
+            runs[name] = given[name]
+            log(f"stage {key}: reusing {relative(given[name], out)}")
+            continue
+        init = STAGES[name].init
+        # a parent planned here starts its child from where it will be trained
+        cfg = stage_config(name, budget, seed, runs[init].resolve() if init else None)
+        run = out / "runs" / prefix / name
+        runs[name] = run
+        if _finished(run) and (run / "config.toml").read_text() == cfg.to_toml():
+            log(f"stage {key}: already trained in {relative(run, out)}")
+            continue
+        pending = {st.run: st.key for st in (*planned, *todo)}
+        todo.append(PlannedStage(key, cfg, run, pending.get(runs[init]) if init else None))
+    return runs, todo
+
+
+def train_stage(config: Config, run: Path, key: str, progress: bool = True) -> float:
+    """Train one planned stage into ``run`` (replacing what is there); its wall seconds.
+
+    A top-level function, so that an executor's worker process can run it."""
+    from crestrl.experiments.metadata import write_run_metadata
+    from crestrl.training.trainer import train_run
+
+    if run.exists():
+        shutil.rmtree(run)
+    run.mkdir(parents=True)
+    write_run_metadata(run, config, command=["crestrl reproduce", key])
+    t0 = time.perf_counter()
+    with tqdm(
+        total=config.train.total_env_steps,
+        desc=f"train {key}",
+        unit="step",
+        unit_scale=True,
+        disable=not progress,
+    ) as bar:
+        train_run(config, run, progress=_ticker(bar), evaluate=_no_eval)
+    return time.perf_counter() - t0
+
+
+def run_planned(
+    todo: Sequence[PlannedStage],
+    out: Path,
+    log: Callable[[str], None],
+    executor: Any = None,
+) -> None:
+    """Train the planned stages: one after another in this process, or on ``executor``
+    (:mod:`crestrl.experiments.executors`), every stage after the one it starts from and
+    the others at once."""
+
+    def done(st: PlannedStage, seconds: float) -> None:
+        log(
+            f"stage {st.key}: trained {st.config.train.total_env_steps} env steps (seed "
+            f"{st.config.seed}) in {seconds:.0f} s -> {relative(st.run, out)}"
+        )
+
+    if executor is None:
+        for st in todo:
+            done(st, train_stage(st.config, st.run, st.key))
+        return
+    from crestrl.experiments.executors import Job
+
+    by_key = {st.key: st for st in todo}
+    jobs = [
+        Job(
+            st.key,
+            train_stage,
+            (st.config, st.run.resolve(), st.key, False),
+            cpus=max(1, st.config.train.sim_threads),
+            after=(st.after,) if st.after else (),
+        )
+        for st in todo
+    ]
+    executor.run(jobs, on_done=lambda r: done(by_key[r.key], r.value))
+
+
 def train_stages(
     names: Sequence[str],
     out: Path,
@@ -304,39 +412,10 @@ def train_stages(
     prefix: str = "seed0",
 ) -> dict[str, Path]:
     """Train (or reuse) every stage in ``names`` with training seed ``seed`` into
-    ``out/runs/PREFIX/STAGE``; returns stage -> run directory. A stage starts from the run of
-    its parent stage returned here (or given)."""
-    from crestrl.experiments.metadata import write_run_metadata
-    from crestrl.training.trainer import train_run
-
-    runs: dict[str, Path] = {}
-    for name in names:
-        key = run_key(prefix, name)
-        if name in given:
-            runs[name] = given[name]
-            log(f"stage {key}: reusing {relative(given[name], out)}")
-            continue
-        init = STAGES[name].init
-        cfg = stage_config(name, budget, seed, runs[init].resolve() if init else None)
-        run = out / "runs" / prefix / name
-        if _finished(run) and (run / "config.toml").read_text() == cfg.to_toml():
-            runs[name] = run
-            log(f"stage {key}: already trained in {relative(run, out)}")
-            continue
-        if run.exists():
-            shutil.rmtree(run)
-        run.mkdir(parents=True)
-        write_run_metadata(run, cfg, command=["crestrl reproduce", key])
-        t0 = time.perf_counter()
-        with tqdm(
-            total=cfg.train.total_env_steps, desc=f"train {key}", unit="step", unit_scale=True
-        ) as bar:
-            train_run(cfg, run, progress=_ticker(bar), evaluate=_no_eval)
-        log(
-            f"stage {key}: trained {cfg.train.total_env_steps} env steps (seed {seed}) in "
-            f"{time.perf_counter() - t0:.0f} s -> {relative(run, out)}"
-        )
-        runs[name] = run
+    ``out/runs/PREFIX/STAGE``, one after another; returns stage -> run directory. A stage
+    starts from the run of its parent stage returned here (or given)."""
+    runs, todo = plan_stages(names, out, budget, seed, given, log, prefix)
+    run_planned(todo, out, log)
     return runs
 
 

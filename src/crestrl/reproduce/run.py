@@ -45,11 +45,13 @@ from crestrl.reproduce.planning import (
     START_KINDS,
     TARGETS,
     Budget,
+    PlannedStage,
+    plan_stages,
     relative,
     run_key,
+    run_planned,
     scaled,
     stages_for,
-    train_stages,
 )
 from crestrl.reproduce.pretrained import PACKAGE_SET, PretrainedSet, training_info
 from crestrl.reproduce.report import (
@@ -315,16 +317,21 @@ def _learned_runs(
     given: dict[str, Path],
     pretrained: PretrainedSet | None,
     log: Callable[[str], None],
+    executor: Any = None,
 ) -> tuple[list[dict[str, Path]], dict[int, dict[str, Path]]]:
     """The runs of every training seed, and of every budget multiple of the budget study
-    (1x: the first seed's). Trained here, or looked up in ``pretrained``."""
+    (1x: the first seed's). Looked up in ``pretrained``, or planned together and trained,
+    in this process or on ``executor`` (every stage after the one it starts from)."""
+    todo: list[PlannedStage] = []
 
     def get(
         names: Sequence[str], prefix: str, b: Budget, s: int, g: dict[str, Path]
     ) -> dict[str, Path]:
         if pretrained is not None:
             return pretrained.runs_for(prefix, names)
-        return train_stages(names, out, b, s, g, log, prefix=prefix)
+        runs, planned = plan_stages(names, out, b, s, g, log, prefix, planned=todo)
+        todo.extend(planned)
+        return runs
 
     needed = stages_for(targets, given)
     by_seed = [
@@ -337,6 +344,7 @@ def _learned_runs(
         names = stages_for(["budget"], first)
         for m in BUDGET_SCALES[1:]:
             by_scale[m] = get(names, f"budget{m}x", scaled(budget, m), seeds[0], first)
+    run_planned(todo, out, log, executor)
     return by_seed, by_scale
 
 
@@ -372,13 +380,16 @@ def reproduce(
     learned: bool = True,
     train_seeds: int | None = None,
     pretrained: PretrainedSet | None = None,
+    executor: Any = None,
 ) -> dict[str, Any]:
     """Run ``targets`` into ``out`` and write ``report.md`` / ``report.json``; see the module.
 
     ``train_seeds``: how many independent seeds train each learned stage (default: the
     budget's). ``pretrained``: a checked set of exported actors
     (:func:`crestrl.reproduce.pretrained.load_set`) to evaluate instead of training; its
-    training seeds and budget study runs are the set's.
+    training seeds and budget study runs are the set's. ``executor``: train the stages on it
+    (:func:`crestrl.experiments.executors.make_executor`), independent ones at once; None:
+    one after another in this process, with progress bars.
     """
     targets = list(TARGETS) if "all" in targets else [t for t in TARGETS if t in targets]
     if not targets:
@@ -417,7 +428,9 @@ def reproduce(
     by_seed: list[dict[str, Path]] = []
     by_scale: dict[int, dict[str, Path]] = {}
     if learned:
-        by_seed, by_scale = _learned_runs(targets, out, b, seeds, dict(runs or {}), pset, log)
+        by_seed, by_scale = _learned_runs(
+            targets, out, b, seeds, dict(runs or {}), pset, log, executor
+        )
     all_runs = {
         run_key(f"seed{i}", n): r
         for i, stage_runs in enumerate(by_seed)
