@@ -65,11 +65,13 @@ __all__ = [
     "write_bench",
 ]
 
+#: The parts of ``crestrl bench``, in the order they run (``--only SECTION``).
 SECTIONS = ("diffusion", "envs", "train", "scaling", "video")
 
 # The crestrl side of the training comparison: single_leader with the settings SB3 runs with
 # (same networks from the scenario, batch 64, one update per env step, one world, no held
 # decisions). Extend this list to benchmark another learner configuration.
+#: ``--set`` overrides of the crestrl side of the training comparison with Stable-Baselines3.
 TRAIN_SETTINGS = [
     "leader_agent.action=direction",
     "leader_agent.batch_size=64",
@@ -172,6 +174,7 @@ def _env_steps(single_leader: tuple[int, int], coa: tuple[int, int], lf: tuple[i
     }
 
 
+#: Sample counts and sizes of a full run and of ``--quick`` (and the test suite's smoke run).
 LEVELS: dict[str, BenchSettings] = {
     "full": BenchSettings(
         level="full",

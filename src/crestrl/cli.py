@@ -99,6 +99,7 @@ def _shared(
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of every ``crestrl`` subcommand."""
     from crestrl.bench import SECTIONS
     from crestrl.reproduce.planning import STAGES, TARGETS
 
@@ -574,6 +575,9 @@ COMMANDS: dict[str, Any] = {
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``crestrl`` with ``argv``; returns the exit code (2 with one line on stderr for a user
+    error).
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

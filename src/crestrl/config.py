@@ -84,11 +84,15 @@ class ScenarioInfo:
 
 @dataclass(frozen=True)
 class BoxConfig:
+    """The ``[box]`` table: the square box the cells move in."""
+
     size: float = _f(10.0, "Side of the square box [0, size]^2 (paper: 10).", gt=0.0)
 
 
 @dataclass(frozen=True)
 class CellTypeConfig:
+    """The ``[leaders]`` and ``[followers]`` tables: cell count and cue weight of one type."""
+
     count: int = _f(0, "Number of cells of this type.", min=0, max=5000)
     w_local: float = _f(
         0.0,
@@ -106,6 +110,8 @@ class CellsConfig:
 
 @dataclass(frozen=True)
 class StartConfig:
+    """The ``[start]`` table: where the NC cells start each episode."""
+
     layout: Literal["uniform", "region", "explicit"] = _f(
         "uniform",
         "Initial positions: 'uniform' over the whole box, 'region' uniform inside `region`, "
@@ -132,6 +138,8 @@ class StartConfig:
 
 @dataclass(frozen=True)
 class PlacodeConfig:
+    """The ``[placodes]`` table: the fixed placode cells that hold Sdf1 and are the target."""
+
     layout: Literal["explicit", "top_row"] = _f(
         "explicit",
         "'explicit' uses `positions`; 'top_row' puts `count` touching placode cells along the "
@@ -144,6 +152,8 @@ class PlacodeConfig:
 
 @dataclass(frozen=True)
 class PhysicsConfig:
+    """The ``[physics]`` table: particle dynamics (paper 2.1, eqs. 1-7)."""
+
     dt: float = _f(
         0.1,
         "Particle time step (paper: 0.1). At most 0.15: contacts (eq. 2) are stiff and "
@@ -186,11 +196,15 @@ class PhysicsConfig:
 
 @dataclass(frozen=True)
 class GridConfig:
+    """The ``[grid]`` table: the nodes the chemical fields live on."""
+
     spacing: float = _f(0.1, "Distance between field nodes, dx = dy (paper: 0.1).", gt=0.0)
 
 
 @dataclass(frozen=True)
 class Sdf1Config:
+    """The ``[sdf1]`` table: the stationary chemo-attractant held by the placodes (paper 2.2)."""
+
     diffusivity: float = _f(1.0, "D (paper: 1).", gt=0.0)
     dt: float = _f(0.001, "FTCS time step (paper: 0.001).", gt=0.0)
     boundary: Literal["zero_flux", "absorbing"] = _f(
@@ -210,6 +224,8 @@ class Sdf1Config:
 
 @dataclass(frozen=True)
 class C3aConfig:
+    """The ``[c3a]`` table: the co-attractant every NC cell secretes (paper 2.2, 3.2)."""
+
     enabled: bool = _f(False, "Cells secrete C3a (co-attraction); off for 'CIL without CoA'.")
     diffusivity: float = _f(1.0, "D (paper: 1).", gt=0.0)
     dt: float = _f(0.001, "FTCS time step; dt_particle / dt substeps per particle step.", gt=0.0)
@@ -240,6 +256,8 @@ class C3aConfig:
 
 @dataclass(frozen=True)
 class ArrivalConfig:
+    """The ``[arrival]`` table: when a cell has arrived and what it does then."""
+
     rule: Literal["remove", "stay", "chain"] = _f(
         "remove",
         "What an arrived cell does (docs/model.md 2.5): 'remove' leaves the box; 'stay' is frozen "
@@ -252,6 +270,8 @@ class ArrivalConfig:
 
 @dataclass(frozen=True)
 class EpisodeConfig:
+    """The ``[episode]`` table: the length of an episode."""
+
     max_steps: int = _f(
         10000, "Particle steps before an episode is truncated (paper: 10,000).", min=1
     )
@@ -471,6 +491,8 @@ class TrainConfig:
 
 @dataclass(frozen=True)
 class EnvConfig:
+    """The ``[env]`` table: observations, actions and rewards of the RL environments."""
+
     observation: tuple[Literal["position", "sdf1", "c3a"], ...] = _flist(
         (),
         "Observed features, in this order (docs/model.md 2.6): 'position' (x, y rescaled to "
@@ -522,14 +544,17 @@ class Config:
 
     @property
     def n_cells(self) -> int:
+        """Number of NC cells, leaders plus followers."""
         return self.leaders.count + self.followers.count
 
     @property
     def c3a_substeps(self) -> int:
+        """FTCS substeps of C3a per particle step (physics.dt / c3a.dt)."""
         return round(self.physics.dt / self.c3a.dt)
 
     @property
     def sdf1_substeps(self) -> int:
+        """FTCS steps of the Sdf1 warm-up (sdf1.warmup_time / sdf1.dt)."""
         return round(self.sdf1.warmup_time / self.sdf1.dt)
 
     def placode_positions(self) -> tuple[tuple[float, float], ...]:
@@ -543,12 +568,15 @@ class Config:
         return tuple((float(x), float(y)) for x, y in p.positions)
 
     def to_dict(self) -> dict[str, Any]:
+        """The config as nested plain dicts (sections as tables)."""
         return dataclasses.asdict(self)
 
     def to_toml(self) -> str:
+        """The config as TOML text (what ``config.toml`` of a run holds)."""
         return tomli_w.dumps(_tomlable(self.to_dict()))
 
     def replace(self, **sections: Any) -> Config:
+        """A copy with whole sections (or ``seed``) replaced; not validated again."""
         return dataclasses.replace(self, **sections)
 
 

@@ -631,18 +631,23 @@ class NumbaBackend:
         return actor_forward(theta, net.sizes, net.woff, np.ascontiguousarray(obs), self.angle)
 
     def directions(self, raw: F32) -> NDArray[np.float64]:
+        """Unit force directions (B, 2) of raw actions (as ``Actor.to_direction``)."""
         return to_direction(raw, self.angle)
 
     def critic_input(self, raw: F32) -> F32:
+        """Critic-input actions of raw actions (as ``Actor.to_critic_input``)."""
         return critic_input(raw, self.angle)
 
     def rotate(self, u: F32, angle: NDArray[np.float64]) -> F32:
+        """Rows of u (B, 2) turned counter-clockwise by angle (B,) radians."""
         return rotate(u, angle)
 
     def state_dict(self) -> dict[str, Any]:
+        """The checkpoint entries, as the torch reference's (views of this backend's buffers)."""
         return self.state.state_dict()  # the torch tensors are views of this backend's buffers
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore a checkpoint of either backend into this one's buffers."""
         self.state.load_state_dict(state)  # copies into the parameter views ...
         self._bind_optimizers()  # ... but replaces the optimisers' state tensors
 

@@ -154,20 +154,24 @@ class TorchBackend:
         ]
 
     def raw_actions(self, obs: NDArray[np.float32], target: bool) -> NDArray[np.float32]:
+        """Raw actions (B, raw_dim) of the online (or target) actor for obs (B, obs_dim)."""
         actor = self.state.actor_target if target else self.state.actor
         with torch.no_grad():
             return actor(torch.from_numpy(obs)).numpy().astype(np.float32)
 
     def directions(self, raw: NDArray[np.float32]) -> NDArray[np.float64]:
+        """Unit force directions (B, 2) of raw actions (``Actor.to_direction``)."""
         with torch.no_grad():
             return self.state.actor.to_direction(torch.from_numpy(raw)).numpy().astype(np.float64)
 
     def critic_input(self, raw: NDArray[np.float32]) -> NDArray[np.float32]:
+        """Critic-input actions of raw actions (``Actor.to_critic_input``)."""
         with torch.no_grad():
             out = self.state.actor.to_critic_input(torch.from_numpy(raw))
         return out.numpy().astype(np.float32)
 
     def rotate(self, u: NDArray[np.float32], angle: NDArray[np.float64]) -> NDArray[np.float32]:
+        """Rows of u (B, 2) turned counter-clockwise by angle (B,) radians."""
         return _rotate(u, angle)
 
     def update(self, batch: Batch) -> Logs:
@@ -212,9 +216,11 @@ class TorchBackend:
         }
 
     def state_dict(self) -> dict[str, Any]:
+        """The checkpoint entries of the learner state (networks and optimisers)."""
         return self.state.state_dict()
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore a checkpoint of either backend."""
         self.state.load_state_dict(state)
 
 
@@ -275,26 +281,32 @@ class DDPG:
 
     @property
     def actor(self) -> Actor:
+        """The online actor network."""
         return self.backend.state.actor
 
     @property
     def critic(self) -> Critic:
+        """The online critic network."""
         return self.backend.state.critic
 
     @property
     def actor_target(self) -> Actor:
+        """The target actor (a Polyak average of the actor)."""
         return self.backend.state.actor_target
 
     @property
     def critic_target(self) -> Critic:
+        """The target critic (a Polyak average of the critic)."""
         return self.backend.state.critic_target
 
     @property
     def actor_opt(self) -> torch.optim.Adam:
+        """The actor's Adam optimiser."""
         return self.backend.state.actor_opt
 
     @property
     def critic_opt(self) -> torch.optim.Adam:
+        """The critic's Adam optimiser."""
         return self.backend.state.critic_opt
 
     # -- shapes

@@ -24,6 +24,7 @@ from crestrl.fields.gradient import UNIT_EPS
 
 __all__ = ["ActionKind", "Actor", "Critic", "mlp"]
 
+#: What an actor outputs: one angle value or a 2-D direction (docs/model.md 2.9).
 ActionKind = Literal["angle", "direction"]
 
 # Output layers start small (uniform +-3e-3, Lillicrap et al. 2016, the DDPG paper): the tanh of

@@ -82,6 +82,7 @@ class OUNoise:
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore what :meth:`state_dict` gave; refuses a state of another shape."""
         x = np.asarray(state["x"], dtype=np.float64)
         if x.shape != self.shape:
             raise ValueError(f"OU state has shape {x.shape}, this noise has {self.shape}")
@@ -116,9 +117,11 @@ class GaussianAngleNoise:
         return self.scale * self.sigma * self.rng.standard_normal(self.shape)
 
     def state_dict(self) -> dict[str, Any]:
+        """The noise scale and the generator state (exact resume)."""
         return {"scale": self.scale, "rng": self.rng.bit_generator.state}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore what :meth:`state_dict` gave."""
         self.scale = float(state["scale"])
         self.rng.bit_generator.state = state["rng"]
 
@@ -140,6 +143,7 @@ class LinearSchedule:
         return self.value(t)
 
     def value(self, t: int) -> float:
+        """The value at step ``t``: linear from ``start`` to ``end`` over ``steps``, then held."""
         if self.steps == 0:
             return self.start
         frac = min(max(t, 0), self.steps) / self.steps

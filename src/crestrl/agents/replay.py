@@ -120,6 +120,7 @@ class ReplayBuffer:
         return state
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore what :meth:`state_dict` gave; refuses a state of another capacity."""
         size = int(state["size"])
         if int(state["capacity"]) != self.capacity:
             raise ValueError(

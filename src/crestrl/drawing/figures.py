@@ -76,6 +76,7 @@ def trajectory_paths(ax: Axes, traj: Trajectory, title: str = "") -> None:
 
 
 def new_figure(ncols: int, *, width: float = 5.0, height: float = 4.6) -> tuple[Figure, list[Axes]]:
+    """A figure of ``ncols`` axes side by side, each ``width`` x ``height`` inches."""
     fig, axes = plt.subplots(1, ncols, figsize=(width * ncols, height), squeeze=False)
     return fig, list(axes[0])
 

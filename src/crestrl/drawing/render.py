@@ -112,6 +112,7 @@ class Renderer:
         return np.asarray(self.canvas.buffer_rgba())[..., :3].copy()
 
     def close(self) -> None:
+        """Release the drawing buffers."""
         self.fig.clear()
         self._image = None
         self._collections = []
@@ -125,11 +126,13 @@ class LazyRenderer:
         self._renderer: Renderer | None = None
 
     def draw(self, world: World, b: int = 0, *, cells: bool = True) -> NDArray[np.uint8]:
+        """The frame of world ``b``, building the renderer on first use."""
         if self._renderer is None:
             self._renderer = Renderer()
         return self._renderer.draw(world, b, cells=cells)
 
     def close(self) -> None:
+        """Close the renderer, if one was built."""
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
@@ -169,6 +172,7 @@ class HumanWindow:
         self._shown = True
 
     def show(self, frame: NDArray[np.uint8]) -> None:
+        """Show ``frame`` in the window, opening it on first use."""
         import matplotlib.pyplot as plt
 
         if self._fig is None:
@@ -196,6 +200,7 @@ class HumanWindow:
             self._fig.canvas.draw()
 
     def close(self) -> None:
+        """Close the window, if open."""
         if self._fig is not None:
             import matplotlib.pyplot as plt
 
@@ -222,9 +227,11 @@ class EnvView:
         self.window: HumanWindow | None = None
 
     def frame(self, world: World, *, cells: bool) -> NDArray[np.uint8]:
+        """The current frame of the env's world, (H, W, 3) uint8."""
         return self._renderer.draw(world, 0, cells=cells)
 
     def show(self, world: World, *, cells: bool) -> None:
+        """Draw the current frame into the human-mode window."""
         if self.window is None:
             self.window = HumanWindow(self.fps)
         self.window.show(self.frame(world, cells=cells))
@@ -237,6 +244,7 @@ class EnvView:
         return self.frame(world, cells=cells)
 
     def close(self) -> None:
+        """Close the window and the renderer."""
         self._renderer.close()
         if self.window is not None:
             self.window.close()

@@ -34,6 +34,7 @@ __all__ = [
     "parallel_env",
 ]
 
+#: The Gymnasium id of :class:`SingleLeaderEnv` (and of its vector env).
 SINGLE_LEADER_ID = "crestrl/SingleLeader-v0"
 
 # No max_episode_steps: the env truncates at episode.max_steps itself, and a TimeLimit wrapper

@@ -120,6 +120,7 @@ class BatchEnv:
 
     @property
     def n_cells(self) -> int:
+        """N, the NC cells of every box."""
         return self.world.n_cells
 
     @property
@@ -130,6 +131,7 @@ class BatchEnv:
         return self._sensing
 
     def observe(self, sensing: Sensing) -> Obs:
+        """The observation dict of ``sensing``, one (B, n_g, D_g) array per group."""
         return task.observe_groups(sensing, self.groups, self.config.box.size)
 
     def resense(self) -> Obs:

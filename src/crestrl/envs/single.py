@@ -92,7 +92,6 @@ class SingleLeaderEnv(gymnasium.Env[ObsType, ActType]):
 
     * ``config``: a :class:`~crestrl.config.Config`, a TOML path or a scenario name
       (default ``"single_leader"``); it must have exactly one NC cell.
-    * ``overrides``: ``section.key=value`` strings, as ``crestrl --set``.
       A dict of a config's sections (what ``EnvSpec.to_json`` writes for a Config) is read
       like a TOML file, so ``gym.make(EnvSpec.from_json(env.spec.to_json()))`` rebuilds it.
     * ``overrides``: ``section.key=value`` strings, as ``crestrl --set``.

@@ -93,14 +93,17 @@ class FeatureGroup:
 
     @property
     def cells(self) -> slice:
+        """The slice of the group's cells among the world's N NC cells."""
         return slice(self.start, self.stop)
 
     @property
     def count(self) -> int:
+        """Number of cells in the group."""
         return self.stop - self.start
 
     @property
     def dim(self) -> int:
+        """Observation width D of one cell of the group."""
         return sum(FEATURE_DIMS[f] for f in self.features)
 
 

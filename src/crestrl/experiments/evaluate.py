@@ -29,7 +29,16 @@ from crestrl.world import World
 if TYPE_CHECKING:
     from crestrl.training.trainer import Trainer
 
-__all__ = ["angle_deg", "arrival_comparison", "direction_errors", "evaluate_agents", "grid_points"]
+__all__ = [
+    "angle_deg",
+    "arrival_comparison",
+    "direction_errors",
+    "evaluate_agents",
+    "grid_points",
+    "quick_evaluation",
+    "write_evaluation_figures",
+    "write_evaluation_tables",
+]
 
 
 def grid_points(size: float, n: int = 20) -> NDArray[np.float64]:
@@ -39,6 +48,7 @@ def grid_points(size: float, n: int = 20) -> NDArray[np.float64]:
 
 
 def angle_deg(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Angle in degrees between the directions of ``a`` and ``b`` (..., 2), row by row."""
     cos = np.clip((unit(a) * unit(b)).sum(-1), -1.0, 1.0)
     return np.degrees(np.arccos(cos))
 

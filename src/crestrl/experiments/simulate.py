@@ -34,6 +34,10 @@ DEFAULT_BATCH = 64
 
 @dataclass
 class EpisodeResult:
+    """One finished episode: arrival step of every NC cell (None = did not arrive), its length,
+    whether it terminated, and its trajectory when kept.
+    """
+
     arrival_steps: list[int | None]  # per NC cell
     steps: int
     terminated: bool
@@ -42,11 +46,14 @@ class EpisodeResult:
 
 @dataclass
 class SimulationResult:
+    """The episodes of one :func:`simulate` call, in episode order, and its wall time."""
+
     episodes: list[EpisodeResult] = field(default_factory=list)
     wall_seconds: float = 0.0
 
     @property
     def arrival_steps(self) -> list[list[int | None]]:
+        """Arrival steps per episode and NC cell (None = did not arrive)."""
         return [e.arrival_steps for e in self.episodes]
 
     def summary(self) -> dict[str, object]:

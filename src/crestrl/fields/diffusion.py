@@ -39,6 +39,7 @@ __all__ = [
     "stability_number",
 ]
 
+#: Wall conditions of the fields: zero flux (the paper) or C = 0 on the walls.
 BOUNDARIES = ("zero_flux", "absorbing")
 
 # Slack for settings that sit exactly on the limit, e.g. dt = dx^2 / (4 D), whose stability

@@ -24,7 +24,7 @@ Before each substep the ghosts are refilled with the mirror images (``C_{-1} = C
 from the top row down, so the sweep, which starts at the bottom, first reads the oldest
 stores), so the walls need no special case and one branch-free loop over all rows updates every
 node, which LLVM vectorises with aligned rows (AVX2; 512-bit AVX-512 where
-:mod:`crestrl._numba_setup` enabled it before numba was imported, about 5 % faster in float32).
+``crestrl._numba_setup`` enabled it before numba was imported, about 5 % faster in float32).
 Only the scratch cells that the sweep reads and nothing writes are cleared per call (ghost rows
 and padding), not the whole scratch. The two scratch buffers sit at a distance that keeps
 stores and loads of the loop apart modulo 4 KiB, which otherwise stalls loads on false store

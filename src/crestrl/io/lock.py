@@ -71,6 +71,7 @@ class RunDirLock:
 
     @property
     def held(self) -> bool:
+        """Whether this process holds the lock now."""
         return self._fd is not None
 
     def release(self) -> None:

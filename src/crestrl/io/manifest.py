@@ -20,6 +20,7 @@ from crestrl.io import atomic
 
 __all__ = ["MANIFEST", "ManifestError", "file_sha256", "verify_manifest", "write_manifest"]
 
+#: File name of a checkpoint's manifest, written last.
 MANIFEST = "manifest.json"
 
 

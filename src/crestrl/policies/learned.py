@@ -41,6 +41,7 @@ class LearnedPolicy:
         self.w_local = cell_weights(config)
 
     def reset(self, world: int, rng: np.random.Generator) -> None:
+        """Nothing to reset: the actors act without noise."""
         del world, rng  # deterministic
 
     def directions_for(self, group: str, obs: NDArray[np.float32]) -> NDArray[np.float64]:
@@ -51,6 +52,9 @@ class LearnedPolicy:
         return agent.policy_directions(obs)
 
     def act(self, observations: Sensing) -> NDArray[np.float64]:
+        """The actors' directions (B, N, 2) for every learning cell type, the agent-based rule for
+        the others.
+        """
         s = observations
         out = gradient_directions(s.sdf1, s.c3a, self.w_local)
         obs = task.observe_groups(s, self.groups, self.config.box.size)

@@ -43,9 +43,11 @@ class GradientPolicy:
         self.w_local = np.asarray(w_local, dtype=np.float64)
 
     def reset(self, world: int, rng: np.random.Generator) -> None:
+        """Nothing to reset: the policy is deterministic."""
         del world, rng  # deterministic
 
     def act(self, observations: Sensing) -> NDArray[np.float64]:
+        """Unit directions (B, N, 2) of the weighted unit gradients (zero where they cancel)."""
         return gradient_directions(observations.sdf1, observations.c3a, self.w_local)
 
 
@@ -61,9 +63,11 @@ class RandomPolicy:
         self._rngs: dict[int, np.random.Generator] = {}
 
     def reset(self, world: int, rng: np.random.Generator) -> None:
+        """Use ``rng`` for world ``world`` until its next episode."""
         self._rngs[world] = rng
 
     def act(self, observations: Sensing) -> NDArray[np.float64]:
+        """A uniformly random unit direction (B, N, 2) for every cell."""
         nb, nc = observations.positions.shape[:2]
         psi = np.zeros((nb, nc))
         for b in range(nb):

@@ -40,6 +40,7 @@ __all__ = [
 #: many mean diameters: a little above one, as pressed cells sit just apart (docs/model.md 2.13).
 CONTACT_FACTOR = 1.1
 
+#: Builds a policy for a world (as :func:`crestrl.experiments.simulate` takes it).
 PolicyFactory = Callable[[Any], Any]
 
 

@@ -62,6 +62,7 @@ def _save(fig: Any, path: Path) -> None:
 def figure_5(
     results: dict[str, SimulationResult], rows: list[dict[str, Any]], configs: Any, d: Path
 ) -> None:
+    """Fig. 5 (3.2, CIL against CoA): the metrics over time and snapshots, written into ``d``."""
     plt = _pyplot()
     pol = "learned" if "cil/learned" in results else "rule"
     fig, axes = plt.subplots(2, 3, figsize=(10, 6.8))
@@ -101,6 +102,7 @@ def figure_5(
 def figure_6(
     results: dict[str, SimulationResult], rows: list[dict[str, Any]], configs: Any, d: Path
 ) -> None:
+    """Fig. 6 (3.3, leaders and followers): metrics over time and snapshots, written into ``d``."""
     plt = _pyplot()
     pol = "learned" if "paper/mixed/learned" in results else "rule"
     fig, axes = plt.subplots(2, 4, figsize=(12, 6.6))

@@ -34,6 +34,7 @@ __all__ = [
     "train_stages",
 ]
 
+#: What ``crestrl reproduce`` can make, in order.
 TARGETS = ("fig4", "figS1", "fig5", "fig6", "videos")
 
 
@@ -46,6 +47,7 @@ class Stage:
     init: str | None = None
 
 
+#: The training stages, each a scenario, its sets and the stage whose networks it starts from.
 STAGES: dict[str, Stage] = {
     "single_leader": Stage("single_leader"),
     "leaders_cil": Stage("leaders_cil", init="single_leader"),
@@ -64,6 +66,7 @@ STAGES: dict[str, Stage] = {
     ),
 }
 
+#: The training stages each target needs.
 NEEDS: dict[str, tuple[str, ...]] = {
     "fig4": ("single_leader",),
     "figS1": ("single_leader",),
@@ -102,6 +105,7 @@ class Budget:
     extra_sets: dict[str, tuple[str, ...]] = field(default_factory=dict)
 
 
+#: The budgets: ``full`` (the paper's figures) and ``quick`` (``--quick``, a smoke run).
 BUDGETS: dict[str, Budget] = {
     "full": Budget(
         name="full",
@@ -177,6 +181,9 @@ def stages_for(targets: Sequence[str], given: Collection[str] = ()) -> list[str]
 
 
 def stage_config(name: str, budget: Budget, seed: int, init_run: Path | None) -> Config:
+    """The config of training stage ``name`` under ``budget``: its scenario, sets and budget,
+    initialised from ``init_run``.
+    """
     st = STAGES[name]
     sets = [*st.sets, *budget.extra_sets.get(name, ())]
     steps = budget.train.get(name)

@@ -30,6 +30,7 @@ class Claim:
     summary: str
 
     def as_json(self) -> dict[str, Any]:
+        """The claim as a JSON-ready dict (as in ``report.json``)."""
         return {
             "id": self.id,
             "section": self.section,
@@ -83,6 +84,9 @@ def write_rows(path: Path, rows: list[dict[str, Any]]) -> None:
 
 
 def report_md(claims: list[Claim], figures: list[Path], out: Path, meta: dict[str, Any]) -> str:
+    """The text of ``report.md``: every claim with our number and whether it holds, then the
+    figures.
+    """
     lines = [
         "# crestrl reproduce: the paper's claims beside our numbers",
         "",

@@ -54,6 +54,9 @@ __all__ = ["fig4_and_s1", "fig5", "fig6", "reproduce"]
 def fig4_and_s1(
     run: Path, out: Path, budget: Budget, seed: int, targets: Sequence[str]
 ) -> list[Claim]:
+    """Fig. 4 and S1 (3.1): evaluate the single-leader run ``run`` against the agent-based model;
+    the claims.
+    """
     from crestrl.experiments.evaluate import (
         DIRECTION_ARRAYS,
         arrival_comparison,
@@ -124,6 +127,9 @@ def _policies(runs: dict[str, Path] | None, cfg: Config, scen: str) -> list[tupl
 def fig5(
     runs: dict[str, Path] | None, out: Path, budget: Budget, seed: int
 ) -> tuple[list[Claim], dict[str, SimulationResult]]:
+    """Fig. 5 (3.2): CIL and CoA from the same starts, learned and rule-driven; the claims and
+    results.
+    """
     d = out / "fig5"
     d.mkdir(parents=True, exist_ok=True)
     cases = {"cil": "leaders_cil", "coa": "leaders_coa"}

@@ -41,6 +41,7 @@ def column(rows: Iterable[Mapping[str, Any]], key: str) -> list[float]:
 
 
 def finite(values: Sequence[float] | NDArray[np.float64]) -> NDArray[np.float64]:
+    """The finite values of ``values``, flattened."""
     v = np.asarray(values, dtype=float).ravel()
     return v[np.isfinite(v)]
 
@@ -52,14 +53,17 @@ def _over_finite(fn: Callable[[NDArray[np.float64]], Any], values: Any) -> float
 
 
 def nanmean(values: Any) -> float:
+    """Mean of the finite values (NaN when there are none)."""
     return _over_finite(np.mean, values)
 
 
 def nanmedian(values: Any) -> float:
+    """Median of the finite values (NaN when there are none)."""
     return _over_finite(np.median, values)
 
 
 def nanmax(values: Any) -> float:
+    """Largest finite value (NaN when there are none)."""
     return _over_finite(np.max, values)
 
 

@@ -416,6 +416,9 @@ class Trainer:
                 agent.set_learning_rates(a.actor_lr * scale, a.critic_lr * scale)
 
     def done(self, started: float) -> bool:
+        """Whether the budget is spent: env steps, episodes or minutes (``started``: this session's
+        start).
+        """
         tc = self.config.train
         if self.c.env_steps >= tc.total_env_steps:
             return True
@@ -517,6 +520,7 @@ class Trainer:
 
     @property
     def last_logs(self) -> dict[str, float]:
+        """The numbers of the latest log row (losses, returns, noise scale, ...)."""
         return self._last_logs
 
     # ----------------------------------------------------------------- checkpoints
