@@ -2,13 +2,15 @@
 #   make demo   -- creates .venv, installs crestrl with its 'train' extra, runs the main job
 #                  into runs/demo (which it owns: a second run replaces it once it has finished)
 #   make test   -- creates .venv, installs the dev extras, runs lint, type checks and tests
+#   make docs   -- creates .venv, installs the docs extra, builds the site into docs/_build/html
+#                  (warnings are errors; the tutorials run with small budgets while it builds)
 PYTHON ?= python3.11
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 PIP    := $(BIN)/python -m pip
 export OMP_NUM_THREADS ?= 1
 
-.PHONY: demo test lint typecheck pytest bench bench-quick clean
+.PHONY: demo test docs lint typecheck pytest bench bench-quick clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -24,6 +26,10 @@ $(VENV)/.installed-train: $(BIN)/python pyproject.toml constraints.txt
 
 $(VENV)/.installed-dev: $(BIN)/python pyproject.toml constraints.txt
 	$(PIP) install -q -c constraints.txt -e '.[dev]'
+	touch $(VENV)/.installed $(VENV)/.installed-train $@
+
+$(VENV)/.installed-docs: $(BIN)/python pyproject.toml constraints.txt
+	$(PIP) install -q -c constraints.txt -e '.[docs]'
 	touch $(VENV)/.installed $(VENV)/.installed-train $@
 
 # The demo trains DDPG, so it needs the 'train' extra (torch). It owns runs/demo: --force
@@ -43,6 +49,12 @@ pytest: $(VENV)/.installed-dev
 
 test: lint typecheck pytest
 
+# -W: any warning fails (broken cross-references, bad docstring markup, a public name without
+# a docstring); -n: every reference into crestrl is checked. Needs nothing but PyPI.
+docs: $(VENV)/.installed-docs
+	$(BIN)/sphinx-build -W --keep-going -n -q -b html docs docs/_build/html
+	@echo "docs: docs/_build/html/index.html"
+
 # Stable-Baselines3 (the optional 'bench' extra) is installed if it can be; without it the
 # training comparison is recorded as skipped.
 bench: $(VENV)/.installed-dev
@@ -54,4 +66,4 @@ bench-quick: $(VENV)/.installed-dev
 	$(BIN)/crestrl bench --quick --out runs/bench-quick --force
 
 clean:
-	rm -rf $(VENV) build dist src/*.egg-info .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) build dist src/*.egg-info .pytest_cache .mypy_cache .ruff_cache docs/_build docs/generated

@@ -39,7 +39,7 @@ from crestrl.experiments.evaluate import direction_errors
 from crestrl.io import atomic
 from crestrl.policies.rules import GradientPolicy
 
-# The env options a generic learner trains with (README, Environments).
+# The env options a generic learner trains with (docs/guide/environments.md).
 ACTION = "direction"
 REPEAT = 10
 TRAIN_MAX_STEPS = {"single_leader": 2000, "leaders_coa": 600}

@@ -11,7 +11,7 @@ Sections (each can be selected on its own with ``--only``):
   otherwise) and through :class:`~crestrl.envs.BatchEnv`; numba on one thread. Its
   ``threading_layer`` part times the compiled batched kernels under numba's default threading
   layer (GNU OpenMP where TBB is missing) and under the fork-safe layer crestrl now asks for
-  (:func:`crestrl._numba_setup.configure_threading`), one fresh process per sample, and
+  (``crestrl._numba_setup.configure_threading``), one fresh process per sample, and
   checks that a process forked after the kernels ran survives.
 * ``train``: training steps per second of crestrl's DDPG loop against Stable-Baselines3 DDPG
   (one env step plus one update of batch 64 on 64-128-64 networks, one torch thread); SB3 is

@@ -34,6 +34,7 @@ __all__ = [
     "BoxConfig",
     "C3aConfig",
     "CellTypeConfig",
+    "CellsConfig",
     "Config",
     "DDPGConfig",
     "EnvConfig",
@@ -41,6 +42,7 @@ __all__ = [
     "GridConfig",
     "PhysicsConfig",
     "PlacodeConfig",
+    "ScenarioInfo",
     "Sdf1Config",
     "StartConfig",
     "TrainConfig",
@@ -78,6 +80,8 @@ def _flist(default: Sequence[Any], doc: str, **limits: Any) -> Any:
 
 @dataclass(frozen=True)
 class ScenarioInfo:
+    """The ``[scenario]`` table: the scenario's name and what it models."""
+
     name: str = _f("custom", "Short name of the scenario, used in run names and reports.")
     description: str = _f("", "One sentence saying what the scenario models.")
 
@@ -105,6 +109,8 @@ class CellTypeConfig:
 
 @dataclass(frozen=True)
 class CellsConfig:
+    """The ``[cells]`` table: what every NC cell shares."""
+
     diameter: float = _f(0.5, "Diameter of every NC cell (paper: 0.5).", gt=0.0)
 
 

@@ -2,7 +2,7 @@
 
 Frames are drawn straight into RGB arrays with NumPy (a heat map of the chemical field, cells as
 anti-aliased disks); only the status text goes through Pillow. ``crestrl bench --only video``
-times it against the matplotlib renderer of the environments (README, "Performance").
+times it against the matplotlib renderer of the environments (docs/performance.md).
 
 What a frame shows:
 

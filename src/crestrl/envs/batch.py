@@ -161,20 +161,20 @@ class BatchEnv:
     ) -> tuple[Obs, NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict[str, Any]]:
         """Apply ``actions`` (B, N, A) to every world.
 
-        Returns:
-            obs: ``{group: (B, n_g, D_g)}``; for worlds that ended, the next episode's first
-                (same step) or their last (next step; worlds reset in this call give their
-                first).
-            rewards: (B, N) per cell (:func:`crestrl.envs.task.rewards`); 0 for cells that had
-                arrived before the step.
-            cell_terminated: (B, N) the cell arrived in this step.
-            truncated: (B,) the episode reached ``episode.max_steps`` (never together with
-                ``info['terminated']``).
-            info: ``terminated`` (B,) every required cell has arrived; ``ended`` (B,);
-                ``final_obs`` the observation before any reset; ``episode_index`` (B,) index of
-                episode that was stepped; ``arrival_step`` (B, N) its arrival steps (-1 =
-                not arrived) and ``steps`` (B,) its length, both taken before the reset;
-                ``reset`` (B,) worlds reset instead of stepped (next-step mode; else False).
+        Returns ``(obs, rewards, cell_terminated, truncated, info)``:
+
+        * ``obs``: ``{group: (B, n_g, D_g)}``; for worlds that ended, the next episode's first
+          (same step) or their last (next step; worlds reset in this call give their first).
+        * ``rewards``: (B, N) per cell (:func:`crestrl.envs.task.rewards`); 0 for cells that
+          had arrived before the step.
+        * ``cell_terminated``: (B, N) the cell arrived in this step.
+        * ``truncated``: (B,) the episode reached ``episode.max_steps`` (never together with
+          ``info['terminated']``).
+        * ``info``: ``terminated`` (B,) every required cell has arrived; ``ended`` (B,);
+          ``final_obs`` the observation before any reset; ``episode_index`` (B,) index of
+          episode that was stepped; ``arrival_step`` (B, N) its arrival steps (-1 = not
+          arrived) and ``steps`` (B,) its length, both taken before the reset; ``reset`` (B,)
+          worlds reset instead of stepped (next-step mode; else False).
         """
         sensing = self.sensing
         pending = self._pending.copy()

@@ -170,6 +170,8 @@ class SingleLeaderEnv(gymnasium.Env[ObsType, ActType]):
         return self._obs(self._sensing), self._info()
 
     def step(self, action: ActType) -> tuple[ObsType, SupportsFloat, bool, bool, dict[str, Any]]:
+        """One env step: ``(obs, reward, terminated, truncated, info)`` (see the class
+        docstring for the reward, the episode end and ``info``)."""
         if self._sensing is None:
             raise RuntimeError("call reset() before step()")
         if self.world.ended[0]:

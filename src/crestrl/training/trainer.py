@@ -178,7 +178,7 @@ class Trainer:
     """The training loop of one run (see the module docstring).
 
     Args:
-        config: the validated scenario, with its [train] and [*_agent] sections.
+        config: the validated scenario, with its ``[train]`` and ``[*_agent]`` sections.
         run_dir: the run directory (must exist).
         evaluate: optional callback ``(trainer) -> dict`` for periodic quick evaluations.
     """

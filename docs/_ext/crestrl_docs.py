@@ -1,0 +1,813 @@
+"""The generated pages of the crestrl docs, and the build's checks.
+
+Pages written at build time into ``docs/generated/`` (never committed), from the code itself so
+that they cannot drift from it:
+
+* one page per bundled scenario (``crestrl/configs/*.toml``): the file and every config key with
+  its value there, its default and its meaning (the field docs of :mod:`crestrl.config`);
+* one page per environment: its docstring, its constructor arguments, the config keys it reads,
+  and the spaces of every bundled scenario it accepts;
+* one API page per public module, with one autodoc directive per public name (the module's
+  ``__all__``), each documented once, where its shortest public path puts it.
+
+Checks (Sphinx warnings, which ``make docs`` turns into errors): a public module, class,
+function, method or constant without a docstring; a reference into ``crestrl`` that resolves to
+nothing. References to the long path of a re-exported name (``crestrl.world.world.World``)
+resolve to where it is documented (``crestrl.world.World``).
+
+:func:`generate` needs no Sphinx; the tests call it to compare the pages with the code.
+"""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+import functools
+import importlib
+import inspect
+import pkgutil
+import re
+import tomllib
+import typing
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+PACKAGE = "crestrl"
+
+# ----------------------------------------------------------------------------- public names
+
+
+@functools.cache
+def public_modules() -> list[str]:
+    """Every importable module of crestrl whose dotted name has no part starting with '_'."""
+    pkg = importlib.import_module(PACKAGE)
+    names = [PACKAGE]
+    for info in pkgutil.walk_packages(pkg.__path__, prefix=f"{PACKAGE}."):
+        if any(part.startswith("_") for part in info.name.split(".")):
+            continue
+        names.append(info.name)
+    return sorted(names)
+
+
+@functools.cache
+def _defined_names(module: str) -> dict[str, tuple[str, str]]:
+    """Top-level names of a module's source: ``name -> (module, name)`` where it is defined,
+    following ``from X import name`` to the module that assigns it."""
+    mod = importlib.import_module(module)
+    try:
+        source = inspect.getsource(mod)
+    except (OSError, TypeError):
+        return {}
+    out: dict[str, tuple[str, str]] = {}
+    for node in ast.parse(source).body:
+        targets: list[ast.expr] = []
+        if isinstance(node, ast.Assign):
+            targets = list(node.targets)
+        elif isinstance(node, ast.AnnAssign):
+            targets = [node.target]
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            for alias in node.names:
+                out[alias.asname or alias.name] = (node.module, alias.name)
+            continue
+        for t in targets:
+            if isinstance(t, ast.Name):
+                out[t.id] = (module, t.id)
+    return out
+
+
+def data_origin(module: str, name: str, _depth: int = 0) -> tuple[str, str]:
+    """The ``(module, name)`` that assigns a module-level constant, through re-exports."""
+    where = _defined_names(module).get(name, (module, name))
+    if where == (module, name) or _depth > 10 or not where[0].startswith(PACKAGE):
+        return where
+    return data_origin(*where, _depth=_depth + 1)
+
+
+def _is_code(obj: Any) -> bool:
+    """A class or function (numba's compiled functions included, by their ``py_func``)."""
+    return (
+        inspect.isclass(obj)
+        or inspect.isfunction(obj)
+        or inspect.isbuiltin(obj)
+        or inspect.isfunction(getattr(obj, "py_func", None))
+        or (callable(obj) and inspect.isfunction(inspect.unwrap(obj)))
+    )
+
+
+@dataclass(frozen=True)
+class Entry:
+    """One public name, documented once: at ``module`` as ``name``; ``kind`` is the autodoc
+    directive (class, function or data)."""
+
+    module: str
+    name: str
+    kind: str
+
+    @property
+    def target(self) -> str:
+        return f"{self.module}.{self.name}"
+
+
+@functools.cache
+def public_names(module: str) -> list[str]:
+    """A module's ``__all__``; without one, its classes and functions not starting with '_',
+    and its constants with a ``#:`` comment, in source order."""
+    mod = importlib.import_module(module)
+    if hasattr(mod, "__all__"):
+        return list(mod.__all__)
+    defined = _defined_names(module)
+    names = []
+    for name, where in defined.items():
+        if name.startswith("_") or where[0] != module:
+            continue
+        names.append(name)
+    for name, obj in vars(mod).items():
+        if (
+            not name.startswith("_")
+            and _is_code(obj)
+            and getattr(obj, "__module__", None) == module
+            and name not in names
+        ):
+            names.append(name)
+    documented = documented_constants(module)
+    return [n for n in names if _is_code(getattr(mod, n, None)) or n in documented]
+
+
+@functools.cache
+def documented_constants(module: str) -> frozenset[str]:
+    """Top-level names of a module assigned just below a ``#:`` comment or followed by a
+    docstring (the two forms autodoc reads), without importing Sphinx."""
+    try:
+        source = inspect.getsource(importlib.import_module(module))
+    except (OSError, TypeError):
+        return frozenset()
+    lines = source.splitlines()
+    body = ast.parse(source).body
+    out = set()
+    for i, node in enumerate(body):
+        if isinstance(node, ast.Assign):
+            targets = [t for t in node.targets if isinstance(t, ast.Name)]
+        elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+            targets = [node.target]
+        else:
+            continue
+        above = lines[node.lineno - 2].strip() if node.lineno >= 2 else ""
+        nxt = body[i + 1] if i + 1 < len(body) else None
+        after = (
+            isinstance(nxt, ast.Expr)
+            and isinstance(nxt.value, ast.Constant)
+            and isinstance(nxt.value.value, str)
+        )
+        if above.startswith("#:") or after:
+            out.update(t.id for t in targets)
+    return frozenset(out)
+
+
+@functools.cache
+def public_entries() -> dict[str, list[Entry]]:
+    """``module -> entries`` it documents: each name of an ``__all__`` goes to the shortest
+    public module listing it (for a class or function) or to the module assigning it (data)."""
+    modules = public_modules()
+    seen_code: dict[int, Entry] = {}
+    seen_data: dict[tuple[str, str], Entry] = {}
+    for module in sorted(modules, key=lambda m: (m.count("."), m)):
+        mod = importlib.import_module(module)
+        for name in public_names(module):
+            obj = getattr(mod, name)
+            if inspect.ismodule(obj) or f"{module}.{name}" in modules:
+                continue  # a name that is also a submodule's is documented in that module
+            if _is_code(obj):
+                if id(obj) not in seen_code:
+                    kind = "class" if inspect.isclass(obj) else "function"
+                    seen_code[id(obj)] = Entry(module, name, kind)
+            else:
+                origin = data_origin(module, name)
+                if origin not in seen_data and origin[0] in modules:
+                    seen_data[origin] = Entry(origin[0], origin[1], "data")
+    out: dict[str, list[Entry]] = {m: [] for m in modules}
+    for e in [*seen_code.values(), *seen_data.values()]:
+        out[e.module].append(e)
+    for m in out:
+        order = public_names(m)
+        out[m].sort(key=lambda e: order.index(e.name) if e.name in order else len(order))
+    return out
+
+
+@functools.cache
+def canonical_target(target: str) -> str | None:
+    """Where the crestrl object named by ``target`` is documented, or None if it names none.
+
+    ``crestrl.world.world.World`` -> ``crestrl.world.World``; attributes follow their class.
+    """
+    parts = target.split(".")
+    for cut in range(len(parts), 0, -1):
+        try:
+            obj: Any = importlib.import_module(".".join(parts[:cut]))
+        except ImportError:
+            continue
+        module, rest = ".".join(parts[:cut]), parts[cut:]
+        break
+    else:
+        return None
+    if not rest:
+        return module
+    try:
+        head = getattr(obj, rest[0])
+    except AttributeError:
+        return None
+    if not _is_code(head):
+        origin = data_origin(module, rest[0])
+        return ".".join([*origin, *rest[1:]])
+    for entries in public_entries().values():
+        for e in entries:
+            if e.kind != "data" and getattr(importlib.import_module(e.module), e.name) is head:
+                return ".".join([e.target, *rest[1:]])
+    return None
+
+
+def _own_doc(obj: Any) -> str:
+    doc = obj.__dict__.get("__doc__") if inspect.isclass(obj) else getattr(obj, "__doc__", None)
+    doc = (doc or "").strip()
+    if inspect.isclass(obj) and dataclasses.is_dataclass(obj) and doc.startswith(obj.__name__ + "("):
+        return ""  # the signature dataclasses write when a class has no docstring
+    return doc
+
+
+def missing_docstrings() -> list[str]:
+    """Public modules, classes, functions, methods and constants without a docstring."""
+    missing: list[str] = []
+    for module, entries in public_entries().items():
+        mod = importlib.import_module(module)
+        if not (mod.__doc__ or "").strip():
+            missing.append(f"module {module}")
+        for e in entries:
+            obj = getattr(mod, e.name)
+            if e.kind == "data":
+                if e.name not in documented_constants(module):
+                    missing.append(f"constant {e.target} (give it a '#:' comment)")
+                continue
+            if not _own_doc(obj):
+                missing.append(f"{e.kind} {e.target}")
+            if inspect.isclass(obj):
+                for name, member in _public_members(obj):
+                    if not (inspect.getdoc(getattr(obj, name)) or "").strip():
+                        missing.append(f"member {e.target}.{name}")
+                    del member
+    return missing
+
+
+def _public_members(cls: type) -> Iterator[tuple[str, Any]]:
+    for name, member in vars(cls).items():
+        if name.startswith("_"):
+            continue
+        if isinstance(member, staticmethod | classmethod | property) or inspect.isfunction(member):
+            yield name, member
+
+
+# ----------------------------------------------------------------------------- markdown helpers
+
+
+def md_escape(text: str) -> str:
+    """Text for one cell of a Markdown table."""
+    return text.replace("|", "\\|").replace("\n", " ")
+
+
+def rst_roles_to_myst(text: str) -> str:
+    """``:class:`x``` (reST, as in docstrings) as MyST's ``{class}`x```."""
+    return re.sub(r":(\w+):`([^`]+)`", r"{py:\1}`\2`", text)
+
+
+def _value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return f'"{v}"'
+    if isinstance(v, tuple | list):
+        return "[" + ", ".join(_value(x) for x in v) + "]"
+    return repr(v)
+
+
+def _code(v: Any) -> str:
+    text = _value(v)
+    if len(text) > 60:
+        text = text[:57] + "..."
+    return f"`{md_escape(text)}`"
+
+
+def config_rows(cfg: Any, default: Any, prefix: str = "") -> Iterator[tuple[str, Any, Any]]:
+    """``(section.key, value, default)`` of every leaf of a config, in declaration order."""
+    for f in dataclasses.fields(cfg):
+        value, dflt = getattr(cfg, f.name), getattr(default, f.name)
+        if dataclasses.is_dataclass(value):
+            yield from config_rows(value, dflt, f"{prefix}{f.name}.")
+        else:
+            yield f"{prefix}{f.name}", value, dflt
+
+
+def _write(path: Path, text: str, written: list[Path]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if not path.exists() or path.read_text(encoding="utf-8") != text:
+        path.write_text(text, encoding="utf-8")
+    written.append(path)
+
+
+# ----------------------------------------------------------------------------- scenarios
+
+
+def scenario_pages(out: Path) -> list[Path]:
+    """One page per bundled scenario and an index; returns the paths written."""
+    from importlib import resources
+
+    from crestrl.config import Config, bundled_scenarios, field_docs, load_config
+    from crestrl.envs import task
+
+    docs, default = field_docs(), Config()
+    written: list[Path] = []
+    index = [
+        "# Scenarios\n",
+        "Every bundled scenario, generated from its file in `crestrl/configs/` and the field "
+        "docs of {py:mod}`crestrl.config`. Give the name wherever a `CONFIG` is asked for "
+        "(`crestrl simulate NAME`, `load_config(\"NAME\")`, `parallel_env(\"NAME\")`); "
+        "{doc}`the last tutorial </generated/tutorials/tutorial_05_scenario>` shows how to "
+        "write your own.\n",
+        "| scenario | NC cells | what it models |",
+        "|---|---|---|",
+    ]
+    for name in bundled_scenarios():
+        text = (resources.files(PACKAGE) / "configs" / f"{name}.toml").read_text("utf-8")
+        raw = tomllib.loads(text)
+        cfg = load_config(name)
+        given = {
+            f"{s}.{k}" if isinstance(v, dict) else s
+            for s, t in raw.items()
+            for k, v in (t.items() if isinstance(t, dict) else [(s, t)])
+        }
+        groups = task.feature_groups(cfg)
+        dim = task.action_dim(cfg.env.action)
+        lines = [
+            f"# `{name}`\n",
+            f"{cfg.scenario.description}\n",
+            f"{cfg.leaders.count} leader(s), {cfg.followers.count} follower(s), "
+            f"{len(cfg.placode_positions())} placode cell(s); C3a "
+            f"{'on' if cfg.c3a.enabled else 'off'}; episodes of at most "
+            f"{cfg.episode.max_steps} steps.\n",
+            "```sh",
+            f"crestrl scenarios --show {name}      # the resolved config below, as TOML",
+            f"crestrl simulate {name} --episodes 10 --out runs/{name}",
+            "```\n",
+            "## Spaces of its environments\n",
+            "| agent group | cells | observation (float32 Box) | action |",
+            "|---|---|---|---|",
+        ]
+        for g in groups:
+            low, high = task.feature_bounds(g.features)
+            lines.append(
+                f"| `{g.name}` | {g.count} | {', '.join(g.features)}: shape ({g.dim},), "
+                f"[{low.min():g}, {high.max():g}] | `{cfg.env.action}`: Box(-1, 1, ({dim},)) |"
+            )
+        env_page = "single-leader" if cfg.n_cells == 1 else "cells-parallel"
+        lines += [
+            "",
+            f"See [the environment page](../envs/{env_page}.md) for what they mean.\n",
+            "## The file\n",
+            f"`crestrl/configs/{name}.toml`; every key it does not set keeps its default.\n",
+            "```toml",
+            text.rstrip(),
+            "```\n",
+            "## Every key\n",
+            "Bold: set by the file (values differing from the default only by the file's "
+            "choice of another section default are also bold).\n",
+            "| key | value here | default | meaning |",
+            "|---|---|---|---|",
+        ]
+        for key, value, dflt in config_rows(cfg, default):
+            shown = _code(value)
+            if key in given or value != dflt:
+                shown = f"**{shown}**"
+            lines.append(f"| `{key}` | {shown} | {_code(dflt)} | {md_escape(docs.get(key, ''))} |")
+        _write(out / f"{name}.md", "\n".join(lines) + "\n", written)
+        index.append(
+            f"| [`{name}`]({name}.md) | {cfg.n_cells} | {md_escape(cfg.scenario.description)} |"
+        )
+    index += ["", "```{toctree}", ":hidden:", "", *bundled_scenarios(), "```", ""]
+    _write(out / "index.md", "\n".join(index), written)
+    return written
+
+
+# ----------------------------------------------------------------------------- environments
+
+
+@dataclass(frozen=True)
+class EnvPage:
+    """One environment page: ``obj`` the class, ``make`` how it is built, ``ids`` the Gymnasium
+    ids registered for it, ``factory`` a function building it (documented beside it)."""
+
+    slug: str
+    title: str
+    obj: str
+    make: str
+    ids: tuple[str, ...] = ()
+    factory: str = ""
+    single_cell: bool | None = None
+
+
+ENV_PAGES = (
+    EnvPage(
+        "single-leader",
+        "Gymnasium: crestrl/SingleLeader-v0",
+        "crestrl.envs.SingleLeaderEnv",
+        'gymnasium.make("crestrl/SingleLeader-v0")',
+        ids=("crestrl/SingleLeader-v0",),
+        single_cell=True,
+    ),
+    EnvPage(
+        "single-leader-vector",
+        "Gymnasium vector env: crestrl/SingleLeader-v0 batched",
+        "crestrl.envs.SingleLeaderVectorEnv",
+        'gymnasium.make_vec("crestrl/SingleLeader-v0", num_envs=64, '
+        'vectorization_mode="vector_entry_point")',
+        ids=("crestrl/SingleLeader-v0",),
+        single_cell=True,
+    ),
+    EnvPage(
+        "cells-parallel",
+        "PettingZoo: every cell an agent",
+        "crestrl.envs.CellsParallelEnv",
+        'crestrl.envs.parallel_env("leaders_coa")',
+        factory="crestrl.envs.parallel_env",
+        single_cell=False,
+    ),
+    EnvPage(
+        "batch",
+        "BatchEnv: the native batched view",
+        "crestrl.envs.BatchEnv",
+        'crestrl.envs.BatchEnv(load_config("leaders_coa"), 64)',
+    ),
+)
+
+#: Meaning of the constructor arguments that are not config shortcuts.
+ARG_DOCS = {
+    "config": "A {py:class}`~crestrl.config.Config`, a mapping of its sections, a TOML path or "
+    "a bundled scenario name (see [the scenarios](../scenarios/index.md)).",
+    "scenario_or_config": "As `config`.",
+    "overrides": "`section.key=value` strings, as `crestrl --set`; applied before the "
+    "shortcuts.",
+    "render_mode": "None or one of `metadata['render_modes']`.",
+    "keep_arrived": "Keep arrived agents in `agents` until the episode ends (black death).",
+    "num_envs": "Number of boxes stepped together.",
+    "n_worlds": "Number of boxes B stepped together.",
+    "autoreset_mode": "`AutoresetMode.NEXT_STEP` or `AutoresetMode.SAME_STEP` (or their "
+    "values); see above.",
+    "shortcuts": "Keyword shortcuts for config keys: `max_steps`, `observation`, `action`, "
+    "`action_repeat` (table below).",
+}
+
+
+def _resolve(dotted: str) -> Any:
+    module, _, name = dotted.rpartition(".")
+    return getattr(importlib.import_module(module), name)
+
+
+def env_options(page: EnvPage) -> list[str]:
+    """The constructor arguments of a page's env (and of its factory), in order."""
+    names: list[str] = []
+    for dotted in filter(None, (page.obj, page.factory)):
+        for p in inspect.signature(_resolve(dotted)).parameters.values():
+            if p.name != "self" and p.name not in names:
+                names.append(p.name)
+    return names
+
+
+def docstring_args(obj: Any) -> dict[str, str]:
+    """The ``Args:`` section of a Google-style docstring, ``name -> text``."""
+    doc = inspect.cleandoc(_own_doc(obj))
+    out: dict[str, str] = {}
+    inside, current = False, ""
+    for line in doc.splitlines():
+        if line.strip() == "Args:":
+            inside = True
+            continue
+        if not inside:
+            continue
+        item = re.match(r"^ {4}(\w+): (.*)$", line)
+        if item:
+            current = item.group(1)
+            out[current] = item.group(2)
+        elif line.startswith("      ") and current:
+            out[current] += " " + line.strip()
+        elif line.strip():
+            break
+    return out
+
+
+def _docstring_markdown(obj: Any) -> str:
+    doc = inspect.cleandoc(_own_doc(obj))
+    first, _, rest = doc.partition("\n")
+    return rst_roles_to_myst(f"{first}\n{rest}").strip()
+
+
+def env_pages(out: Path) -> list[Path]:
+    """One page per environment and an index; returns the paths written."""
+    from crestrl.config import Config, EnvConfig, bundled_scenarios, field_docs, load_config
+    from crestrl.envs import task
+    from crestrl.envs._common import SHORTCUTS
+
+    docs, default = field_docs(), Config()
+    written: list[Path] = []
+    index = [
+        "# Environments\n",
+        "Generated from the env classes' docstrings and signatures and the config field docs. "
+        "All of them wrap one {py:class}`crestrl.world.World` and share "
+        "{py:mod}`crestrl.envs.task` (observations, actions, rewards).\n",
+        "| environment | built by |",
+        "|---|---|",
+    ]
+    for page in ENV_PAGES:
+        cls = _resolve(page.obj)
+        lines = [f"# {page.title}\n", "```python", page.make, "```\n"]
+        if page.ids:
+            lines.append("Registered Gymnasium id(s): " + ", ".join(f"`{i}`" for i in page.ids))
+            lines.append("")
+        lines += [f"Class: {{py:class}}`{page.obj}`.\n", _docstring_markdown(cls), ""]
+        if page.factory:
+            lines += [
+                f"### `{page.factory.rpartition('.')[2]}()`\n",
+                _docstring_markdown(_resolve(page.factory)),
+                "",
+            ]
+        lines += ["## Every option\n", "| argument | default | meaning |", "|---|---|---|"]
+        params: dict[str, inspect.Parameter] = {}
+        documented: dict[str, str] = {}
+        for dotted in filter(None, (page.obj, page.factory)):
+            documented = {**docstring_args(_resolve(dotted)), **documented}
+            for p in inspect.signature(_resolve(dotted)).parameters.values():
+                params.setdefault(p.name, p)
+        for name in env_options(page):
+            p = params[name]
+            if name in SHORTCUTS:
+                section, key = SHORTCUTS[name]
+                meaning = f"Shortcut for `{section}.{key}`: {docs[f'{section}.{key}']}"
+            elif name in documented:
+                meaning = rst_roles_to_myst(documented[name])
+            elif name in ARG_DOCS:
+                meaning = ARG_DOCS[name]
+            else:
+                raise ValueError(
+                    f"{page.obj}: argument {name!r} is documented neither in its docstring's "
+                    "Args: section nor in ARG_DOCS"
+                )
+            dflt = "" if p.default is inspect.Parameter.empty else _code(p.default)
+            if p.kind is inspect.Parameter.VAR_KEYWORD:
+                name, dflt = f"**{name}", ""
+            lines.append(f"| `{md_escape(name)}` | {dflt} | {md_escape(meaning)} |")
+        lines += [
+            "",
+            "### Config keys it reads\n",
+            "Set them in the scenario TOML, with `overrides=['section.key=value']` or, where "
+            "there is one, with the shortcut above.\n",
+            "| key | default | meaning |",
+            "|---|---|---|",
+        ]
+        for f in dataclasses.fields(EnvConfig):
+            lines.append(
+                f"| `env.{f.name}` | {_code(getattr(default.env, f.name))} | "
+                f"{md_escape(docs['env.' + f.name])} |"
+            )
+        for key in ("episode.max_steps", "arrival.rule", "arrival.required"):
+            if key in docs:
+                section, k = key.split(".")
+                value = getattr(getattr(default, section), k)
+                lines.append(f"| `{key}` | {_code(value)} | {md_escape(docs[key])} |")
+        for kind in ("leaders", "followers"):
+            lines.append(
+                f"| `{kind}.w_local` | {_code(getattr(default, kind).w_local)} | "
+                f"{md_escape(docs[kind + '.w_local'])} |"
+            )
+        lines += [
+            "",
+            "## Spaces of the bundled scenarios\n",
+            "| scenario | agent group | cells | observation (float32 Box) | action |",
+            "|---|---|---|---|---|",
+        ]
+        for name in bundled_scenarios():
+            cfg = load_config(name)
+            if page.single_cell is not None and (cfg.n_cells == 1) != page.single_cell:
+                continue
+            dim = task.action_dim(cfg.env.action)
+            for g in task.feature_groups(cfg):
+                low, high = task.feature_bounds(g.features)
+                lines.append(
+                    f"| [`{name}`](../scenarios/{name}.md) | `{g.name}` | {g.count} | "
+                    f"{', '.join(g.features)}: ({g.dim},) in [{low.min():g}, {high.max():g}] | "
+                    f"`{cfg.env.action}`: Box(-1, 1, ({dim},)) |"
+                )
+        _write(out / f"{page.slug}.md", "\n".join(lines) + "\n", written)
+        index.append(f"| [{page.title}]({page.slug}.md) | `{md_escape(page.make)}` |")
+    index += ["", "```{toctree}", ":hidden:", "", *(p.slug for p in ENV_PAGES), "```", ""]
+    _write(out / "index.md", "\n".join(index), written)
+    return written
+
+
+# ----------------------------------------------------------------------------- API reference
+
+
+def api_pages(out: Path) -> list[Path]:
+    """One autodoc page per public module and an index; returns the paths written."""
+    written: list[Path] = []
+    entries = public_entries()
+    index = [
+        "# API reference\n",
+        "Generated from the docstrings of every public module (each name of a module's "
+        "`__all__` is documented once, under its shortest public path).\n",
+        "```{toctree}",
+        ":maxdepth: 1",
+        "",
+        *entries,
+        "```",
+        "",
+    ]
+    for module, items in entries.items():
+        lines = [f"# `{module}`\n", "```{eval-rst}", f".. automodule:: {module}", ""]
+        for e in items:
+            options = "   :members:\n" if e.kind == "class" else ""
+            lines.append(f".. auto{e.kind}:: {e.target}\n{options}")
+        lines += ["```", ""]
+        _write(out / f"{module}.md", "\n".join(lines), written)
+    _write(out / "index.md", "\n".join(index), written)
+    return written
+
+
+def generate(out: Path) -> list[Path]:
+    """Write every generated page under ``out``; remove stale ones; return the pages."""
+    written = [
+        *scenario_pages(out / "scenarios"),
+        *env_pages(out / "envs"),
+        *api_pages(out / "api"),
+    ]
+    keep = {p.resolve() for p in written}
+    for old in out.rglob("*.md"):
+        if old.resolve() not in keep:
+            old.unlink()
+    return written
+
+
+# ----------------------------------------------------------------------------- Sphinx
+
+
+def escape_bars(line: str) -> str:
+    """``|x|`` (an absolute value in a docstring) escaped, so reST does not read a substitution;
+    literals and table rows stay as they are."""
+    if line.lstrip().startswith("|"):
+        return line
+    parts = re.split(r"(``.*?``)", line)
+    return "".join(p if p.startswith("``") else p.replace("|", "\\|") for p in parts)
+
+
+def rst_text(text: str) -> str:
+    """Plain text (a config field's doc) safe inside reST."""
+    return text.replace("\\", "\\\\").replace("*", "\\*").replace("|", "\\|")
+
+
+def unkept_links(text: str, folder: Path) -> str:
+    """Links of a kept results page to files the repository does not keep (the large GIFs a
+    report links) as plain text saying so; every other link stays and is checked."""
+
+    def replace(m: re.Match[str]) -> str:
+        target = m.group(2)
+        if re.match(r"^[a-z]+:", target) or target.startswith("#") or (folder / target).exists():
+            return m.group(0)
+        return f"{m.group(1)} (not kept in the repository)"
+
+    return re.sub(r"(?<!!)\[([^\]]+)\]\(([^)\s]+)\)", replace, text)
+
+
+def _markdown_docstring(lines: list[str]) -> None:
+    """Gymnasium-style docstrings (``## Heading``, pipe tables) as reST, in place."""
+    out: list[str] = []
+    i = 0
+    while i < len(lines):
+        line = lines[i]
+        heading = re.match(r"^(\s*)#{2,4} (.+)$", line)
+        if heading:
+            out += [f"{heading.group(1)}.. rubric:: {heading.group(2)}", ""]
+            i += 1
+            continue
+        if line.lstrip().startswith("|") and line.rstrip().endswith("|"):
+            rows = []
+            while i < len(lines) and lines[i].lstrip().startswith("|"):
+                cells = [c.strip() for c in lines[i].strip().strip("|").split("|")]
+                if not all(re.fullmatch(r":?-+:?", c) for c in cells):
+                    rows.append(cells)
+                i += 1
+            out += [".. list-table::", "   :header-rows: 1", ""]
+            for row in rows:
+                out.append(f"   * - {row[0]}")
+                out += [f"     - {c}" for c in row[1:]]
+            out.append("")
+            continue
+        out.append(line)
+        i += 1
+    lines[:] = out
+
+
+def _config_fields(obj: Any, lines: list[str]) -> None:
+    """Append a config dataclass's fields with their docs (the TOML keys of its section)."""
+    if not (
+        inspect.isclass(obj)
+        and dataclasses.is_dataclass(obj)
+        and obj.__module__ == f"{PACKAGE}.config"
+    ):
+        return
+    hints = typing.get_type_hints(obj)
+    lines += ["", ".. rubric:: Keys", ""]
+    for f in dataclasses.fields(obj):
+        doc = f.metadata.get("doc") or f"The ``[{f.name}]`` table."
+        hint = hints[f.name]
+        typ = hint.__name__ if isinstance(hint, type) else str(hint).replace("typing.", "")
+        lines.append(f"* ``{f.name}`` ({rst_text(typ)}): {rst_text(doc)}")
+    lines.append("")
+
+
+def setup(app: Any) -> dict[str, Any]:
+    """Sphinx entry point: generate the pages, check docstrings, resolve re-exported names."""
+    from sphinx.util import logging
+
+    logger = logging.getLogger(__name__)
+
+    def on_init(app: Any) -> None:
+        generate(Path(app.srcdir) / "generated")
+        for what in missing_docstrings():
+            logger.warning("missing docstring: %s", what, type="crestrl", subtype="docstring")
+
+    def on_docstring(app: Any, what: str, name: str, obj: Any, options: Any, lines: list[str]):
+        lines[:] = [escape_bars(line) for line in lines]
+        _markdown_docstring(lines)
+        _config_fields(obj, lines)
+
+    def on_missing(app: Any, env: Any, node: Any, contnode: Any) -> Any:
+        if node.get("refdomain") != "py":
+            return None
+        target = node.get("reftarget", "")
+        module, cls = node.get("py:module") or "", node.get("py:class") or ""
+        candidates = [target]
+        if module:
+            candidates.append(f"{module}.{target}")
+            if cls:
+                candidates.append(f"{module}.{cls}.{target}")
+        domain = env.get_domain("py")
+        for candidate in candidates:
+            if not candidate.startswith(PACKAGE + "."):
+                continue
+            found = canonical_target(candidate)
+            if found is None:
+                continue
+            obj = _object_at(found)
+            if obj is not None and not (_is_code(obj) or inspect.ismodule(obj)) and _is_alias(obj):
+                return contnode  # a typing alias in a signature: shown as written
+            if found == target:
+                continue
+            ref = domain.resolve_xref(
+                env, node["refdoc"], app.builder, node["reftype"], found, node, contnode
+            )
+            if ref is None:
+                ref = domain.resolve_any_xref(
+                    env, node["refdoc"], app.builder, found, node, contnode
+                )
+                ref = ref[0][1] if ref else None
+            if ref is not None:
+                return ref
+        return None
+
+    def on_source(app: Any, docname: str, source: list[str]) -> None:
+        if docname.startswith("results/"):
+            source[0] = unkept_links(source[0], Path(app.srcdir) / Path(docname).parent)
+
+    app.connect("builder-inited", on_init)
+    app.connect("source-read", on_source)
+    app.connect("autodoc-process-docstring", on_docstring)
+    app.connect("missing-reference", on_missing)
+    return {"parallel_read_safe": True, "parallel_write_safe": True}
+
+
+def _object_at(dotted: str) -> Any:
+    parts = dotted.split(".")
+    for cut in range(len(parts), 0, -1):
+        try:
+            obj: Any = importlib.import_module(".".join(parts[:cut]))
+        except ImportError:
+            continue
+        try:
+            for p in parts[cut:]:
+                obj = getattr(obj, p)
+        except AttributeError:
+            return None
+        return obj
+    return None
+
+
+def _is_alias(obj: Any) -> bool:
+    origin = typing.get_origin(obj)
+    return origin is not None or isinstance(obj, typing.TypeVar | type(typing.Any))
+

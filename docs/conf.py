@@ -1,0 +1,81 @@
+"""Sphinx configuration of the crestrl documentation (``make docs``).
+
+Sphinx with MyST rather than MkDocs: the docstrings are written in reStructuredText roles
+(``:class:``, ``:func:``, ``:mod:``), which Sphinx resolves and, with ``nitpicky``, checks;
+MyST keeps the hand-written pages (this guide, docs/model.md, docs/results) in Markdown; and
+sphinx-gallery runs the tutorial scripts at build time and shows their figures, as py-pde does.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE / "_ext"))
+
+# The tutorials run while the site builds, with the small budgets their tests use (the full
+# budgets are the scripts' defaults when run by hand); their outputs stay in the build folder.
+os.environ.setdefault("CRESTRL_TUTORIAL_FAST", "1")
+os.environ.setdefault("CRESTRL_TUTORIAL_OUT", str(HERE / "_build" / "tutorial-runs"))
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+import crestrl  # noqa: E402  (after the environment above)
+
+project = "crestrl"
+author = "the crestrl authors"
+release = version = crestrl.__version__
+copyright = "crestrl authors"  # noqa: A001
+
+extensions = [
+    "myst_parser",
+    "sphinx.ext.autodoc",
+    "sphinx.ext.napoleon",
+    "sphinx_gallery.gen_gallery",
+    "crestrl_docs",
+]
+
+source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
+exclude_patterns = ["_build", "_ext", "tutorials/*.py", "tutorials/README.rst"]
+root_doc = "index"
+
+# Warnings are errors (make docs passes -W): every reference into crestrl must resolve. Names
+# outside crestrl (NumPy, the standard library, Gymnasium, ...) are not checked: the build is
+# offline, so there is no intersphinx inventory to check them against.
+nitpicky = True
+nitpick_ignore_regex = [(r"py:.*", r"(?!crestrl\b).*")]
+
+myst_enable_extensions = ["colon_fence"]
+myst_heading_anchors = 4
+
+napoleon_google_docstring = True
+napoleon_numpy_docstring = False
+autodoc_member_order = "bysource"
+autodoc_typehints = "signature"
+autodoc_default_options = {"show-inheritance": False}
+python_use_unqualified_type_names = True
+
+sphinx_gallery_conf = {
+    "examples_dirs": "tutorials",
+    "gallery_dirs": "generated/tutorials",
+    # Every tutorial runs but the one needing the optional 'clients' extra, unless it is there.
+    "filename_pattern": r"/tutorial_",
+    "ignore_pattern": r"__init__\.py",
+    "within_subsection_order": "FileNameSortKey",
+    "abort_on_example_error": True,
+    "download_all_examples": False,
+    "write_computation_times": False,
+    "show_memory": False,
+    "reset_modules": ("matplotlib",),
+    "capture_repr": (),
+    "min_reported_time": 1e9,
+}
+
+html_theme = "alabaster"
+html_title = f"crestrl {release}"
+html_static_path: list[str] = []
+html_theme_options = {
+    "description": "Neural crest cell migration: particle dynamics and deep RL",
+    "fixed_sidebar": True,
+}
