@@ -26,7 +26,7 @@ import crestrl  # noqa: E402  (after the environment above)
 project = "crestrl"
 author = "the crestrl authors"
 release = version = crestrl.__version__
-copyright = "crestrl authors"  # noqa: A001
+copyright = "crestrl authors"
 
 extensions = [
     "myst_parser",
@@ -59,7 +59,8 @@ python_use_unqualified_type_names = True
 sphinx_gallery_conf = {
     "examples_dirs": "tutorials",
     "gallery_dirs": "generated/tutorials",
-    # Every tutorial runs but the one needing the optional 'clients' extra, unless it is there.
+    # Every tutorial runs but clients_sb3_torchrl.py, shown unrun: it needs the optional
+    # 'clients' extra (its test runs it where the extra is installed).
     "filename_pattern": r"/tutorial_",
     "ignore_pattern": r"__init__\.py",
     "within_subsection_order": "FileNameSortKey",

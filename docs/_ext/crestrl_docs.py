@@ -230,7 +230,11 @@ def canonical_target(target: str) -> str | None:
 def _own_doc(obj: Any) -> str:
     doc = obj.__dict__.get("__doc__") if inspect.isclass(obj) else getattr(obj, "__doc__", None)
     doc = (doc or "").strip()
-    if inspect.isclass(obj) and dataclasses.is_dataclass(obj) and doc.startswith(obj.__name__ + "("):
+    if (
+        inspect.isclass(obj)
+        and dataclasses.is_dataclass(obj)
+        and doc.startswith(f"{obj.__name__}(")
+    ):
         return ""  # the signature dataclasses write when a class has no docstring
     return doc
 
@@ -306,6 +310,17 @@ def config_rows(cfg: Any, default: Any, prefix: str = "") -> Iterator[tuple[str,
             yield f"{prefix}{f.name}", value, dflt
 
 
+def _features(features: tuple[str, ...]) -> str:
+    """Observed features with the bounds of their components, e.g. ``position [-0.5, 0.5]``."""
+    from crestrl.envs import task
+
+    out = []
+    for f in features:
+        low, high = task.feature_bounds([f])
+        out.append(f"{f} [{low.min():g}, {high.max():g}]")
+    return ", ".join(out)
+
+
 def _write(path: Path, text: str, written: list[Path]) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     if not path.exists() or path.read_text(encoding="utf-8") != text:
@@ -329,7 +344,7 @@ def scenario_pages(out: Path) -> list[Path]:
         "# Scenarios\n",
         "Every bundled scenario, generated from its file in `crestrl/configs/` and the field "
         "docs of {py:mod}`crestrl.config`. Give the name wherever a `CONFIG` is asked for "
-        "(`crestrl simulate NAME`, `load_config(\"NAME\")`, `parallel_env(\"NAME\")`); "
+        '(`crestrl simulate NAME`, `load_config("NAME")`, `parallel_env("NAME")`); '
         "{doc}`the last tutorial </generated/tutorials/tutorial_05_scenario>` shows how to "
         "write your own.\n",
         "| scenario | NC cells | what it models |",
@@ -362,10 +377,9 @@ def scenario_pages(out: Path) -> list[Path]:
             "|---|---|---|---|",
         ]
         for g in groups:
-            low, high = task.feature_bounds(g.features)
             lines.append(
-                f"| `{g.name}` | {g.count} | {', '.join(g.features)}: shape ({g.dim},), "
-                f"[{low.min():g}, {high.max():g}] | `{cfg.env.action}`: Box(-1, 1, ({dim},)) |"
+                f"| `{g.name}` | {g.count} | {_features(g.features)}: shape ({g.dim},) "
+                f"| `{cfg.env.action}`: Box(-1, 1, ({dim},)) |"
             )
         env_page = "single-leader" if cfg.n_cells == 1 else "cells-parallel"
         lines += [
@@ -452,8 +466,7 @@ ARG_DOCS = {
     "config": "A {py:class}`~crestrl.config.Config`, a mapping of its sections, a TOML path or "
     "a bundled scenario name (see [the scenarios](../scenarios/index.md)).",
     "scenario_or_config": "As `config`.",
-    "overrides": "`section.key=value` strings, as `crestrl --set`; applied before the "
-    "shortcuts.",
+    "overrides": "`section.key=value` strings, as `crestrl --set`; applied before the shortcuts.",
     "render_mode": "None or one of `metadata['render_modes']`.",
     "keep_arrived": "Keep arrived agents in `agents` until the episode ends (black death).",
     "num_envs": "Number of boxes stepped together.",
@@ -597,10 +610,9 @@ def env_pages(out: Path) -> list[Path]:
                 continue
             dim = task.action_dim(cfg.env.action)
             for g in task.feature_groups(cfg):
-                low, high = task.feature_bounds(g.features)
                 lines.append(
                     f"| [`{name}`](../scenarios/{name}.md) | `{g.name}` | {g.count} | "
-                    f"{', '.join(g.features)}: ({g.dim},) in [{low.min():g}, {high.max():g}] | "
+                    f"{_features(g.features)}: ({g.dim},) | "
                     f"`{cfg.env.action}`: Box(-1, 1, ({dim},)) |"
                 )
         _write(out / f"{page.slug}.md", "\n".join(lines) + "\n", written)
@@ -778,6 +790,22 @@ def setup(app: Any) -> dict[str, Any]:
                 ref = ref[0][1] if ref else None
             if ref is not None:
                 return ref
+        if not target.startswith(PACKAGE + "."):
+            # nitpick_ignore_regex lets unqualified names pass (they may be NumPy's); one that
+            # names a crestrl object nothing documents must still fail
+            for candidate in candidates[1:]:
+                obj = _object_at(candidate)
+                home = getattr(obj, "__module__", "") if _is_code(obj) else ""
+                if home.startswith(PACKAGE):
+                    logger.warning(
+                        "py reference %r names %s, which is not documented",
+                        target,
+                        candidate,
+                        location=node,
+                        type="crestrl",
+                        subtype="reference",
+                    )
+                    break
         return None
 
     def on_source(app: Any, docname: str, source: list[str]) -> None:
@@ -810,4 +838,3 @@ def _object_at(dotted: str) -> Any:
 def _is_alias(obj: Any) -> bool:
     origin = typing.get_origin(obj)
     return origin is not None or isinstance(obj, typing.TypeVar | type(typing.Any))
-

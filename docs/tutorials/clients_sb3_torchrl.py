@@ -9,7 +9,8 @@ runs a multi-agent TorchRL rollout of ten leaders. It needs the optional ``clien
 
     pip install -c constraints.txt -e '.[clients]'
 
-(Without it the docs show this page unrun, and its test is skipped.)
+The docs show this page unrun; its test runs it where the extra is installed and is skipped
+otherwise.
 """
 
 # %%
@@ -24,7 +25,6 @@ runs a multi-agent TorchRL rollout of ten leaders. It needs the optional ``clien
 import os
 
 import gymnasium as gym
-import numpy as np
 import stable_baselines3 as sb3
 import torch
 
@@ -44,9 +44,16 @@ print(env.observation_space, env.action_space)
 # The recipe of :doc:`/results/baselines`, where TD3 and SAC (30,000 decisions) and PPO
 # (200,000) reach the placode from all 200 evaluation starts, with direction errors of 8.6 to
 # 10 degrees against the gradient.
-model = sb3.TD3("MlpPolicy", env, learning_rate=1e-3, batch_size=256, gamma=0.98,
-                learning_starts=min(1000, DECISIONS // 2), seed=0,
-                policy_kwargs={"net_arch": [256, 256]})
+model = sb3.TD3(
+    "MlpPolicy",
+    env,
+    learning_rate=1e-3,
+    batch_size=256,
+    gamma=0.98,
+    learning_starts=min(1000, DECISIONS // 2),
+    seed=0,
+    policy_kwargs={"net_arch": [256, 256]},
+)
 model.learn(DECISIONS)
 
 # %%
@@ -76,8 +83,9 @@ from torchrl.envs.libs.pettingzoo import PettingZooWrapper  # noqa: E402
 
 from crestrl.envs import parallel_env  # noqa: E402
 
-penv = PettingZooWrapper(env=parallel_env("leaders_cil", max_steps=50), use_mask=True,
-                         done_on_any=False)
+penv = PettingZooWrapper(
+    env=parallel_env("leaders_cil", max_steps=50), use_mask=True, done_on_any=False
+)
 (group,) = penv.group_map
 key = (group, "action")
 
@@ -86,8 +94,7 @@ def constant(td):
     return td.set(key, torch.full_like(penv.full_action_spec[key].zero(), 0.5))
 
 
-rollout = penv.rollout(50, policy=constant, break_when_any_done=False,
-                       break_when_all_done=True)
+rollout = penv.rollout(50, policy=constant, break_when_any_done=False, break_when_all_done=True)
 print(group, "agents:", penv.group_map[group])
 print("rollout:", rollout.batch_size, "observation", tuple(rollout[group, "observation"].shape))
 

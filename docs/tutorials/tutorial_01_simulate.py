@@ -13,11 +13,18 @@ its self-driven force along the chemical gradient it senses. This tutorial runs 
 # the tests) makes the budgets small; run by hand, the script uses the full ones.
 import json
 import os
+import shlex
 from pathlib import Path
 
 import matplotlib.pyplot as plt
 
-from crestrl.cli import main as crestrl
+from crestrl.cli import main
+
+
+def crestrl(command: str) -> int:
+    """Run ``crestrl COMMAND`` in this process, as typed in a shell; returns its exit code."""
+    return main(shlex.split(command))
+
 
 FAST = os.environ.get("CRESTRL_TUTORIAL_FAST") == "1"
 OUT = Path(os.environ.get("CRESTRL_TUTORIAL_OUT", "runs/tutorials")) / "simulate"
@@ -26,27 +33,32 @@ EPISODES = 50 if FAST else 2000
 # %%
 # Run the model from the command line
 # -----------------------------------
-# ``crestrl(...)`` is the ``crestrl`` command called in-process: the list holds exactly what you
+# ``crestrl(...)`` is the ``crestrl`` command called in-process: the string is exactly what you
 # would type after ``crestrl`` in a shell. Each run directory gets the resolved ``config.toml``
 # (with the seed), ``run.json``, ``summary.json`` and ``arrivals.csv``; ``--save-trajectories K``
 # keeps the first K episodes as ``.npz`` and extended XYZ.
 single = OUT / "single_leader"
-code = crestrl(["simulate", "single_leader", "--episodes", str(EPISODES), "--seed", "1",
-                "--save-trajectories", "1", "--out", str(single), "--force", "--quiet"])
+code = crestrl(
+    f"simulate single_leader --episodes {EPISODES} --seed 1 --save-trajectories 1 "
+    f"--out {single} --force --quiet"
+)
 assert code == 0
 
 summary = json.loads((single / "summary.json").read_text())
-print(f"mean arrival {summary['mean_arrival_steps']:.1f} steps over {summary['episodes']} "
-      f"episodes, arrived fraction {summary['arrived_fraction']:.3f} (paper: 160.03 steps)")
+print(
+    f"mean arrival {summary['mean_arrival_steps']:.1f} steps over {summary['episodes']} "
+    f"episodes, arrived fraction {summary['arrived_fraction']:.3f} (paper: 160.03 steps)"
+)
 assert summary["arrived_fraction"] > 0.95
 
 # %%
 # The same for ten leaders that secrete C3a and follow it a little (``w_local = 0.3``), with the
 # C3a field stored every 20 frames for plots and videos (``crestrl render``).
 coa = OUT / "leaders_coa"
-code = crestrl(["simulate", "leaders_coa", "--episodes", "1", "--seed", "1",
-                "--save-trajectories", "1", "--c3a-every", "20", "--out", str(coa),
-                "--force", "--quiet"])
+code = crestrl(
+    "simulate leaders_coa --episodes 1 --seed 1 --save-trajectories 1 --c3a-every 20 "
+    f"--out {coa} --force --quiet"
+)
 assert code == 0
 print(sorted(p.name for p in (coa / "trajectories").iterdir()))
 
@@ -60,8 +72,10 @@ from crestrl.io.trajectory import load_npz  # noqa: E402
 from crestrl.kinds import LEADER, PLACODE  # noqa: E402
 
 traj = load_npz(coa / "trajectories" / "episode_0000.npz")
-print(f"{traj.positions.shape[0]} frames, {traj.positions.shape[1]} particles, "
-      f"C3a stored at {0 if traj.c3a is None else len(traj.c3a)} frames")
+print(
+    f"{traj.positions.shape[0]} frames, {traj.positions.shape[1]} particles, "
+    f"C3a stored at {0 if traj.c3a is None else len(traj.c3a)} frames"
+)
 
 fig, ax = plt.subplots(figsize=(5, 5))
 for i in range(traj.positions.shape[1]):
@@ -71,8 +85,12 @@ for i in range(traj.positions.shape[1]):
         ax.plot(*path[0], "o", ms=3, color="tab:red")
     elif traj.kinds[i] == PLACODE:
         ax.add_patch(plt.Circle(path[0], 0.25, color="tab:green"))
-ax.set(xlim=(0, traj.box), ylim=(0, traj.box), aspect="equal",
-       title="leaders_coa: ten leaders to the central placode")
+ax.set(
+    xlim=(0, traj.box),
+    ylim=(0, traj.box),
+    aspect="equal",
+    title="leaders_coa: ten leaders to the central placode",
+)
 plt.show()
 
 # %%

@@ -16,16 +16,23 @@ policies from the same starts (Fig. S1).
 # learn; the figures of a full run are below.
 import json
 import os
+import shlex
 from pathlib import Path
 
 import matplotlib.image as mpimg
 import matplotlib.pyplot as plt
 
-from crestrl.cli import main as crestrl
+from crestrl.cli import main
+
+
+def crestrl(command: str) -> int:
+    """Run ``crestrl COMMAND`` in this process, as typed in a shell; returns its exit code."""
+    return main(shlex.split(command))
+
 
 FAST = os.environ.get("CRESTRL_TUTORIAL_FAST") == "1"
 OUT = Path(os.environ.get("CRESTRL_TUTORIAL_OUT", "runs/tutorials")) / "train"
-budget = ["--set", "train.total_env_steps=100000"] if FAST else []
+budget = "--set train.total_env_steps=100000" if FAST else ""
 run = OUT / "single_leader"
 
 # %%
@@ -35,8 +42,7 @@ run = OUT / "single_leader"
 # (the periodic evaluations), ``tb/`` (TensorBoard logs: ``tensorboard --logdir RUN/tb``),
 # ``checkpoint/`` (``crestrl train --resume RUN`` continues a killed run exactly) and
 # ``final/``, the trained networks.
-code = crestrl(["train", "single_leader", "--out", str(run), "--seed", "0", *budget,
-                "--force", "--quiet"])
+code = crestrl(f"train single_leader --out {run} --seed 0 {budget} --force --quiet")
 assert code == 0
 print(sorted(p.name for p in run.iterdir()))
 
@@ -46,11 +52,16 @@ print(sorted(p.name for p in run.iterdir()))
 # ``crestrl evaluate RUN`` runs the learned policy and the agent-based model from the same
 # starts (episode k of the seed) and maps the learned directions on a 20 x 20 grid.
 episodes = 20 if FAST else 10000
-code = crestrl(["evaluate", str(run), "--episodes", str(episodes), "--seed", "2020", "--quiet"])
+code = crestrl(f"evaluate {run} --episodes {episodes} --seed 2020 --quiet")
 assert code == 0
 summary = json.loads((run / "eval" / "summary.json").read_text())
-for key in ("direction_error_deg", "mean_arrival_steps", "baseline_mean_arrival_steps",
-            "mannwhitney_p", "arrived_fraction"):
+for key in (
+    "direction_error_deg",
+    "mean_arrival_steps",
+    "baseline_mean_arrival_steps",
+    "mannwhitney_p",
+    "arrived_fraction",
+):
     print(f"{key:28s} {summary.get(key)}")
 
 # %%

@@ -40,8 +40,10 @@ print(sorted(rows["leaders_coa"][0]))
 # steps 50-150 (smaller: more clustered), ``clusters`` the number of groups in contact, and so on.
 cil, coa = rows["leaders_cil"], rows["leaders_coa"]
 fig, axes = plt.subplots(1, 2, figsize=(10, 4))
-for ax, key, label in ((axes[0], "steps_to_90pct", "steps until 90 % arrived"),
-                       (axes[1], "nearest_neighbour_distance", "nearest-neighbour distance")):
+for ax, key, label in (
+    (axes[0], "steps_to_90pct", "steps until 90 % arrived"),
+    (axes[1], "nearest_neighbour_distance", "nearest-neighbour distance"),
+):
     a = np.array([r[key] for r in cil], dtype=float)
     b = np.array([r[key] for r in coa], dtype=float)
     ax.plot(a, b, "o")
@@ -66,8 +68,10 @@ verdicts = [
 ]
 for v in verdicts:
     section, statement = claims.STATEMENTS[v.claim]
-    print(f"[{section}] {statement}\n    test: {v.test}\n    ours: {v.summary}\n"
-          f"    holds: {v.holds}\n")
+    print(
+        f"[{section}] {statement}\n    test: {v.test}\n    ours: {v.summary}\n"
+        f"    holds: {v.holds}\n"
+    )
 
 # %%
 # What the report says

@@ -19,11 +19,18 @@ a distance scales as 1 / A0.
 # %%
 import json
 import os
+import shlex
 from pathlib import Path
 
 import matplotlib.pyplot as plt
 
-from crestrl.cli import main as crestrl
+from crestrl.cli import main
+
+
+def crestrl(command: str) -> int:
+    """Run ``crestrl COMMAND`` in this process, as typed in a shell; returns its exit code."""
+    return main(shlex.split(command))
+
 
 FAST = os.environ.get("CRESTRL_TUTORIAL_FAST") == "1"
 OUT = Path(os.environ.get("CRESTRL_TUTORIAL_OUT", "runs/tutorials")) / "compare"
@@ -37,9 +44,10 @@ GAINS = [0.2, 0.4, 0.8]  # the paper's A0 is 0.4
 means = {}
 for gain in GAINS:
     out = OUT / f"force_gain_{gain}"
-    code = crestrl(["simulate", "single_leader", "--episodes", str(EPISODES), "--seed", "7",
-                    "--set", f"physics.force_gain={gain}", "--out", str(out), "--force",
-                    "--quiet"])
+    code = crestrl(
+        f"simulate single_leader --episodes {EPISODES} --seed 7 "
+        f"--set physics.force_gain={gain} --out {out} --force --quiet"
+    )
     assert code == 0
     summary = json.loads((out / "summary.json").read_text())
     means[gain] = summary["mean_arrival_steps"]

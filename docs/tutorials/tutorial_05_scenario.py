@@ -12,18 +12,25 @@ unstable diffusion setting is refused in one line that names the key and what is
 # %%
 # Three leaders start in the lower left corner and look for two placodes on the right; no C3a.
 import os
+import shlex
 from pathlib import Path
 
 import matplotlib.pyplot as plt
 
-from crestrl.cli import main as crestrl
+from crestrl.cli import main
+
+
+def crestrl(command: str) -> int:
+    """Run ``crestrl COMMAND`` in this process, as typed in a shell; returns its exit code."""
+    return main(shlex.split(command))
+
 
 FAST = os.environ.get("CRESTRL_TUTORIAL_FAST") == "1"
 OUT = Path(os.environ.get("CRESTRL_TUTORIAL_OUT", "runs/tutorials")) / "scenario"
 OUT.mkdir(parents=True, exist_ok=True)
 
 toml = OUT / "two_placodes.toml"
-toml.write_text('''
+toml.write_text("""
 seed = 3
 
 [scenario]
@@ -46,28 +53,36 @@ rule = "remove"
 
 [episode]
 max_steps = 3000
-''')
+""")
 
 # %%
 # Check it: ``crestrl scenarios --show FILE`` prints the resolved config, every default filled
 # in, exactly what a run records as its ``config.toml``.
-from crestrl.config import load_config  # noqa: E402
-
 import contextlib  # noqa: E402
 import io  # noqa: E402
 
+from crestrl.config import load_config  # noqa: E402
+
 cfg = load_config(toml)
-print(cfg.scenario.description, "|", cfg.n_cells, "cells,", len(cfg.placode_positions()),
-      "placodes, start", cfg.start.layout, list(cfg.start.region))
+print(
+    cfg.scenario.description,
+    "|",
+    cfg.n_cells,
+    "cells,",
+    len(cfg.placode_positions()),
+    "placodes, start",
+    cfg.start.layout,
+    list(cfg.start.region),
+)
 shown = io.StringIO()
 with contextlib.redirect_stdout(shown):
-    assert crestrl(["scenarios", "--show", str(toml)]) == 0
+    assert crestrl(f"scenarios --show {toml}") == 0
 print("\n".join(shown.getvalue().splitlines()[:12]), "\n...")
 
 # %%
 # A mistake is refused before anything runs, with exit code 2 and one line (here a particle
 # step too large for the explicit contact integration):
-code = crestrl(["simulate", str(toml), "--set", "physics.dt=0.3", "--out", str(OUT / "bad")])
+code = crestrl(f"simulate {toml} --set physics.dt=0.3 --out {OUT / 'bad'}")
 print("exit code", code)
 assert code == 2 and not (OUT / "bad").exists()
 
@@ -77,8 +92,10 @@ from crestrl.io.trajectory import load_npz  # noqa: E402
 
 run = OUT / "run"
 episodes = 10 if FAST else 200
-assert crestrl(["simulate", str(toml), "--episodes", str(episodes), "--save-trajectories", "1",
-                "--out", str(run), "--force", "--quiet"]) == 0
+code = crestrl(
+    f"simulate {toml} --episodes {episodes} --save-trajectories 1 --out {run} --force --quiet"
+)
+assert code == 0
 traj = load_npz(run / "trajectories" / "episode_0000.npz")
 n = cfg.n_cells
 fig, ax = plt.subplots(figsize=(5, 5))
