@@ -50,9 +50,10 @@ pytest: $(VENV)/.installed-dev
 test: lint typecheck pytest
 
 # -W: any warning fails (broken cross-references, bad docstring markup, a public name without
-# a docstring); -n: every reference into crestrl is checked. Needs nothing but PyPI.
+# a docstring); -n: every reference into crestrl is checked; -E: every page is read again, so
+# no warning hides in a saved environment. Needs nothing but PyPI.
 docs: $(VENV)/.installed-docs
-	$(BIN)/sphinx-build -W --keep-going -n -q -b html docs docs/_build/html
+	$(BIN)/sphinx-build -E -W --keep-going -n -q -b html docs docs/_build/html
 	@echo "docs: docs/_build/html/index.html"
 
 # Stable-Baselines3 (the optional 'bench' extra) is installed if it can be; without it the

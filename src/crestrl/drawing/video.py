@@ -8,7 +8,7 @@ What a frame shows:
 
 - the field as a heat map (viridis): C3a when the trajectory stores C3a frames (the latest
   stored frame at or before the shown one; scaled linearly from the frame's minimum to its
-  maximum, see :meth:`FrameRenderer._heat`), else Sdf1 (stored in the trajectory, or
+  maximum, see ``FrameRenderer._heat``), else Sdf1 (stored in the trajectory, or
   recomputed from a config; square-root stretch from 0 to its maximum, as in
   :mod:`crestrl.drawing.render`), or nothing; the field's name is written below the box;
 - leaders red, followers blue, placodes green, each with a dark outline; an arrived cell that
