@@ -11,7 +11,7 @@ Sections (each can be selected on its own with ``--only``):
   otherwise) and through :class:`~crestrl.envs.BatchEnv`; numba on one thread. Its
   ``threading_layer`` part times the compiled batched kernels under numba's default threading
   layer (GNU OpenMP where TBB is missing) and under the fork-safe layer crestrl now asks for
-  (:func:`crestrl._numba_setup.configure_threading`), one fresh process per sample, and
+  (``crestrl._numba_setup.configure_threading``), one fresh process per sample, and
   checks that a process forked after the kernels ran survives.
 * ``train``: training steps per second of crestrl's DDPG loop against Stable-Baselines3 DDPG
   (one env step plus one update of batch 64 on 64-128-64 networks, one torch thread); SB3 is
@@ -74,11 +74,13 @@ __all__ = [
     "write_bench",
 ]
 
+#: The parts of ``crestrl bench``, in the order they run (``--only SECTION``).
 SECTIONS = ("diffusion", "envs", "train", "scaling", "video", "collective")
 
 # The crestrl side of the training comparison: single_leader with the settings SB3 runs with
 # (same networks from the scenario, batch 64, one update per env step, one world, no held
 # decisions). Extend this list to benchmark another learner configuration.
+#: ``--set`` overrides of the crestrl side of the training comparison with Stable-Baselines3.
 TRAIN_SETTINGS = [
     "leader_agent.action=direction",
     "leader_agent.batch_size=64",
@@ -190,6 +192,7 @@ def _env_steps(single_leader: tuple[int, int], coa: tuple[int, int], lf: tuple[i
     }
 
 
+#: Sample counts and sizes of a full run and of ``--quick`` (and the test suite's smoke run).
 LEVELS: dict[str, BenchSettings] = {
     "full": BenchSettings(
         level="full",

@@ -138,6 +138,7 @@ def _pretrained_set(args: argparse.Namespace) -> Any:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of every ``crestrl`` subcommand."""
     from crestrl.bench import SECTIONS
     from crestrl.reproduce.planning import BUDGETS, STAGES, TARGETS
 
@@ -860,6 +861,9 @@ COMMANDS: dict[str, Any] = {
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``crestrl`` with ``argv``; returns the exit code (2 with one line on stderr for a user
+    error).
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

@@ -2,13 +2,13 @@
 
 Frames are drawn straight into RGB arrays with NumPy (a heat map of the chemical field, cells as
 anti-aliased disks); only the status text goes through Pillow. ``crestrl bench --only video``
-times it against the matplotlib renderer of the environments (README, "Performance").
+times it against the matplotlib renderer of the environments (docs/performance.md).
 
 What a frame shows:
 
 - the field as a heat map (viridis): C3a when the trajectory stores C3a frames (the latest
   stored frame at or before the shown one; scaled linearly from the frame's minimum to its
-  maximum, see :meth:`FrameRenderer._heat`), else Sdf1 (stored in the trajectory, or
+  maximum, see ``FrameRenderer._heat``), else Sdf1 (stored in the trajectory, or
   recomputed from a config; square-root stretch from 0 to its maximum, as in
   :mod:`crestrl.drawing.render`), or nothing; the field's name is written below the box;
 - leaders red, followers blue, placodes green, each with a dark outline; an arrived cell that

@@ -43,6 +43,7 @@ class Claim:
     verdict: Verdict | None = None
 
     def as_json(self) -> dict[str, Any]:
+        """The claim as a JSON-ready dict (as in ``report.json``)."""
         return {
             "train": self.train,
             "id": self.id,

@@ -179,7 +179,7 @@ class Trainer:
     """The training loop of one run (see the module docstring).
 
     Args:
-        config: the validated scenario, with its [train] and [*_agent] sections.
+        config: the validated scenario, with its ``[train]`` and ``[*_agent]`` sections.
         run_dir: the run directory (must exist).
         evaluate: optional callback ``(trainer) -> dict`` for periodic quick evaluations.
     """
@@ -436,6 +436,9 @@ class Trainer:
             self.env.world.use_paper_fields()
 
     def done(self, started: float) -> bool:
+        """Whether the budget is spent: env steps, episodes or minutes (``started``: this session's
+        start).
+        """
         tc = self.config.train
         if self.c.env_steps >= tc.total_env_steps:
             return True
@@ -538,6 +541,7 @@ class Trainer:
 
     @property
     def last_logs(self) -> dict[str, float]:
+        """The numbers of the latest log row (losses, returns, noise scale, ...)."""
         return self._last_logs
 
     # ----------------------------------------------------------------- checkpoints
