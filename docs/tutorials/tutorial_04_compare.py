@@ -9,11 +9,9 @@ A0 (``physics.force_gain``) and compares the arrival steps with what the physics
 free cell under a constant force reaches the terminal speed A0 tau / m, so the time to cover
 a distance scales as 1 / A0.
 
-.. note::
-
-   **Sweeps.** A ``crestrl sweep`` command, which runs such a grid of overrides in one call
-   and collects the results in one table, is being added. Once it exists it replaces the loop
-   below, and this tutorial will use it. Until then a loop over ``--set`` does the same.
+The loop below shows what one comparison is made of; ``crestrl sweep`` (at the end) runs
+a whole grid of overrides, trains and evaluates every combination with several training
+seeds, and collects the results in one table.
 """
 
 # %%
@@ -79,3 +77,35 @@ from crestrl.policies import GradientPolicy  # noqa: E402
 cfg = load_config("single_leader", ["physics.force_gain=0.8"])
 res = simulate(cfg, lambda world: GradientPolicy(world.w_local), episodes=EPISODES, seed=7)
 print(res.summary()["mean_arrival_steps"], "steps, as the run above:", means[0.8])
+
+# %%
+# A sweep: every combination of the ``--grid`` values, each trained from ``--seeds`` seeds
+# (spawned from the root seed) and evaluated against the agent-based model on the same starts,
+# each a normal run directory under ``--out``; ``sweep.csv`` has one row per run, ``sweep.md``
+# the mean and spread over seeds, ``sweep.png`` each metric against each swept key. Rerunning
+# the same command finishes only the runs that are missing. ``--executor ray`` runs the same
+# trials on Ray (docs: Beyond one machine).
+import csv  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+
+SWEEP = OUT / "sweep"
+budget = (
+    "--set train.total_env_steps=1200 --set train.n_worlds=4 --set episode.max_steps=120 "
+    "--set leader_agent.learning_starts=40 --set leader_agent.batch_size=32"
+    if FAST
+    else ""
+)
+# The local executor runs each trial in a fresh worker process (started with spawn, which
+# imports the calling script again), so from a script run the sweep as its own command (or
+# call it under ``if __name__ == "__main__":``).
+command = (
+    f"sweep single_leader --grid physics.force_gain=0.4,0.8 --seeds 2 {budget} "
+    f"--eval-episodes {EPISODES} --jobs 1 --out {SWEEP} --force --quiet"
+)
+subprocess.run([sys.executable, "-m", "crestrl", *shlex.split(command)], check=True)
+with open(SWEEP / "sweep.csv", newline="") as fh:
+    rows = list(csv.DictReader(fh))
+assert len(rows) == 4  # 2 values x 2 seeds
+for row in rows:
+    print(row["physics.force_gain"], row["seed"], row["mean_arrival_steps"])
