@@ -31,7 +31,7 @@ Sections (each can be selected on its own with ``--only``):
   paper's fields along recorded agent-based trajectories. ``collective_train_speedup`` is
   leaders_followers, paper fields / the declared training set-up (``TRAINING_SETUP``), and
   ``c3a_direction_error_deg`` that set-up's mean angle. The section also runs
-  :func:`bench_cores`: training on one against two simulator threads, and 3.3 evaluation one
+  ``bench_cores``: training on one against two simulator threads, and 3.3 evaluation one
   episode at a time against batched.
 
 Every row is the median, minimum and maximum over repeated samples. Every comparison is a

@@ -56,6 +56,7 @@ __all__ = [
     "require_ray",
 ]
 
+#: The executors ``make_executor`` knows (``--executor``).
 EXECUTORS = ("local", "ray")
 RAY_INSTALL = "pip install 'crestrl[ray]'"
 

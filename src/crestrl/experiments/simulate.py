@@ -220,7 +220,7 @@ def simulate_cases(
     so every case gives the episodes :func:`simulate` gives it alone, bit for bit; running them
     together only lets the numba threads share the fields of all cases, one step for all.
     ``wall_seconds`` of each result is the time of the whole run. The simulator runs on
-    ``train.sim_threads`` numba threads (0: :func:`crestrl._numba_setup.simulator_threads`).
+    ``train.sim_threads`` numba threads (0: ``crestrl._numba_setup.simulator_threads``).
     Other arguments as in :func:`simulate`.
     """
     if c3a_every < 0 or field_stride < 1:

@@ -42,6 +42,7 @@ from crestrl.io import atomic
 __all__ = [
     "METRICS",
     "GridAxis",
+    "SweepOutcome",
     "SweepSpec",
     "Trial",
     "parse_grid",
@@ -84,6 +85,7 @@ class GridAxis:
 
     @property
     def option(self) -> str:
+        """The axis as the ``--grid`` option that gives it."""
         return f"--grid {self.key}={','.join(self.values)}"
 
 
@@ -166,9 +168,11 @@ class SweepSpec:
 
     @property
     def root_seed(self) -> int:
+        """The base config's ``seed``: the root the runs' seeds are spawned from."""
         return int(tomllib.loads(self.base_toml).get("seed", 0))
 
     def to_json(self) -> dict[str, Any]:
+        """The spec as written to ``DIR/sweep.json``."""
         return {
             "format": SPEC_FORMAT,
             "source": self.source,
@@ -182,6 +186,7 @@ class SweepSpec:
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> SweepSpec:
+        """The spec read back from ``DIR/sweep.json`` (:meth:`to_json`)."""
         return cls(
             base_toml=data["base_config"],
             grid=tuple(GridAxis(k, tuple(v)) for k, v in data["grid"]),
@@ -504,6 +509,9 @@ def _figure(path: Path, spec: SweepSpec, rows: list[dict[str, Any]], shown: list
 
 @dataclass(frozen=True)
 class SweepOutcome:
+    """What a sweep did: runs in all, skipped (finished before) and run now, its wall
+    seconds, the nodes its trials ran on and the files it wrote."""
+
     runs: int
     skipped: int
     ran: int

@@ -34,6 +34,7 @@ __all__ = [
     "training_info",
 ]
 
+#: The index of a pretrained set: its runs, seeds and budget, each run's manifest checked.
 INDEX = "pretrained.json"
 SET_KIND = "crestrl-pretrained"
 SET_FORMAT = 1
@@ -75,6 +76,7 @@ class PretrainedSet:
         return self.runs[full]
 
     def runs_for(self, prefix: str, names: Sequence[str]) -> dict[str, Path]:
+        """Stage -> actor directory of the stages ``names`` of run set ``prefix``."""
         return {n: self.run(f"{prefix}/{n}") for n in names}
 
     def name_of(self, path: Path) -> str:

@@ -28,7 +28,9 @@ from crestrl.io.manifest import MANIFEST, verify_manifest, write_manifest
 
 __all__ = ["ACTORS_FORMAT", "ACTORS_KIND", "export_actors", "is_actor_dir", "load_actors"]
 
+#: The manifest kind of an exported actor directory.
 ACTORS_KIND = "crestrl-actors"
+#: Its format version (raised when the files change).
 ACTORS_FORMAT = 1
 _META = "meta"
 

@@ -198,6 +198,7 @@ class DistributedTrainer(Trainer):
             self._absorb(ray.get(ref))
 
     def close(self) -> None:
+        """End the rollout workers (the Ray actors)."""
         import ray
 
         for w in self.workers:
