@@ -15,8 +15,8 @@ from crestrl.envs import task
 from crestrl.errors import CrestrlError
 from crestrl.io.manifest import ManifestError
 from crestrl.reproduce import planning, pretrained
-from crestrl.training.actors import export_actors, is_actor_dir, load_actors
-from crestrl.training.trainer import agent_config, load_agents
+from crestrl.training.actors import export_actors, is_actor_dir, load_actors, load_agents
+from crestrl.training.trainer import agent_config
 
 
 def fake_run(run, stage, seed):

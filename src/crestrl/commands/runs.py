@@ -410,7 +410,7 @@ def _evaluate_command(
         write_evaluation_figures,
         write_evaluation_tables,
     )
-    from crestrl.training.trainer import load_agents
+    from crestrl.training.actors import load_agents
 
     config = load_config(run / "config.toml")
     agents = load_agents(run)

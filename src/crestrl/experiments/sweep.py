@@ -319,7 +319,8 @@ def run_trial(trial: Trial, run_dir: str) -> dict[str, Any]:
     from crestrl.experiments.metadata import write_run_metadata
     from crestrl.io.lock import locked
     from crestrl.io.rundir import staged_run_dir
-    from crestrl.training.trainer import load_agents, train_run
+    from crestrl.training.actors import load_agents
+    from crestrl.training.trainer import train_run
 
     run = Path(run_dir)
     if trial_finished(run):

@@ -52,7 +52,7 @@ PolicyFactory = Callable[[Any], Any]
 
 def learned_factory(config: Config, run: Path) -> PolicyFactory:
     """The trained actors of ``run`` acting in worlds of ``config``."""
-    from crestrl.training.trainer import load_agents
+    from crestrl.training.actors import load_agents
 
     agents = load_agents(run)
     target = load_config(run / "config.toml").train.use_target_actor

@@ -93,7 +93,7 @@ def fig4_and_s1(
         write_evaluation_figures,
         write_evaluation_tables,
     )
-    from crestrl.training.trainer import load_agents
+    from crestrl.training.actors import load_agents
 
     cfg = load_config(run / "config.toml")
     agents = load_agents(run)

@@ -5,7 +5,7 @@ of the actor the run evaluates with: the target actor when ``train.use_target_ac
 online one, and the learner's settings as JSON), the run's resolved ``config.toml``, its
 ``training.json`` (world steps, episodes), and ``manifest.json`` (size and sha256 of every file,
 written last, :mod:`crestrl.io.manifest`). It stands in for a run directory wherever a run's
-networks are evaluated (:func:`crestrl.training.trainer.load_agents`); every file is checked
+networks are evaluated (:func:`load_agents`); every file is checked
 against the manifest before anything is read, so a damaged file is refused by name.
 """
 
@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import io
 import json
+import pickle
 import zipfile
 from pathlib import Path
 
@@ -26,13 +27,62 @@ from crestrl.errors import CrestrlError
 from crestrl.io import atomic
 from crestrl.io.manifest import MANIFEST, verify_manifest, write_manifest
 
-__all__ = ["ACTORS_FORMAT", "ACTORS_KIND", "export_actors", "is_actor_dir", "load_actors"]
+__all__ = [
+    "ACTORS_FORMAT",
+    "ACTORS_KIND",
+    "READ_ERRORS",
+    "export_actors",
+    "is_actor_dir",
+    "load_actors",
+    "load_agents",
+    "short_error",
+]
 
 #: The manifest kind of an exported actor directory.
 ACTORS_KIND = "crestrl-actors"
 #: Its format version (raised when the files change).
 ACTORS_FORMAT = 1
 _META = "meta"
+
+
+#: What torch.load, np.load and json raise on a truncated, empty or foreign file.
+READ_ERRORS = (
+    OSError,
+    EOFError,
+    ValueError,
+    KeyError,
+    RuntimeError,
+    pickle.UnpicklingError,
+    zipfile.BadZipFile,
+)
+
+
+def short_error(exc: BaseException) -> str:
+    """``exc`` as one short line (at most 200 characters) for an error message."""
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return text if len(text) <= 200 else text[:197] + "..."
+
+
+def load_agents(run: Path) -> dict[str, DDPG]:
+    """The final (or, if training did not finish, the last checkpoint's) learners of a run;
+    for an exported actor directory (this module), its checked actors."""
+    if is_actor_dir(run):
+        return load_actors(run)
+    for sub in ("final", "checkpoint"):
+        d = run / sub
+        found = {p.stem: _read_agent(p) for p in sorted(d.glob("*.pt"))}
+        if found:
+            return found
+    raise CrestrlError(f"{run} holds no trained networks (no final/ or checkpoint/ *.pt files)")
+
+
+def _read_agent(path: Path) -> DDPG:
+    try:
+        return DDPG.from_checkpoint(path)
+    except READ_ERRORS as exc:
+        raise CrestrlError(
+            f"{path} is not a readable crestrl network ({short_error(exc)})"
+        ) from None
 
 
 def is_actor_dir(path: Path) -> bool:
@@ -60,8 +110,6 @@ def export_actors(run: Path, dest: Path, *, init_from: str = "") -> None:
     ``init_from`` replaces the run's ``train.init_from`` in the exported config (a name for
     the stage it started from, instead of a path of the machine it trained on).
     """
-    from crestrl.training.trainer import load_agents
-
     cfg = load_config(run / "config.toml")
     agents = load_agents(run)
     dest.mkdir(parents=True)

@@ -33,12 +33,10 @@ import dataclasses
 import hashlib
 import json
 import os
-import pickle
 import shutil
 import sys
 import time
 import tomllib
-import zipfile
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -61,6 +59,9 @@ from crestrl.io import atomic
 from crestrl.io.manifest import ManifestError, verify_manifest, write_manifest
 from crestrl.policies.rules import gradient_directions
 from crestrl.seeding import TRAIN
+from crestrl.training.actors import READ_ERRORS as _READ_ERRORS
+from crestrl.training.actors import load_agents
+from crestrl.training.actors import short_error as _short
 from crestrl.world import check_state
 
 __all__ = [
@@ -68,7 +69,6 @@ __all__ = [
     "Trainer",
     "agent_config",
     "config_digest",
-    "load_agents",
     "train_run",
 ]
 
@@ -79,16 +79,6 @@ PREVIOUS_DIR = "checkpoint.prev"
 STAGING_DIR = ".checkpoint.tmp"
 #: Settings a resume may change (the budget, the simulator's threads): left out of the hash.
 _RESUMABLE_KEYS = ("total_env_steps", "max_episodes", "max_minutes", "sim_threads")
-# What torch.load, np.load and json raise on a truncated, empty or foreign file.
-_READ_ERRORS = (
-    OSError,
-    EOFError,
-    ValueError,
-    KeyError,
-    RuntimeError,
-    pickle.UnpicklingError,
-    zipfile.BadZipFile,
-)
 
 
 class CheckpointError(CrestrlError):
@@ -895,33 +885,6 @@ def _named(path: Path, fn: Callable[..., Any], *args: Any, **kwargs: Any) -> Non
 def _os_error(exc: OSError) -> str:
     where = f"{exc.filename}: " if exc.filename else ""
     return f"{where}{exc.strerror or exc}"
-
-
-def _short(exc: BaseException) -> str:
-    text = " ".join(str(exc).split()) or type(exc).__name__
-    return text if len(text) <= 200 else text[:197] + "..."
-
-
-def load_agents(run: Path) -> dict[str, DDPG]:
-    """The final (or, if training did not finish, the last checkpoint's) learners of a run;
-    for an exported actor directory (:mod:`crestrl.training.actors`), its checked actors."""
-    from crestrl.training.actors import is_actor_dir, load_actors
-
-    if is_actor_dir(run):
-        return load_actors(run)
-    for sub in ("final", "checkpoint"):
-        d = run / sub
-        found = {p.stem: _read_agent(p) for p in sorted(d.glob("*.pt"))}
-        if found:
-            return found
-    raise CrestrlError(f"{run} holds no trained networks (no final/ or checkpoint/ *.pt files)")
-
-
-def _read_agent(path: Path) -> DDPG:
-    try:
-        return DDPG.from_checkpoint(path)
-    except _READ_ERRORS as exc:
-        raise CrestrlError(f"{path} is not a readable crestrl network ({_short(exc)})") from None
 
 
 def train_run(
