@@ -17,8 +17,10 @@ sys.path.insert(0, str(HERE / "_ext"))
 
 # The tutorials run while the site builds, with the small budgets their tests use (the full
 # budgets are the scripts' defaults when run by hand); their outputs stay in the build folder.
+# sphinx-gallery runs each script in its own folder (docs/tutorials), so a relative path there
+# keeps the builder's absolute paths out of the printed output on the pages.
 os.environ.setdefault("CRESTRL_TUTORIAL_FAST", "1")
-os.environ.setdefault("CRESTRL_TUTORIAL_OUT", str(HERE / "_build" / "tutorial-runs"))
+os.environ.setdefault("CRESTRL_TUTORIAL_OUT", os.path.join("..", "_build", "tutorial-runs"))
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 import crestrl  # noqa: E402  (after the environment above)
