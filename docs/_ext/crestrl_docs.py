@@ -644,11 +644,19 @@ def api_pages(out: Path) -> list[Path]:
         lines = [f"# `{module}`\n", "```{eval-rst}", f".. automodule:: {module}", ""]
         for e in items:
             options = "   :members:\n" if e.kind == "class" else ""
+            if e.kind == "data" and isinstance(_named(e.target), Path):
+                options = "   :no-value:\n"  # an install path: the builder's, not the reader's
             lines.append(f".. auto{e.kind}:: {e.target}\n{options}")
         lines += ["```", ""]
         _write(out / f"{module}.md", "\n".join(lines), written)
     _write(out / "index.md", "\n".join(index), written)
     return written
+
+
+def _named(target: str) -> Any:
+    """The object ``module.name`` names."""
+    module, _, name = target.rpartition(".")
+    return getattr(importlib.import_module(module), name)
 
 
 def generate(out: Path) -> list[Path]:
