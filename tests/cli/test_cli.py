@@ -270,3 +270,19 @@ def test_demo_end_to_end_on_a_tiny_budget(tmp_path, capsys):
     assert main([*args, "--force"]) == 0
     assert (out / "summary.json").read_bytes() == first
     assert not list(tmp_path.glob(".demo.*"))
+
+
+def test_python_m_crestrl_runs_the_command_only_as_the_main_module(monkeypatch):
+    # The local executor's spawned workers import the main module again as __mp_main__;
+    # that import must not run the command line a second time.
+    import runpy
+
+    import crestrl.cli
+
+    calls: list[int] = []
+    monkeypatch.setattr(crestrl.cli, "main", lambda *a, **k: calls.append(1) or 0)
+    runpy.run_module("crestrl", run_name="__mp_main__")
+    assert calls == []
+    with pytest.raises(SystemExit) as exc:
+        runpy.run_module("crestrl", run_name="__main__")
+    assert exc.value.code == 0 and calls == [1]
