@@ -1,8 +1,12 @@
 """The executor layer: dependencies respected, threads limited per job, errors propagated, the
 same results on every executor; an embedded Ray listens on the loopback only."""
 
+import contextlib
 import os
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -125,3 +129,54 @@ def test_embedded_ray_listens_on_the_loopback_only(ray_procs, monkeypatch):
     assert len(sockets) >= 3
     outside = [(str(a), p) for a, p in sockets if not a.is_loopback]
     assert outside == []
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="PR_SET_PDEATHSIG is Linux's")
+def test_a_killed_driver_leaves_no_local_worker_running(tmp_path):
+    driver = tmp_path / "driver.py"
+    started = tmp_path / "started"
+    driver.write_text(
+        "import sys, time\n"
+        "from crestrl.experiments.executors import Job, LocalExecutor\n"
+        "def job(path):\n"
+        "    open(path, 'w').close()\n"
+        "    time.sleep(120)\n"
+        "if __name__ == '__main__':\n"
+        "    LocalExecutor(1).run([Job('sleep', job, (sys.argv[1],))])\n"
+    )
+    proc = subprocess.Popen([sys.executable, str(driver), str(started)])
+
+    def children() -> list[int]:
+        found = []
+        for stat in Path("/proc").glob("[0-9]*/stat"):
+            with contextlib.suppress(OSError):
+                fields = stat.read_text().rsplit(")", 1)[1].split()
+                if int(fields[1]) == proc.pid and fields[0] != "Z":
+                    found.append(int(stat.parent.name))
+        return found
+
+    def worker() -> list[int]:
+        return [
+            pid for pid in children() if b"spawn_main" in Path(f"/proc/{pid}/cmdline").read_bytes()
+        ]
+
+    deadline = time.monotonic() + 120
+    while not started.exists() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    pids = worker()
+    assert started.exists() and pids, "the pool never started its job"
+    proc.kill()
+    proc.wait()
+    deadline = time.monotonic() + 20
+    alive = pids
+    while alive and time.monotonic() < deadline:
+        time.sleep(0.2)
+        alive = [p for p in pids if Path(f"/proc/{p}").exists() and not _zombie(p)]
+    assert not alive, f"workers {alive} outlived their killed driver"
+
+
+def _zombie(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z"
+    except OSError:
+        return True

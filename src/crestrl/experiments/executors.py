@@ -26,10 +26,13 @@ A job that raises stops the run: jobs not yet started are cancelled and the erro
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import json
 import multiprocessing
 import os
+import signal
 import socket
+import sys
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -183,6 +186,18 @@ class Executor:
         raise NotImplementedError
 
 
+def _die_with_driver(driver: int) -> None:
+    """Initializer of a local worker: on Linux it gets SIGTERM when the process that started
+    it dies, so a killed command leaves no training running behind it (and it ends at once
+    if that happened while it was starting)."""
+    if not sys.platform.startswith("linux"):
+        return
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    if os.getppid() != driver:
+        os._exit(1)
+
+
 class LocalExecutor(Executor):
     """A pool of ``jobs`` spawned worker processes on this machine."""
 
@@ -205,7 +220,10 @@ class LocalExecutor(Executor):
         ctx = multiprocessing.get_context("spawn")
         waiting = list(order)
         running: dict[Future[tuple[Any, str, float]], Job] = {}
-        with ProcessPoolExecutor(max_workers=min(self.jobs, len(order)), mp_context=ctx) as pool:
+        workers = min(self.jobs, len(order))
+        with ProcessPoolExecutor(
+            workers, ctx, initializer=_die_with_driver, initargs=(os.getpid(),)
+        ) as pool:
             try:
                 while waiting or running:
                     for job in [j for j in waiting if all(d in results for d in j.after)]:
