@@ -48,3 +48,49 @@ def test_fig6_writes_the_leaderless_control_and_decides_every_claim(tmp_path):
     assert set(lead.numbers["leader_front_index_by_kind"]) == set(START_KINDS)
     assert {c.train for c in claims} == {""}  # the agent-based model: no training seed
     assert (tmp_path / "fig6" / "fig6_metrics.png").stat().st_size > 1000
+
+
+def test_the_causal_control_stops_at_its_horizon_and_both_sides_are_measured_there():
+    budget = replace(BUDGETS["quick"], episodes_33_per_kind=1, max_steps_33=30, control_steps_33=12)
+    rows, removed, results, _ = rows_33(None, "", budget, 5)
+    assert {r["steps"] for r in removed} <= set(range(13))
+    assert max(r["steps"] for r in removed) == 12
+    assert max(r["steps"] for r in rows) == 30  # the episodes with leaders run on
+    assert {r["progress_step"] for r in (*rows, *removed)} == {12}
+    # with leaders, the progress at step 12 is that of frame 12 of the kept trajectory
+    cfg = load_config("leaders_followers", ["episode.max_steps=30"])
+    traj = results["paper/mixed/rule"].episodes[0].trajectory
+    assert traj is not None
+    from crestrl.kinds import FOLLOWER, PLACODE
+    from crestrl.metrics import cell_progress
+
+    kinds = traj.kinds[traj.kinds != PLACODE]
+    at12 = cell_progress(traj, reference="row")[12][kinds == FOLLOWER].mean()
+    row = next(r for r in rows if (r["rule"], r["kind"]) == ("paper", "mixed"))
+    assert row["follower_distance_closed"] == float(at12)
+    assert cfg.followers.count == int((kinds == FOLLOWER).sum())
+    claims = claims_33(rows, removed, budget)
+    lead = next(c for c in claims if c.id == "3.3-lead")
+    assert "by step 12" in lead.test
+
+
+def test_follower_progress_counts_only_arrivals_by_its_frame():
+    cfg = load_config("leaders_followers", ["episode.max_steps=10"])
+    res = run_episodes(cfg, rule_factory, 1, 3, "p")
+    traj = res.episodes[0].trajectory
+    assert traj is not None
+    from crestrl.kinds import FOLLOWER, PLACODE
+    from crestrl.reproduce.cases import follower_progress
+
+    kinds = traj.kinds[traj.kinds != PLACODE]
+    arrival = np.full(kinds.size, -1)
+    followers = np.flatnonzero(kinds == FOLLOWER)
+    arrival[followers[:3]] = 5  # three followers "arrived" at step 5
+    early = follower_progress(traj, arrival, cfg, at=4)
+    late = follower_progress(traj, arrival, cfg, at=5)
+    end = follower_progress(traj, arrival, cfg)
+    assert early["follower_arrived_fraction"] == 0.0
+    three = 3 / followers.size
+    assert late["follower_arrived_fraction"] == end["follower_arrived_fraction"] == three
+    assert (early["progress_step"], end["progress_step"]) == (4, 10)
+    assert follower_progress(traj, arrival, cfg, at=99)["progress_step"] == 10

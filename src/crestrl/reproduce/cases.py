@@ -133,21 +133,30 @@ def _reference(config: Config) -> metrics.ProgressReference:
     return "row" if config.placodes.layout == "top_row" else "nearest_placode"
 
 
-def follower_progress(traj: Any, arrival: np.ndarray, config: Config) -> dict[str, float]:
+def follower_progress(
+    traj: Any, arrival: np.ndarray, config: Config, at: int | None = None
+) -> dict[str, float]:
     """``follower_distance_closed``: mean over followers of the distance toward the placodes
-    (:func:`crestrl.metrics.cell_progress`) closed by the last frame (an arrived follower
-    keeps what it closed until it arrived); ``follower_arrived_fraction``: followers arrived."""
+    (:func:`crestrl.metrics.cell_progress`) closed by frame ``at`` (None: the last; an
+    arrived follower keeps what it closed until it arrived); ``follower_arrived_fraction``:
+    followers arrived by then; ``progress_step``: the frame they are measured at."""
     kinds = traj.kinds[traj.kinds != PLACODE]
     followers = kinds == FOLLOWER
-    progress = metrics.cell_progress(traj, reference=_reference(config))[-1]
+    progress = metrics.cell_progress(traj, reference=_reference(config))
+    frame = len(progress) - 1 if at is None else min(at, len(progress) - 1)
+    arrived = (arrival[followers] >= 0) & (arrival[followers] <= frame)
     return {
-        "follower_distance_closed": float(progress[followers].mean()),
-        "follower_arrived_fraction": float((arrival[followers] >= 0).mean()),
+        "follower_distance_closed": float(progress[frame][followers].mean()),
+        "follower_arrived_fraction": float(arrived.mean()),
+        "progress_step": frame,
     }
 
 
-def episode_rows(res: SimulationResult, config: Config, **labels: Any) -> list[dict[str, Any]]:
-    """One row per episode: ``labels``, ``episode``, ``steps`` and the collective metrics."""
+def episode_rows(
+    res: SimulationResult, config: Config, horizon: int | None = None, **labels: Any
+) -> list[dict[str, Any]]:
+    """One row per episode: ``labels``, ``episode``, ``steps`` and the collective metrics;
+    with followers, their progress by step ``horizon`` (None: the episode's end)."""
     rows = []
     for k, ep in enumerate(res.episodes):
         traj = ep.trajectory
@@ -167,7 +176,7 @@ def episode_rows(res: SimulationResult, config: Config, **labels: Any) -> list[d
                 row[f"follower_clusters_at_{t}"] = int(clusters[min(t, len(clusters) - 1)])
             for t in (100, 500):
                 row[f"nc_clusters_at_{t}"] = int(every[min(t, len(every) - 1)])
-            row.update(follower_progress(traj, arr[: config.n_cells], config))
+            row.update(follower_progress(traj, arr[: config.n_cells], config, horizon))
         rows.append(row)
     return rows
 

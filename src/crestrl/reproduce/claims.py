@@ -332,15 +332,18 @@ def arrive_32(cil: Sequence[Row], coa: Sequence[Row], within: int = 1500) -> Ver
 def leaders_guide(with_leaders: Sequence[Row], without_leaders: Sequence[Row]) -> Verdict:
     """3.3, causal: the same starts (``kind``, ``episode``) run with the leaders and with the
     leaders removed before step 0. Holds when the followers' ``follower_distance_closed`` and
-    ``follower_arrived_fraction`` are both larger with leaders, one-sided paired Wilcoxon
+    ``follower_arrived_fraction`` (both measured at ``progress_step``, where given) are both
+    larger with leaders, one-sided paired Wilcoxon
     p < 0.01 each. The leader-front index is reported as a description only."""
     by = ("kind", "episode")
     closed_w, closed_wo = paired(with_leaders, without_leaders, "follower_distance_closed", by)
     arr_w, arr_wo = paired(with_leaders, without_leaders, "follower_arrived_fraction", by)
     n = int(min(closed_w.size, arr_w.size))
+    at = finite(column([*with_leaders, *without_leaders], "progress_step"))
+    when = f" by step {int(at.max())}" if at.size else ""
     test = (
         f"{n} shared starts with and without leaders: followers' distance closed and fraction "
-        f"arrived larger with leaders, one-sided paired Wilcoxon p < {EFFECT_ALPHA:g} each"
+        f"arrived{when} larger with leaders, one-sided paired Wilcoxon p < {EFFECT_ALPHA:g} each"
     )
     if n < MIN_SAMPLES:
         return _too_few("3.3-lead", test, n, "paired starts")

@@ -159,7 +159,23 @@ class Budget:
     extra_sets: dict[str, tuple[str, ...]] = field(default_factory=dict)
     #: Training seeds when ``--train-seeds`` is not given.
     train_seeds: int = 1
+    #: Steps of the 3.3 causal control (the starts run again without leaders); the
+    #: followers' progress with and without leaders is compared at this step. None:
+    #: ``max_steps_33``.
+    control_steps_33: int | None = None
 
+    @property
+    def control_33(self) -> int:
+        """The step at which the 3.3 causal test compares the followers' progress."""
+        return self.max_steps_33 if self.control_steps_33 is None else self.control_steps_33
+
+
+#: The collective stages with per-cell C3a fields, and how the full budget trains them: on
+#: the window fields with the compiled learners, the last 5 % on the paper's fields
+#: (docs/model.md 2.18); every evaluation uses the paper's fields.
+_C3A_STAGES = ("leaders_coa", "leaders_followers_leaders", "leaders_followers")
+_NUMBA_LEARNERS = ("leader_agent.backend=numba", "follower_agent.backend=numba")
+_CHEAP_C3A = ("c3a.scheme=window", "train.paper_fields_fraction=0.05", *_NUMBA_LEARNERS)
 
 #: The budgets: ``full`` (the paper's figures) and ``quick`` (``--quick``, a smoke run).
 BUDGETS: dict[str, Budget] = {
@@ -176,11 +192,19 @@ BUDGETS: dict[str, Budget] = {
         },
         s1_episodes=10_000,
         episodes_32=50,
-        episodes_33_per_kind=13,
+        episodes_33_per_kind=6,
         max_steps_32=1500,
         max_steps_33=6000,
         video_stride=2,
+        # the leader-made field of leaders_followers_leader_c3a is one field: paper's grid
+        extra_sets={
+            **{name: _CHEAP_C3A for name in _C3A_STAGES},
+            "leaders_cil": _NUMBA_LEARNERS,
+            "single_leader_row": _NUMBA_LEARNERS,
+            "leaders_followers_leader_c3a": _NUMBA_LEARNERS,
+        },
         train_seeds=3,
+        control_steps_33=2000,
     ),
     # Small budgets that exercise every code path in minutes; the numbers mean little.
     "quick": Budget(
@@ -233,6 +257,7 @@ BUDGETS["tiny"] = Budget(
     episodes_33_per_kind=2,
     max_steps_32=300,
     max_steps_33=100,
+    control_steps_33=60,
     video_stride=10,
     extra_sets={
         "single_leader": ("leader_agent.learning_starts=500", "train.eval_every=0", *_TINY_SETS),

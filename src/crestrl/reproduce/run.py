@@ -245,6 +245,7 @@ def rows_33(
     results: dict[str, SimulationResult] = {}
     configs: dict[str, Config] = {}
     n = budget.episodes_33_per_kind
+    horizon = budget.control_33
     for rule, scen in RULES.items():
         for kind, sets in START_KINDS.items():
             cfg = load_config(scen, [*sets, f"episode.max_steps={budget.max_steps_33}"])
@@ -252,11 +253,19 @@ def rows_33(
             configs[f"{rule}/{kind}"] = cfg
             factory = rule_factory if runs is None else learned_factory(cfg, runs[scen])
             labels = {"rule": rule, "kind": kind, "policy": pol, "train": train}
-            # with and without leaders on the same starts, as worlds of one batched world
-            specs = [CaseSpec(factory, n, seed, edit_start=e) for e in (None, remove_leaders)]
-            res, res_removed = run_cases(cfg, specs, f"3.3 {rule} {kind} {pol} {train}")
+            desc = f"3.3 {rule} {kind} {pol} {train}"
+            with_leaders = CaseSpec(factory, n, seed)
+            control = CaseSpec(factory, n, seed, edit_start=remove_leaders)
+            if horizon == budget.max_steps_33:
+                # with and without leaders on the same starts, as worlds of one batched world
+                res, res_removed = run_cases(cfg, [with_leaders, control], desc)
+            else:
+                # the control stops at the step where the followers' progress is compared
+                (res,) = run_cases(cfg, [with_leaders], desc)
+                short = load_config(scen, [*sets, f"episode.max_steps={horizon}"])
+                (res_removed,) = run_cases(short.replace(seed=seed), [control], desc + " control")
             results[f"{rule}/{kind}/{pol}"] = res
-            rows.extend(episode_rows(res, cfg, **labels))
+            rows.extend(episode_rows(res, cfg, horizon, **labels))
             removed.extend(leaderless_rows(res_removed, cfg, **labels))
     return rows, removed, results, configs
 
