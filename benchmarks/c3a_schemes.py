@@ -14,14 +14,18 @@ Prints one JSON object. Usage::
     python benchmarks/c3a_schemes.py directions --episodes 6 --steps 800
     python benchmarks/c3a_schemes.py claims32 --episodes 50
     python benchmarks/c3a_schemes.py claims33 --episodes 13 --fields window
+    python benchmarks/c3a_schemes.py claims33 --episodes 6 --control-steps 2000 \\
+        --paper-rows OUT/fig6   # the agent-based rows of a reproduce output as the paper's
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import sys
 import time
+from pathlib import Path
 from typing import Any
 
 import numba
@@ -144,31 +148,73 @@ def claims32(episodes: int, fields: list[str]) -> dict[str, Any]:
     return out
 
 
-def claims33(episodes: int, fields: list[str], max_steps: int) -> dict[str, Any]:
+def _csv_rows(path: Path) -> list[dict[str, Any]]:
+    """The agent-based, paper's-rule rows of a reproduce CSV, with numbers as numbers."""
+
+    def value(v: str) -> Any:
+        if v in ("", "None"):
+            return None
+        if v in ("True", "False"):
+            return v == "True"
+        for kind in (int, float):
+            try:
+                return kind(v)
+            except ValueError:
+                pass
+        return v
+
+    with path.open() as f:
+        rows = [{k: value(v) for k, v in r.items()} for r in csv.DictReader(f)]
+    return [r for r in rows if r["policy"] == "rule" and r["rule"] == "paper"]
+
+
+def claims33(
+    episodes: int,
+    fields: list[str],
+    max_steps: int,
+    control_steps: int | None = None,
+    paper_rows: Path | None = None,
+) -> dict[str, Any]:
+    """The agent-based 3.3 claims on each scheme; ``control_steps``: the causal control's
+    horizon (None: ``max_steps``); ``paper_rows``: the fig6 directory of a reproduce output
+    whose agent-based rows stand for the paper's fields (same seed, episodes and caps)."""
     out: dict[str, Any] = {}
-    for name in fields:
-        extra = [] if name == "paper" else SCHEMES[name]
-        rows: list[dict[str, Any]] = []
-        removed: list[dict[str, Any]] = []
-        t0 = time.perf_counter()
-        for kind, kind_sets in START_KINDS.items():
-            cfg = load_config(
-                "leaders_followers", [*kind_sets, f"episode.max_steps={max_steps}", *extra]
-            ).replace(seed=SEED)
-            res = _run(cfg, episodes, name)
-            rows.extend(episode_rows(res, cfg, rule="paper", kind=kind, policy="rule"))
-            res = _run(cfg, episodes, name, edit_start=remove_leaders)
-            removed.extend(leaderless_rows(res, cfg, rule="paper", kind=kind, policy="rule"))
-        out[name] = {
-            "seconds": time.perf_counter() - t0,
+    horizon = max_steps if control_steps is None else control_steps
+
+    def verdicts(rows: list[dict[str, Any]], removed: list[dict[str, Any]]) -> dict[str, Any]:
+        return {
             "leaders_guide": _verdict(cl.leaders_guide(rows, removed)),
             "group_early": _verdict(cl.group_early(rows, CONTACT_FACTOR)),
             "leaders_arrive": _verdict(cl.leaders_arrive(rows, max_steps)),
             "all_arrive": _verdict(cl.all_arrive(rows, max_steps)),
             "rows": rows,
         }
+
+    if paper_rows is not None:
+        rows = _csv_rows(paper_rows / "episodes.csv")
+        removed = _csv_rows(paper_rows / "leaders_removed.csv")
+        out["paper"] = {"seconds": None, "from": str(paper_rows), **verdicts(rows, removed)}
+    for name in fields:
+        if name == "paper" and paper_rows is not None:
+            continue
+        extra = [] if name == "paper" else SCHEMES[name]
+        rows, removed = [], []
+        t0 = time.perf_counter()
+        for kind, kind_sets in START_KINDS.items():
+            sets = [*kind_sets, *extra]
+            cfg = load_config(
+                "leaders_followers", [*sets, f"episode.max_steps={max_steps}"]
+            ).replace(seed=SEED)
+            res = _run(cfg, episodes, name)
+            rows.extend(episode_rows(res, cfg, horizon, rule="paper", kind=kind, policy="rule"))
+            short = load_config(
+                "leaders_followers", [*sets, f"episode.max_steps={horizon}"]
+            ).replace(seed=SEED)
+            res = _run(short, episodes, name, edit_start=remove_leaders)
+            removed.extend(leaderless_rows(res, cfg, rule="paper", kind=kind, policy="rule"))
+        out[name] = {"seconds": time.perf_counter() - t0, **verdicts(rows, removed)}
     if "paper" in out:
-        for name in fields:
+        for name in out:
             if name != "paper":
                 out[name]["metrics_vs_paper"] = _diffs(out["paper"]["rows"], out[name]["rows"])
     return out
@@ -181,6 +227,10 @@ def main(argv: list[str]) -> int:
     p.add_argument("--steps", type=int, default=800)
     p.add_argument("--max-steps", type=int, default=6000)
     p.add_argument("--fields", default="window", help="comma-separated schemes (and 'paper')")
+    p.add_argument("--control-steps", type=int, default=None, help="3.3 control horizon")
+    p.add_argument(
+        "--paper-rows", type=Path, default=None, help="fig6/ of a reproduce output: its rows"
+    )
     args = p.parse_args(argv)
     numba.set_num_threads(1)
     fields = [f for f in args.fields.split(",") if f]
@@ -189,7 +239,9 @@ def main(argv: list[str]) -> int:
     elif args.what == "claims32":
         result = claims32(args.episodes, [f for f in fields if f != "paper"])
     else:
-        result = claims33(args.episodes, fields, args.max_steps)
+        result = claims33(
+            args.episodes, fields, args.max_steps, args.control_steps, args.paper_rows
+        )
     print(json.dumps(result, indent=1, default=float))
     return 0
 
