@@ -14,16 +14,20 @@ __all__ = ["videos"]
 
 
 def videos(runs: dict[str, Path] | None, out: Path, budget: Budget, seed: int) -> list[Path]:
-    """S1-S2 (3.2 without / with CoA, same start), S3 (3.3), S4-S7 (four kinds of start)."""
+    """S1-S2 (3.2 without / with CoA, same start), S3 (3.3: the agent-based model beside the
+    learned agents, written with learned ``runs`` only) and S4-S7 (four kinds of start); MP4
+    and GIF of each, S3 and the S1-S2 pair side by side as MP4."""
     from crestrl.drawing.video import render_many
 
     d = out / "videos"
     d.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
 
-    def one(scen: str, sets: Sequence[str], max_steps: int) -> tuple[Any, Config]:
+    def one(
+        scen: str, sets: Sequence[str], max_steps: int, rule: bool = False
+    ) -> tuple[Any, Config]:
         cfg = load_config(scen, [*sets, f"episode.max_steps={max_steps}"]).replace(seed=seed)
-        factory = learned_factory(cfg, runs[scen]) if runs is not None else rule_factory
+        factory = rule_factory if runs is None or rule else learned_factory(cfg, runs[scen])
         every = 1 if cfg.c3a.enabled else 0
         res = run_episodes(cfg, factory, 1, seed, f"video {scen}", c3a_every=every)
         return res.episodes[0].trajectory, cfg
@@ -50,18 +54,27 @@ def videos(runs: dict[str, Path] | None, out: Path, budget: Budget, seed: int) -
     written.append(path)
     for i, (kind, sets) in enumerate(START_KINDS.items()):
         traj, cfg = one("leaders_followers", sets, budget.max_steps_33)
-        names = [f"S{4 + i}_leaders_followers_{kind}"]
-        if kind == "mixed":
-            names.insert(0, "S3_leaders_followers")
-        for name in names:
-            for ext in (".mp4", ".gif"):
-                path = d / f"{name}{ext}"
-                render_many(
-                    [traj],
-                    path,
-                    titles=[f"{name.split('_')[0]}: leaders and followers, {kind} ({who})"],
-                    configs=[cfg],
-                    stride=budget.video_stride,
-                )
-                written.append(path)
+        name = f"S{4 + i}_leaders_followers_{kind}"
+        for ext in (".mp4", ".gif"):
+            path = d / f"{name}{ext}"
+            render_many(
+                [traj],
+                path,
+                titles=[f"S{4 + i}: leaders and followers, {kind} ({who})"],
+                configs=[cfg],
+                stride=budget.video_stride,
+            )
+            written.append(path)
+        if kind == "mixed" and runs is not None:
+            # S3, as the paper's: the agent-based model beside the DDPG agents, same start
+            rule, _ = one("leaders_followers", sets, budget.max_steps_33, rule=True)
+            path = d / "S3_leaders_followers.mp4"
+            render_many(
+                [rule, traj],
+                path,
+                titles=["S3: agent-based model", "S3: DDPG agents"],
+                configs=[cfg, cfg],
+                stride=budget.video_stride,
+            )
+            written.insert(len(written) - 2, path)
     return written
