@@ -137,10 +137,25 @@ def test_two_trainings_into_one_run_directory(tmp_path):
     assert not lock_path(out).exists()
 
 
+@pytest.mark.skipif(not hasattr(signal, "SIGSTOP"), reason="POSIX only")
 def test_two_simulations_into_one_directory(tmp_path):
     out = tmp_path / "sim"
     cmd = _cli("simulate", "leaders_cil", "--episodes", "3", "--out", str(out), "--quiet")
-    code, err, at_once, other_code, other_err = _together([cmd, cmd])
+    # The second starts while the first, holding the lock, is stopped: started together on a
+    # loaded machine, the two may not overlap at all (the first done before the second starts).
+    first = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not lock_path(out).exists() and first.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    first.send_signal(signal.SIGSTOP)
+    try:
+        assert lock_path(out).exists(), "the first simulation never took the lock"
+        second = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+        at_once = first.poll() is None
+    finally:
+        first.send_signal(signal.SIGCONT)
+    _, other_err = first.communicate(timeout=600)
+    code, err, other_code = second.returncode, second.stderr, first.returncode
     lines = err.strip().splitlines()
     assert code == 2 and len(lines) == 1 and "being written by another" in lines[0], err
     assert at_once and other_code == 0, other_err
