@@ -15,8 +15,8 @@ __all__ = ["videos"]
 
 def videos(runs: dict[str, Path] | None, out: Path, budget: Budget, seed: int) -> list[Path]:
     """S1-S2 (3.2 without / with CoA, same start), S3 (3.3: the agent-based model beside the
-    learned agents, written with learned ``runs`` only) and S4-S7 (four kinds of start); MP4
-    and GIF of each, S3 and the S1-S2 pair side by side as MP4."""
+    learned agents, written with learned ``runs`` only) and S4-S7 (four kinds of start): MP4
+    and GIF of S1 and S2, MP4 of the others and of the S1-S2 pair side by side."""
     from crestrl.drawing.video import render_many
 
     d = out / "videos"
@@ -54,17 +54,16 @@ def videos(runs: dict[str, Path] | None, out: Path, budget: Budget, seed: int) -
     written.append(path)
     for i, (kind, sets) in enumerate(START_KINDS.items()):
         traj, cfg = one("leaders_followers", sets, budget.max_steps_33)
-        name = f"S{4 + i}_leaders_followers_{kind}"
-        for ext in (".mp4", ".gif"):
-            path = d / f"{name}{ext}"
-            render_many(
-                [traj],
-                path,
-                titles=[f"S{4 + i}: leaders and followers, {kind} ({who})"],
-                configs=[cfg],
-                stride=budget.video_stride,
-            )
-            written.append(path)
+        # MP4 only: a GIF of a 6,000-step episode is about 20 MB
+        path = d / f"S{4 + i}_leaders_followers_{kind}.mp4"
+        render_many(
+            [traj],
+            path,
+            titles=[f"S{4 + i}: leaders and followers, {kind} ({who})"],
+            configs=[cfg],
+            stride=budget.video_stride,
+        )
+        written.append(path)
         if kind == "mixed" and runs is not None:
             # S3, as the paper's: the agent-based model beside the DDPG agents, same start
             rule, _ = one("leaders_followers", sets, budget.max_steps_33, rule=True)
@@ -76,5 +75,5 @@ def videos(runs: dict[str, Path] | None, out: Path, budget: Budget, seed: int) -
                 configs=[cfg, cfg],
                 stride=budget.video_stride,
             )
-            written.insert(len(written) - 2, path)
+            written.insert(len(written) - 1, path)
     return written
