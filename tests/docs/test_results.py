@@ -1,0 +1,78 @@
+"""The kept results and the shipped agents belong together: docs/results names no machine's
+paths and no file outside the project, the shipped set is the one its report was made from,
+and its first 3.1 actor gives the report's direction error again."""
+
+import json
+import re
+from pathlib import Path
+
+import pytest
+
+from crestrl import cli
+from crestrl.reproduce import pretrained
+
+ROOT = Path(__file__).resolve().parents[2]
+RESULTS = ROOT / "docs" / "results"
+TEXT = (".md", ".json", ".csv", ".toml", ".txt")
+# an absolute path of a POSIX or Windows machine
+ABSOLUTE = re.compile(r"(?<![\w.:/])(/(home|work|tmp|root|Users|usr|var|opt|mnt)/|[A-Z]:\\)")
+
+
+def _text_files(*roots: Path) -> list[Path]:
+    return [p for r in roots for p in r.rglob("*") if p.is_file() and p.suffix in TEXT]
+
+
+def test_no_absolute_path_in_the_kept_results():
+    hits = [
+        f"{p.relative_to(ROOT)}: {m.group(0)}"
+        for p in _text_files(RESULTS)
+        for m in [ABSOLUTE.search(p.read_text(errors="replace"))]
+        if m
+    ]
+    assert not hits, hits
+
+
+def test_no_citation_of_notes_outside_the_project():
+    roots = [ROOT / "src", ROOT / "docs"]
+    files = [*_text_files(*roots), *(ROOT / "src").rglob("*.py"), ROOT / "README.md"]
+    assert not [p for p in files if "MODEL_NOTES" in p.read_text(errors="replace")]
+
+
+def test_the_shipped_set_is_the_one_the_report_was_made_from():
+    pset = pretrained.load_set(pretrained.PACKAGE_SET)  # every manifest and file checked
+    report = json.loads((RESULTS / "report.json").read_text())
+    assert list(pset.train_seeds) == report["train_seeds"]
+    assert len(pset.train_seeds) == 3
+    assert pset.budget == report["budget"] == "full"
+    seeds = {key.split("/")[0] for key in report["runs"]}
+    for key in report["runs"]:
+        assert key in pset.runs, key
+    assert {f"seed{i}" for i in range(3)} <= seeds
+    for row in report["training"]:
+        shipped = pretrained.training_info(pset.runs[row["run"]])
+        assert shipped.get("env_steps") == row["world_steps"], row["run"]
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_shipped_31_actor_gives_the_reported_direction_error(tmp_path, capsys, seed):
+    report = json.loads((RESULTS / "report.json").read_text())
+    reported = next(
+        c
+        for c in report["claims_by_seed"]
+        if c["id"] == "3.1-directions" and c["train"] == f"seed{seed}"
+    )
+    argv = [
+        "evaluate",
+        "--pretrained",
+        f"seed{seed}/single_leader",
+        "--out",
+        str(tmp_path / "ev"),
+        "--episodes",
+        "8",
+        "--quiet",
+    ]
+    assert cli.main(argv) == 0, capsys.readouterr().err
+    summary = json.loads((tmp_path / "ev" / "summary.json").read_text())
+    assert summary["direction_error_deg"] == pytest.approx(
+        reported["numbers"]["direction_error_deg"], abs=1e-9
+    )
