@@ -33,47 +33,28 @@ def videos(runs: dict[str, Path] | None, out: Path, budget: Budget, seed: int) -
         return res.episodes[0].trajectory, cfg
 
     who = "learned" if runs is not None else "agent-based"
+
+    def render(name: str, trajs: list[Any], titles: list[str], cfgs: list[Config]) -> Path:
+        path = d / name
+        render_many(trajs, path, titles=titles, configs=cfgs, stride=budget.video_stride)
+        return path
+
     t1, c1 = one("leaders_cil", (), budget.max_steps_32)
     t2, c2 = one("leaders_coa", (), budget.max_steps_32)
     for name, traj, cfg, title in (
         ("S1_leaders_cil", t1, c1, f"S1: CIL, no CoA ({who})"),
         ("S2_leaders_coa", t2, c2, f"S2: CIL + CoA ({who})"),
     ):
-        for ext in (".mp4", ".gif"):
-            path = d / f"{name}{ext}"
-            render_many([traj], path, titles=[title], configs=[cfg], stride=budget.video_stride)
-            written.append(path)
-    path = d / "S1_S2_side_by_side.mp4"
-    render_many(
-        [t1, t2],
-        path,
-        titles=["CIL only", "CIL + CoA"],
-        configs=[c1, c2],
-        stride=budget.video_stride,
-    )
-    written.append(path)
+        written += [render(f"{name}{ext}", [traj], [title], [cfg]) for ext in (".mp4", ".gif")]
+    written.append(render("S1_S2_side_by_side.mp4", [t1, t2], ["CIL only", "CIL + CoA"], [c1, c2]))
     for i, (kind, sets) in enumerate(START_KINDS.items()):
         traj, cfg = one("leaders_followers", sets, budget.max_steps_33)
-        # MP4 only: a GIF of a 6,000-step episode is about 20 MB
-        path = d / f"S{4 + i}_leaders_followers_{kind}.mp4"
-        render_many(
-            [traj],
-            path,
-            titles=[f"S{4 + i}: leaders and followers, {kind} ({who})"],
-            configs=[cfg],
-            stride=budget.video_stride,
-        )
-        written.append(path)
         if kind == "mixed" and runs is not None:
             # S3, as the paper's: the agent-based model beside the DDPG agents, same start
             rule, _ = one("leaders_followers", sets, budget.max_steps_33, rule=True)
-            path = d / "S3_leaders_followers.mp4"
-            render_many(
-                [rule, traj],
-                path,
-                titles=["S3: agent-based model", "S3: DDPG agents"],
-                configs=[cfg, cfg],
-                stride=budget.video_stride,
-            )
-            written.insert(len(written) - 1, path)
+            titles = ["S3: agent-based model", "S3: DDPG agents"]
+            written.append(render("S3_leaders_followers.mp4", [rule, traj], titles, [cfg, cfg]))
+        # MP4 only: a GIF of a 6,000-step episode is about 20 MB
+        title = f"S{4 + i}: leaders and followers, {kind} ({who})"
+        written.append(render(f"S{4 + i}_leaders_followers_{kind}.mp4", [traj], [title], [cfg]))
     return written
