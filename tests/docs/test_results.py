@@ -10,6 +10,7 @@ import pytest
 
 from crestrl import cli
 from crestrl.reproduce import pretrained
+from crestrl.reproduce.report import verdicts
 
 ROOT = Path(__file__).resolve().parents[2]
 RESULTS = ROOT / "docs" / "results"
@@ -76,3 +77,11 @@ def test_a_shipped_31_actor_gives_the_reported_direction_error(tmp_path, capsys,
     assert summary["direction_error_deg"] == pytest.approx(
         reported["numbers"]["direction_error_deg"], abs=1e-9
     )
+
+
+def test_the_shipped_set_records_the_verdicts_of_its_report():
+    pset = pretrained.load_set(pretrained.PACKAGE_SET)
+    report = json.loads((RESULTS / "report.json").read_text())
+    assert pset.source is not None
+    assert pset.source["verdicts"] == verdicts(report)
+    assert (pset.source["budget"], pset.source["seed"]) == (report["budget"], report["seed"])

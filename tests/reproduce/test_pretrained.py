@@ -15,6 +15,7 @@ from crestrl.envs import task
 from crestrl.errors import CrestrlError
 from crestrl.io.manifest import ManifestError
 from crestrl.reproduce import planning, pretrained
+from crestrl.reproduce import report as report_mod
 from crestrl.training.actors import export_actors, is_actor_dir, load_actors, load_agents
 from crestrl.training.trainer import agent_config
 
@@ -206,7 +207,92 @@ def test_reproduce_pretrained_evaluates_without_training(tmp_path, monkeypatch, 
     assert any("fine-tuned" in p for p in policies)
     for name in ("report.md", "report.json"):
         assert str(tmp_path) not in (out / name).read_text()
+    # the fake source report decided nothing, so nothing was compared
+    assert report["source_check"]["compared"] == 0
+    assert (
+        "## Against the report this pretrained set was exported from"
+        in (out / "report.md").read_text()
+    )
+    # against a source that decided the same verdicts, one of them reversed
+    ours = report_mod.verdicts(report)
+    key = next(k for k, v in ours.items() if v["holds"] is not None)
+    source = {k: dict(v) for k, v in ours.items()}
+    source[key]["holds"] = not source[key]["holds"]
+    check = report_mod.append_source_check(out, {"budget": "full", "seed": 1, "verdicts": source})
+    assert check["compared"] == len(ours) and check["same_verdict"] == len(ours) - 1
+    assert check["same_numbers"] == len(ours)
+    assert [d["verdict"] for d in check["differ"]] == [key]
+    md = (out / "report.md").read_text()
+    assert md.count("## Against the report") == 1 and "## Figures" in md
+    assert f"| {key} |" in md and "numbers are not expected to match" in md
+    assert json.loads((out / "report.json").read_text())["source_check"] == check
     # the set holds two seeds: asking for another number is refused
     argv += ["--force", "--train-seeds", "3"]
     assert cli.main(argv) == 2
     assert "holds 2 training seed(s)" in capsys.readouterr().err
+
+
+def _report(holds, summary="x"):
+    return {
+        "claims": [{"id": "3.1-arrival", "policy": "learned", "holds": holds, "summary": summary}],
+        "claims_by_seed": [
+            {
+                "train": "seed0",
+                "id": "3.1-arrival",
+                "policy": "learned",
+                "holds": holds,
+                "summary": summary,
+            }
+        ],
+        "budget_study": [
+            {
+                "claim": "3.2-slower",
+                "policy": "learned",
+                "holds_1x": True,
+                "summary_1x": "a",
+                "holds_2x": None,
+                "summary_2x": "b",
+            }
+        ],
+    }
+
+
+def test_verdicts_are_keyed_over_seeds_per_seed_and_per_budget():
+    found = report_mod.verdicts(_report(True))
+    assert set(found) == {
+        "3.1-arrival | learned",
+        "seed0 | 3.1-arrival | learned",
+        "budget 1x | 3.2-slower | learned",
+        "budget 2x | 3.2-slower | learned",
+    }
+    assert found["budget 2x | 3.2-slower | learned"] == {"holds": None, "summary": "b"}
+
+
+def test_compare_verdicts_counts_equal_ones_and_lists_every_changed_one():
+    same = report_mod.compare_verdicts(
+        report_mod.verdicts(_report(True)), report_mod.verdicts(_report(True))
+    )
+    assert (same["compared"], same["same_verdict"], same["same_numbers"]) == (4, 4, 4)
+    assert same["differ"] == []
+    # a flipped verdict is listed with both summaries; a changed number alone is only counted
+    ours = report_mod.verdicts(_report(False, "y"))
+    flipped = report_mod.compare_verdicts(ours, report_mod.verdicts(_report(True)))
+    assert (flipped["same_verdict"], flipped["same_numbers"]) == (2, 2)
+    assert {d["verdict"] for d in flipped["differ"]} == {
+        "3.1-arrival | learned",
+        "seed0 | 3.1-arrival | learned",
+    }
+    assert (
+        flipped["differ"][0]["summary"] == "y" and flipped["differ"][0]["reference_summary"] == "x"
+    )
+    numbers = report_mod.compare_verdicts(
+        report_mod.verdicts(_report(True, "y")), report_mod.verdicts(_report(True))
+    )
+    assert (numbers["same_verdict"], numbers["same_numbers"]) == (4, 2)
+    # verdicts only one side decides are counted, not compared
+    fewer = dict(ours)
+    fewer.pop("budget 2x | 3.2-slower | learned")
+    fewer["seed1 | 3.1-arrival | learned"] = {"holds": True, "summary": "z"}
+    part = report_mod.compare_verdicts(fewer, report_mod.verdicts(_report(False, "y")))
+    assert (part["compared"], part["not_evaluated_here"], part["not_in_reference"]) == (3, 1, 1)
+    assert part["same_verdict"] == 3

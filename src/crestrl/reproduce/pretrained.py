@@ -4,11 +4,13 @@ or shared as small checked files, evaluated with no training.
 A set is a directory with one actor directory per run (:mod:`crestrl.training.actors`), laid
 out as the runs were (``seed0/single_leader``, ``seed1/leaders_coa``, ``budget2x/leaders_coa``,
 ...), and ``pretrained.json``: the training budget, the root and training seeds, every run key
-with the directory that holds it (a run reused by several keys is stored once) and the sha256
-of each directory's manifest. :func:`load_set` checks the index, every manifest and every file
-before anything is evaluated. ``crestrl export-pretrained DIR`` writes a set from a reproduce
-output; the one shipped with the package lives in ``crestrl/pretrained/agents`` (empty until a
-full run is exported there, see ``crestrl/pretrained/README.md``).
+with the directory that holds it (a run reused by several keys is stored once), the sha256
+of each directory's manifest and ``source``: the evaluation budget, seed and every verdict of
+the report the set was exported from, which ``reproduce --pretrained`` compares its own with.
+:func:`load_set` checks the index, every manifest and every file before anything is
+evaluated. ``crestrl export-pretrained DIR`` writes a set from a reproduce output; the one
+shipped with the package lives in ``crestrl/pretrained/agents`` (see
+``crestrl/pretrained/README.md``).
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from crestrl.io import atomic
 from crestrl.io.manifest import MANIFEST, ManifestError, file_sha256, verify_manifest
 from crestrl.io.rundir import staged_run_dir
 from crestrl.reproduce.planning import STAGES
+from crestrl.reproduce.report import verdicts
 
 __all__ = [
     "INDEX",
@@ -64,6 +67,9 @@ class PretrainedSet:
     seed: int
     train_seeds: tuple[int, ...]
     runs: dict[str, Path]
+    #: The report the set was exported from: ``budget``, ``seed`` and ``verdicts``
+    #: (:func:`crestrl.reproduce.report.verdicts`); None for a set exported without them.
+    source: dict[str, Any] | None = None
 
     def run(self, key: str) -> Path:
         """The actor directory of ``key`` (PREFIX/STAGE, or STAGE for ``seed0/STAGE``)."""
@@ -107,6 +113,13 @@ def load_set(path: Path, label: str | None = None) -> PretrainedSet:
         sums = {str(k): str(v) for k, v in meta["manifests"].items()}
         train_seeds = tuple(int(s) for s in meta["train_seeds"])
         budget, seed = str(meta["budget"]), int(meta["seed"])
+        source = meta.get("source")
+        if source is not None:
+            source = {
+                "budget": str(source["budget"]),
+                "seed": int(source["seed"]),
+                "verdicts": {str(k): dict(v) for k, v in source["verdicts"].items()},
+            }
     except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
         raise CrestrlError(f"{index} is not a readable pretrained index ({exc})") from None
     for name, digest in sums.items():
@@ -123,7 +136,7 @@ def load_set(path: Path, label: str | None = None) -> PretrainedSet:
             raise ManifestError(f"{index}: run {key} lies in {run}, which it does not check")
     if label is None:
         label = "crestrl/pretrained/agents" if path.resolve() == PACKAGE_SET else path.name
-    return PretrainedSet(path, label, budget, seed, train_seeds, runs)
+    return PretrainedSet(path, label, budget, seed, train_seeds, runs, source)
 
 
 def export_set(source: Path, dest: Path, *, force: bool = False) -> PretrainedSet:
@@ -177,6 +190,7 @@ def export_set(source: Path, dest: Path, *, force: bool = False) -> PretrainedSe
                 "train_seeds": train_seeds,
                 "runs": runs,
                 "manifests": sums,
+                "source": {"budget": budget, "seed": seed, "verdicts": verdicts(report)},
             },
         )
     return load_set(dest)

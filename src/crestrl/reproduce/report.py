@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -16,11 +17,14 @@ from crestrl.reproduce.claims import STATEMENTS, Verdict, across_seeds
 __all__ = [
     "Claim",
     "across",
+    "append_source_check",
     "budget_study",
     "claim",
+    "compare_verdicts",
     "jsonable",
     "report_md",
     "trend",
+    "verdicts",
     "write_rows",
 ]
 
@@ -281,3 +285,97 @@ def report_md(
 
 def _first(claims: Sequence[Claim], c: Claim) -> Claim:
     return next(x for x in claims if (x.id, x.policy) == (c.id, c.policy))
+
+
+def verdicts(report: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    """Every verdict of a ``report.json`` by a stable key, each ``{"holds", "summary"}``:
+    ``CLAIM | POLICY`` over all seeds, ``seed{i} | CLAIM | POLICY`` per training seed and
+    ``budget {m}x | CLAIM | POLICY`` for the budget study."""
+    found: dict[str, dict[str, Any]] = {}
+    for c in report.get("claims", []):
+        found[f"{c['id']} | {c['policy']}"] = {"holds": c["holds"], "summary": c["summary"]}
+    for c in report.get("claims_by_seed", []):
+        key = f"{c['train']} | {c['id']} | {c['policy']}"
+        found[key] = {"holds": c["holds"], "summary": c["summary"]}
+    for r in report.get("budget_study", []):
+        for k in r:
+            if k.startswith("holds_"):
+                m = k.removeprefix("holds_")
+                found[f"budget {m} | {r['claim']} | {r['policy']}"] = {
+                    "holds": r[k],
+                    "summary": r[f"summary_{m}"],
+                }
+    return found
+
+
+def compare_verdicts(
+    ours: Mapping[str, Mapping[str, Any]], reference: Mapping[str, Mapping[str, Any]]
+) -> dict[str, Any]:
+    """The verdicts (:func:`verdicts`) both reports decide, compared: how many have the same
+    ``holds`` and how many the same numbers (the same summary, to the reported digits), every
+    one whose ``holds`` differs, and how many each report has that the other lacks."""
+    shared = [k for k in reference if k in ours]
+    differ = [
+        {
+            "verdict": k,
+            "holds": ours[k]["holds"],
+            "reference_holds": reference[k]["holds"],
+            "summary": ours[k]["summary"],
+            "reference_summary": reference[k]["summary"],
+        }
+        for k in shared
+        if ours[k]["holds"] != reference[k]["holds"]
+    ]
+    return {
+        "compared": len(shared),
+        "same_verdict": len(shared) - len(differ),
+        "same_numbers": sum(ours[k]["summary"] == reference[k]["summary"] for k in shared),
+        "differ": differ,
+        "not_evaluated_here": sum(k not in ours for k in reference),
+        "not_in_reference": sum(k not in reference for k in ours),
+    }
+
+
+_SOURCE_HEADING = "\n## Against the report this pretrained set was exported from\n"
+
+
+def _source_check_md(check: Mapping[str, Any], source: Mapping[str, Any], meta: Mapping) -> str:
+    lines = [
+        "",
+        _SOURCE_HEADING.strip(),
+        "",
+        f"That report (evaluation budget `{source['budget']}`, seed {source['seed']}) decided "
+        f"{len(source['verdicts'])} verdicts (claims over all seeds, per seed and in the budget "
+        f"study). Of the {check['compared']} that both reports decide, "
+        f"**{check['same_verdict']} have the same verdict** and {check['same_numbers']} the "
+        "same numbers to the reported digits; "
+        f"{check['not_evaluated_here']} of that report's verdicts were not evaluated here.",
+    ]
+    if (source["budget"], source["seed"]) != (meta["budget"], meta["seed"]):
+        lines += [
+            "",
+            f"This run used evaluation budget `{meta['budget']}` and seed {meta['seed']}, so "
+            "its starts differ and the numbers are not expected to match.",
+        ]
+    if check["differ"]:
+        lines += ["", "| verdict | here | there |", "|---|---|---|"]
+        for d in check["differ"]:
+            lines.append(
+                f"| {d['verdict']} | {_mark(d['holds'])}: {d['summary']} | "
+                f"{_mark(d['reference_holds'])}: {d['reference_summary']} |"
+            )
+    return "\n".join(lines) + "\n"
+
+
+def append_source_check(out: Path, source: Mapping[str, Any]) -> dict[str, Any]:
+    """Compare the report in ``out`` with ``source`` (a pretrained set's record of the report it
+    was exported from: ``budget``, ``seed``, ``verdicts``), add the comparison to
+    ``report.json`` (``source_check``) and its section to the end of ``report.md`` (replacing
+    the section of an earlier comparison)."""
+    report = json.loads((out / "report.json").read_text())
+    check = compare_verdicts(verdicts(report), source["verdicts"])
+    report["source_check"] = check
+    md = (out / "report.md").read_text().split(_SOURCE_HEADING)[0].rstrip("\n") + "\n"
+    atomic.write_json(out / "report.json", jsonable(report))
+    atomic.write_text(out / "report.md", md + _source_check_md(check, source, report))
+    return check

@@ -57,6 +57,7 @@ from crestrl.reproduce.pretrained import PACKAGE_SET, PretrainedSet, training_in
 from crestrl.reproduce.report import (
     Claim,
     across,
+    append_source_check,
     budget_study,
     claim,
     jsonable,
@@ -542,4 +543,11 @@ def reproduce(
     }
     atomic.write_json(out / "report.json", jsonable(report))
     atomic.write_text(out / "report.md", report_md(claims, figures, out, meta, budget_rows))
+    if pset is not None and pset.source is not None:
+        check = append_source_check(out, pset.source)
+        report["source_check"] = check
+        log(
+            f"verdicts against the report the set came from: {check['same_verdict']} of "
+            f"{check['compared']} the same, {check['same_numbers']} with the same numbers"
+        )
     return report
