@@ -10,7 +10,7 @@ import pytest
 
 from crestrl import cli
 from crestrl.reproduce import pretrained
-from crestrl.reproduce.report import verdicts
+from crestrl.reproduce.report import compare_verdicts, verdicts
 
 ROOT = Path(__file__).resolve().parents[2]
 RESULTS = ROOT / "docs" / "results"
@@ -84,4 +84,18 @@ def test_the_shipped_set_records_the_verdicts_of_its_report():
     report = json.loads((RESULTS / "report.json").read_text())
     assert pset.source is not None
     assert pset.source["verdicts"] == verdicts(report)
+    trained = json.loads((RESULTS / "report_trained.json").read_text())
+    assert pset.source["verdicts"] == verdicts(trained)
     assert (pset.source["budget"], pset.source["seed"]) == (report["budget"], report["seed"])
+
+
+def test_the_kept_report_gives_the_training_runs_verdicts_again():
+    """docs/results is the shipped set evaluated without training; the run that trained it
+    decided the same verdicts with the same numbers."""
+    report = json.loads((RESULTS / "report.json").read_text())
+    trained = json.loads((RESULTS / "report_trained.json").read_text())
+    assert report["pretrained"] and not trained["pretrained"]
+    check = compare_verdicts(verdicts(report), verdicts(trained))
+    assert check["compared"] == len(verdicts(trained)) > 100
+    assert check["same_verdict"] == check["same_numbers"] == check["compared"]
+    assert report["source_check"] == check
