@@ -292,10 +292,8 @@ def verdicts(report: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
     ``CLAIM | POLICY`` over all seeds, ``seed{i} | CLAIM | POLICY`` per training seed and
     ``budget {m}x | CLAIM | POLICY`` for the budget study."""
     found: dict[str, dict[str, Any]] = {}
-    for c in report.get("claims", []):
-        found[f"{c['id']} | {c['policy']}"] = {"holds": c["holds"], "summary": c["summary"]}
-    for c in report.get("claims_by_seed", []):
-        key = f"{c['train']} | {c['id']} | {c['policy']}"
+    for c in [*report.get("claims", []), *report.get("claims_by_seed", [])]:
+        key = " | ".join(k for k in (c.get("train", ""), c["id"], c["policy"]) if k)
         found[key] = {"holds": c["holds"], "summary": c["summary"]}
     for r in report.get("budget_study", []):
         for k in r:
@@ -339,7 +337,9 @@ def compare_verdicts(
 _SOURCE_HEADING = "\n## Against the report this pretrained set was exported from\n"
 
 
-def _source_check_md(check: Mapping[str, Any], source: Mapping[str, Any], meta: Mapping) -> str:
+def _source_check_md(
+    check: Mapping[str, Any], source: Mapping[str, Any], report: Mapping[str, Any]
+) -> str:
     lines = [
         "",
         _SOURCE_HEADING.strip(),
@@ -351,10 +351,10 @@ def _source_check_md(check: Mapping[str, Any], source: Mapping[str, Any], meta: 
         "same numbers to the reported digits; "
         f"{check['not_evaluated_here']} of that report's verdicts were not evaluated here.",
     ]
-    if (source["budget"], source["seed"]) != (meta["budget"], meta["seed"]):
+    if (source["budget"], source["seed"]) != (report["budget"], report["seed"]):
         lines += [
             "",
-            f"This run used evaluation budget `{meta['budget']}` and seed {meta['seed']}, so "
+            f"This run used evaluation budget `{report['budget']}` and seed {report['seed']}, so "
             "its starts differ and the numbers are not expected to match.",
         ]
     if check["differ"]:
