@@ -9,6 +9,7 @@ import pytest
 
 from crestrl.errors import ConfigError
 from crestrl.fields import Grid
+from crestrl.fields import kernels as fk
 
 
 @pytest.fixture(autouse=True)
@@ -73,6 +74,31 @@ def test_source_table_pads_with_minus_one() -> None:
     assert (table[1] >= 0).sum() == 8
     assert (table[2] == -1).all()
     assert Grid().source_table(np.zeros((0, 2)), 0.25).shape == (0, 1)
+
+
+@pytest.mark.parametrize("spacing", [0.1, 0.25])
+def test_compiled_source_tables_match_grid_source_table(spacing: float) -> None:
+    grid = Grid(10.0, spacing)
+    rng = np.random.default_rng(11)
+    # Centres inside, on nodes, on the walls and outside the box.
+    pos = rng.uniform(-0.4, 10.4, size=(3, 7, 2))
+    pos[0, 0] = (5.0, 5.0)
+    pos[0, 1] = (0.0, 10.0)
+    pos[1, 2] = (3.0 + spacing / 2, 7.0)
+    secreting = rng.random((3, 7)) < 0.8
+    secreting[2, :] = False
+    got = fk.source_tables(pos, secreting, 0.25, grid.n, grid.spacing)
+    assert got.shape[:2] == (3, 7)
+    for b in range(3):
+        want = grid.source_table(pos[b], 0.25)
+        for j in range(7):
+            row = got[b, j]
+            if not secreting[b, j]:
+                assert (row == -1).all()
+                continue
+            nodes = want[j][want[j] >= 0]
+            np.testing.assert_array_equal(row[: len(nodes)], nodes)
+            assert (row[len(nodes) :] == -1).all()
 
 
 def test_integrate_constant_and_linear_fields() -> None:

@@ -131,3 +131,36 @@ def test_per_type_start_regions():
 def test_leader_sourcing_needs_per_cell_fields():
     with pytest.raises(ConfigError, match="leader_sources"):
         load_config("leaders_followers", ["c3a.leader_sources=leaders", "c3a.sensing=ring"])
+
+
+@pytest.mark.parametrize("sets", [(), ("c3a.follower_sources=leaders",)])
+def test_skipping_the_shared_field_changes_no_cell(sets: tuple[str, ...]) -> None:
+    """keep_shared_c3a = False (evaluation without C3a frames) moves every cell and every
+    field a cell senses bit for bit as before, and leaves the shared field alone."""
+    rng = np.random.default_rng(5)
+    moves = rng.normal(size=(12, 1, 4, 2))
+    a, b = _world(*sets), _world(*sets)
+    b.keep_shared_c3a = False
+    for d in moves:
+        a.step(d)
+        b.step(d)
+    np.testing.assert_array_equal(a.positions, b.positions)
+    for name in ("c3a_others", "c3a_leaders"):
+        fa, fb = getattr(a, name), getattr(b, name)
+        assert (fa is None) == (fb is None)
+        if fa is not None:
+            np.testing.assert_array_equal(fa, fb)
+    assert a.c3a is not None and a.c3a.any()
+    assert b.c3a is not None and not b.c3a.any()
+
+
+def test_a_world_sensing_the_shared_field_keeps_it() -> None:
+    """Under c3a.sensing = "ring" the shared field is what cells sense: never skipped."""
+    a, b = _world("c3a.sensing=ring"), _world("c3a.sensing=ring")
+    b.keep_shared_c3a = False
+    for _ in range(5):
+        a.step(np.ones((1, 4, 2)))
+        b.step(np.ones((1, 4, 2)))
+    assert a.c3a is not None and b.c3a is not None and b.c3a.any()
+    np.testing.assert_array_equal(a.c3a, b.c3a)
+    np.testing.assert_array_equal(a.sense().c3a, b.sense().c3a)

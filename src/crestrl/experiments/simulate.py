@@ -249,6 +249,8 @@ def _simulate_cases(
     offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(int).tolist()
     nb = offsets[-1]
     world = World(config if c3a_fields == "declared" else with_paper_fields(config), n_worlds=nb)
+    # Only recorded C3a frames read the shared field here (the cells sense their own).
+    world.keep_shared_c3a = c3a_every > 0
     policies = [c.policy_factory(world) for c in cases]
     slot_case = np.repeat(np.arange(len(cases)), sizes)
     results: list[dict[int, EpisodeResult]] = [{} for _ in cases]

@@ -37,6 +37,7 @@ use :func:`crestrl.fields.diffusion.check_stability` to obtain a valid ``r``.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numba
@@ -51,6 +52,7 @@ __all__ = [
     "diffuse_sources",
     "gradient_at_each_nb",
     "gradient_at_nb",
+    "source_tables",
 ]
 
 Array = npt.NDArray[Any]
@@ -60,6 +62,8 @@ Array = npt.NDArray[Any]
 _FASTMATH = {"contract"}
 # Scratch rows are aligned to this many bytes (one AVX2 register).
 _ALIGN = 32
+# Matches the tolerance of :meth:`crestrl.fields.grid.Grid.disk_nodes`.
+_TOL = 1e-9
 
 
 @njit(cache=True)
@@ -220,6 +224,59 @@ def _store(C: Array, newest: Array, p: int, lo: int) -> None:
         src = src_all[iy * p : iy * p + nx]
         for ix in range(nx):
             row[ix] = src[ix]
+
+
+@njit(cache=True)
+def _disk_row(cx: float, cy: float, radius: float, n: int, h: float, out: Array) -> int:
+    """Flat indices of the nodes within ``radius`` of ``(cx, cy)``, as ``Grid.disk_nodes``."""
+    reach = radius + _TOL
+    ix0 = max(0, math.ceil((cx - reach) / h - _TOL))
+    ix1 = min(n - 1, math.floor((cx + reach) / h + _TOL))
+    iy0 = max(0, math.ceil((cy - reach) / h - _TOL))
+    iy1 = min(n - 1, math.floor((cy + reach) / h + _TOL))
+    m = 0
+    for iy in range(iy0, iy1 + 1):
+        dy = iy * h - cy
+        for ix in range(ix0, ix1 + 1):
+            dx = ix * h - cx
+            if dy * dy + dx * dx <= reach * reach and m < out.shape[0]:
+                out[m] = iy * n + ix
+                m += 1
+    for j in range(m, out.shape[0]):
+        out[j] = -1
+    return m
+
+
+@njit(cache=True)
+def _disk_width(radius: float, h: float) -> int:
+    """At most how many nodes of a grid of spacing ``h`` a disk of ``radius`` holds."""
+    return (int(2.0 * radius / h) + 3) ** 2
+
+
+@njit(cache=True)
+def source_tables(positions: Array, secreting: Array, radius: float, n: int, h: float) -> Array:
+    """Held nodes of every cell of every world: the ``tables`` of :func:`diffuse_sources`.
+
+    Row ``[b, j]`` lists the nodes :meth:`crestrl.fields.grid.Grid.disk_nodes` gives for
+    ``positions[b, j]`` (in its order), padded with ``-1``; a cell not ``secreting`` holds
+    nothing (a row of ``-1``). The compiled twin of one ``Grid.source_table`` per world.
+
+    Args:
+        positions: ``(B, N, 2)`` float64 cell centres.
+        secreting: ``(B, N)`` bool, the cells that are sources.
+        radius: disk radius.
+        n, h: nodes per side and spacing of the grid.
+
+    Returns:
+        ``(B, N, K)`` int64, ``K`` the most nodes a disk can hold (``_disk_width``).
+    """
+    B, N = secreting.shape
+    out = np.full((B, N, _disk_width(radius, h)), -1, dtype=np.int64)
+    for b in range(B):
+        for j in range(N):
+            if secreting[b, j]:
+                _disk_row(positions[b, j, 0], positions[b, j, 1], radius, n, h, out[b, j])
+    return out
 
 
 # ``fastmath`` here, not only on ``_stencil``: a function inlined with ``inline="always"`` is

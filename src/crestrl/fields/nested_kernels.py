@@ -27,6 +27,8 @@ from crestrl.fields.kernels import (
     _FASTMATH,
     _absorb,
     _buffers,
+    _disk_row,
+    _disk_width,
     _fill_ghosts,
     _gradient_point,
     _hold,
@@ -40,30 +42,6 @@ from crestrl.fields.nested import COVER_SAMPLES
 __all__ = ["advance_coarse", "advance_nested", "nested_gradient"]
 
 Array = npt.NDArray[Any]
-
-# Matches the tolerance of :meth:`crestrl.fields.grid.Grid.disk_nodes`.
-_TOL = 1e-9
-
-
-@njit(cache=True)
-def _disk_row(cx: float, cy: float, radius: float, n: int, h: float, out: Array) -> int:
-    """Flat indices of the nodes within ``radius`` of ``(cx, cy)``, as ``Grid.disk_nodes``."""
-    reach = radius + _TOL
-    ix0 = max(0, math.ceil((cx - reach) / h - _TOL))
-    ix1 = min(n - 1, math.floor((cx + reach) / h + _TOL))
-    iy0 = max(0, math.ceil((cy - reach) / h - _TOL))
-    iy1 = min(n - 1, math.floor((cy + reach) / h + _TOL))
-    m = 0
-    for iy in range(iy0, iy1 + 1):
-        dy = iy * h - cy
-        for ix in range(ix0, ix1 + 1):
-            dx = ix * h - cx
-            if dy * dy + dx * dx <= reach * reach and m < out.shape[0]:
-                out[m] = iy * n + ix
-                m += 1
-    for j in range(m, out.shape[0]):
-        out[j] = -1
-    return m
 
 
 @njit(cache=True)
@@ -299,8 +277,8 @@ def _advance_nested_nb(
     size = window.shape[2]
     half = (size - 1) // 2
     # Source tables once per world: coarse nodes and weights, window-grid disk nodes.
-    kc = (int(2.0 * radius / hc) + 3) ** 2
-    kf = (int(2.0 * radius / h) + 3) ** 2
+    kc = _disk_width(radius, hc)
+    kf = _disk_width(radius, h)
     c_nodes = np.full((B, N, kc), -1, dtype=np.int64)
     c_w = np.zeros((B, N, kc), dtype=coarse.dtype)
     f_nodes = np.full((B, N, kf), -1, dtype=np.int64)

@@ -168,6 +168,10 @@ class World:
         self.ended = np.ones(b, dtype=bool)  # no episode until reset
         self._accel_contact = np.zeros((b, m, 2))
         self.c3a: Array | None = None
+        # The shared field (every cell held) is what cells sense under c3a.sensing = 'ring';
+        # under 'others' only drawings and recorded frames read it, so a caller that needs
+        # neither may set this False to skip it (world.c3a then keeps its last values).
+        self.keep_shared_c3a = True
         self.c3a_others: Array | None = None
         self.c3a_leaders: Array | None = None
         # Cells that read C3a from a field of their own (made by every other cell): all of
@@ -517,17 +521,19 @@ class World:
         radius = self.config.cells.diameter / 2
         nl = self.config.leaders.count
         n_own = self.n_own_c3a
-        rows = []
-        for b in idx:
-            table = self.grid.source_table(self.positions[b, :nc], radius)
-            table[self.states[b, :nc] == REMOVED] = -1
-            rows.append(table)
-        tables = np.full((len(rows), nc, max(t.shape[1] for t in rows)), -1, dtype=np.int64)
-        for t, table in enumerate(rows):
-            tables[t, :, : table.shape[1]] = table
+        # One table per stepped world: the nodes each secreting cell holds (Grid.source_table).
+        tables = fk.source_tables(
+            np.ascontiguousarray(self.positions[idx, :nc]),
+            self.states[idx, :nc] != REMOVED,
+            radius,
+            self.grid.n,
+            float(self.grid.spacing),
+        )
         ti = np.arange(len(idx))
         none = np.full(len(idx), -1, dtype=np.int64)  # no source left out
-        jobs = [self._c3a_jobs(fk.SHARED, idx, ti, none, nc)]
+        jobs = []
+        if self.keep_shared_c3a or self.c3a_others is None:
+            jobs.append(self._c3a_jobs(fk.SHARED, idx, ti, none, nc))
         if self.c3a_leaders is not None:
             jobs.append(self._c3a_jobs(fk.LEADERS, idx, ti, none, nl))
         if self.c3a_others is not None:
