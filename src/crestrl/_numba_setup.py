@@ -35,7 +35,8 @@ look, so numba cannot use it as installed; :func:`configure_threading` loads it 
 
 **Simulator threads.** :func:`simulator_threads` decides how many numba threads the world
 gets in training and evaluation (``train.sim_threads``, 0 = this automatic choice): every
-numba thread (``NUMBA_NUM_THREADS``, all cores unless the user set it) when the world diffuses
+numba thread (``NUMBA_NUM_THREADS``, all cores unless the user set it; at most the CPUs of
+the job it runs in, :func:`available_threads`) when the world diffuses
 C3a fields, one otherwise or under GNU OpenMP. Why: GNU OpenMP's workers spin between
 parallel regions, and a 32-world ``single_leader`` step on two threads took 6.5 ms instead of
 0.2 (numba's ``omp`` layer; 0.24 ms under TBB or ``workqueue``, and as fast as one thread with
@@ -59,6 +60,7 @@ __all__ = [
     "OPT_OUT",
     "SPINNING_LAYERS",
     "active_threading_layer",
+    "available_threads",
     "configure",
     "configure_threading",
     "preload_pip_tbb",
@@ -181,7 +183,8 @@ def simulator_threads(requested: int, *, c3a: bool, layer: str, available: int) 
         c3a: whether the world diffuses C3a fields (``c3a.enabled``).
         layer: numba's threading layer (``numba.threading_layer()``: ``'tbb'``, ``'omp'``,
             ``'workqueue'``).
-        available: numba's thread pool size (``numba.config.NUMBA_NUM_THREADS``).
+        available: the threads it may take (:func:`available_threads`: numba's pool, at
+            most the job's CPUs).
     """
     available = max(1, int(available))
     if requested > 0:
@@ -189,6 +192,19 @@ def simulator_threads(requested: int, *, c3a: bool, layer: str, available: int) 
     if not c3a or layer in SPINNING_LAYERS:
         return 1
     return available
+
+
+def available_threads() -> int:
+    """numba threads the simulator's automatic choice may take: the thread pool
+    (``NUMBA_NUM_THREADS``), at most the CPUs of the job this process runs
+    (:func:`crestrl.threads.limit_threads`)."""
+    import numba
+
+    from crestrl.threads import cpu_limit
+
+    pool = int(numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]
+    limit = cpu_limit()
+    return pool if limit is None else max(1, min(pool, limit))
 
 
 def active_threading_layer() -> str:
@@ -210,7 +226,7 @@ def use_simulator_threads(requested: int, *, c3a: bool) -> Iterator[int]:
         requested,
         c3a=c3a,
         layer=active_threading_layer(),
-        available=numba.config.NUMBA_NUM_THREADS,  # type: ignore[attr-defined]
+        available=available_threads(),
     )
     numba.set_num_threads(n)
     try:

@@ -6,7 +6,10 @@ import importlib.util
 import os
 import sys
 
-__all__ = ["limit_threads"]
+__all__ = ["cpu_limit", "limit_threads"]
+
+# The CPUs limit_threads last gave this process (None: never called).
+_CPUS: int | None = None
 
 
 def limit_threads(cpus: int) -> None:
@@ -16,7 +19,9 @@ def limit_threads(cpus: int) -> None:
     slows every other job on it; this also makes a job's thread counts, hence its numbers,
     the same on every executor.
     """
+    global _CPUS
     n = max(1, int(cpus))
+    _CPUS = n
     os.environ["OMP_NUM_THREADS"] = str(n)
     import numba
 
@@ -25,3 +30,12 @@ def limit_threads(cpus: int) -> None:
         import torch
 
         torch.set_num_threads(n)
+
+
+def cpu_limit() -> int | None:
+    """The CPUs :func:`limit_threads` last gave this process, or None when it never ran.
+
+    The simulator's automatic thread count (``train.sim_threads = 0``) stays within it, so a
+    job given one CPU trains on one numba thread rather than on every core.
+    """
+    return _CPUS

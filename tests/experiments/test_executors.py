@@ -78,6 +78,23 @@ def test_jobs_get_the_threads_of_their_cpus(tmp_path):
     assert (results["a"].value["numba"], results["a"].value["torch"]) == (want, 2)
 
 
+def automatic_sim_threads():
+    """Job: the simulator's automatic thread count for a C3a world in this job."""
+    from crestrl._numba_setup import available_threads, simulator_threads
+
+    return simulator_threads(0, c3a=True, layer="tbb", available=available_threads())
+
+
+def test_a_job_given_one_cpu_simulates_on_one_thread():
+    """train.sim_threads = 0 takes every numba thread, but no more than the job's CPUs."""
+    import numba
+
+    one = LocalExecutor(1).run([Job("a", automatic_sim_threads, cpus=1)])
+    assert one["a"].value == 1
+    two = LocalExecutor(1).run([Job("b", automatic_sim_threads, cpus=2)])
+    assert two["b"].value == min(2, numba.config.NUMBA_NUM_THREADS)
+
+
 def test_a_failing_job_stops_the_run(tmp_path):
     jobs = [Job("bad", fail), Job("later", stamp, (tmp_path / "x", 1), after=("bad",))]
     with pytest.raises(ValueError, match="on purpose"):

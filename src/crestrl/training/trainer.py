@@ -48,7 +48,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 from numpy.typing import NDArray
 
-from crestrl._numba_setup import active_threading_layer, simulator_threads
+from crestrl._numba_setup import active_threading_layer, available_threads, simulator_threads
 from crestrl.agents.ddpg import DDPG
 from crestrl.config import Config, DDPGConfig, load_config
 from crestrl.envs import task
@@ -192,7 +192,7 @@ class Trainer:
             tc.sim_threads,
             c3a=config.c3a.enabled,
             layer=active_threading_layer(),
-            available=numba.config.NUMBA_NUM_THREADS,  # type: ignore[attr-defined]
+            available=available_threads(),
         )
         numba.set_num_threads(self.sim_threads)
         self.env = BatchEnv(
