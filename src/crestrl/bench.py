@@ -25,12 +25,14 @@ Sections (each can be selected on its own with ``--only``):
   (:mod:`crestrl.drawing.render`); needs the ``video`` extra, and is recorded as skipped
   without it.
 * ``collective``: world steps per second of ``leaders_coa`` and ``leaders_followers`` training
-  (the scenario's DDPG set-up, updates included, one torch and one numba thread) on the paper's
-  C3a fields against each cheap scheme (``c3a.scheme``, docs/model.md 2.18), set-ups
-  alternating; and the angle between the C3a directions sensed on each cheap scheme and on the
-  paper's fields along recorded agent-based trajectories. ``collective_train_speedup`` is
-  leaders_followers, paper fields / the declared training set-up (``TRAINING_SETUP``), and
-  ``c3a_direction_error_deg`` that set-up's mean angle. The section also runs
+  (the scenario's DDPG set-up, updates included, one torch thread) on the paper's C3a fields
+  against each cheap scheme (``c3a.scheme``, docs/model.md 2.18), on one numba thread and the
+  declared training set-up also on every numba thread, set-ups alternating; and the angle
+  between the C3a directions sensed on each cheap scheme and on the paper's fields along
+  recorded agent-based trajectories. ``collective_train_speedup`` is leaders_followers, paper
+  fields on one thread / the declared training set-up (``TRAINING_SETUP``, every numba
+  thread), ``collective_train_speedup_one_thread`` the same set-up on one thread, and
+  ``c3a_direction_error_deg`` its mean angle. The section also runs
   ``bench_cores``: training on one against two simulator threads, and 3.3 evaluation one
   episode at a time against batched.
 
@@ -1038,12 +1040,23 @@ C3A_SETUPS: dict[str, tuple[str, ...]] = {
         "leader_agent.backend=numba",
         "follower_agent.backend=numba",
     ),
+    # The same on every numba thread (train.sim_threads = 0, the default: both cores here).
+    "window fields, numba learners, all cores": (
+        "c3a.scheme=window",
+        "leader_agent.backend=numba",
+        "follower_agent.backend=numba",
+        "train.sim_threads=0",
+    ),
 }
 #: The declared training set-up that ``collective_train_speedup`` and
-#: ``c3a_direction_error_deg`` report (its c3a keys at their defaults).
-TRAINING_SETUP = "window fields, numba learners"
-#: Training as the scenario declares it, with updates from the first rounds and no budget end.
+#: ``c3a_direction_error_deg`` report (its c3a keys at their defaults), and the same on one
+#: thread (``collective_train_speedup_one_thread``).
+TRAINING_SETUP = "window fields, numba learners, all cores"
+ONE_THREAD_SETUP = "window fields, numba learners"
+#: Training as the scenario declares it, with updates from the first rounds and no budget end,
+#: on one numba thread unless a set-up says otherwise.
 COLLECTIVE_TRAIN = (
+    "train.sim_threads=1",
     "leader_agent.learning_starts=500",
     "follower_agent.learning_starts=500",
     "train.total_env_steps=1000000000",
@@ -1052,32 +1065,36 @@ COLLECTIVE_TRAIN = (
 )
 
 
-def _collective_runner(workdir: Path, scenario: str, settings: Sequence[str]) -> Runner:
-    """A trainer of ``scenario`` past learning_starts; ``run(n)`` times n training steps and
-    returns the seconds per world step."""
+def _collective_runner(workdir: Path, scenario: str, settings: Sequence[str]) -> tuple[Runner, int]:
+    """A trainer of ``scenario`` past learning_starts and its numba thread count; ``run(n)``
+    times n training steps on that many threads and returns the seconds per world step."""
     from crestrl.config import load_config
     from crestrl.training.trainer import Trainer
 
     cfg = load_config(scenario, list(settings))
     workdir.mkdir(parents=True, exist_ok=True)
-    trainer = Trainer(cfg, workdir)
+    trainer = Trainer(cfg, workdir)  # sets numba's thread count to its own (train.sim_threads)
+    threads = trainer.sim_threads
     while not all(a.ready for a in trainer.agents.values()):
         trainer.step()
 
     def run(n: int) -> float:
-        before = trainer.c.env_steps
-        t0 = time.perf_counter()
-        for _ in range(n):
-            trainer.step()
-        return (time.perf_counter() - t0) / (trainer.c.env_steps - before)
+        # Trainers built later set other counts: each run restores its own.
+        with _numba_threads(threads):
+            before = trainer.c.env_steps
+            t0 = time.perf_counter()
+            for _ in range(n):
+                trainer.step()
+            return (time.perf_counter() - t0) / (trainer.c.env_steps - before)
 
-    return run
+    return run, threads
 
 
 def _collective_training(
     s: BenchSettings, progress: Progress
 ) -> tuple[list[dict[str, Any]], list[dict[str, Any]], dict[str, Any]]:
-    """World steps per second of training, paper fields against each cheap scheme, one thread."""
+    """World steps per second of training, paper fields on one thread against each cheap
+    scheme (on one thread, and the declared set-up on every numba thread)."""
     import torch
 
     rows: list[dict[str, Any]] = []
@@ -1090,9 +1107,10 @@ def _collective_training(
             for scenario in COLLECTIVE_SCENARIOS:
                 worlds = [f"train.n_worlds={s.collective_worlds}"] if s.collective_worlds else []
                 runners = {}
+                threads_of = {}
                 for name, sets in C3A_SETUPS.items():
                     progress(f"collective: {scenario}, {name}, warming up")
-                    runners[name] = _collective_runner(
+                    runners[name], threads_of[name] = _collective_runner(
                         Path(tmp) / f"{scenario}-{name}",
                         scenario,
                         [*COLLECTIVE_TRAIN, *worlds, *sets],
@@ -1104,14 +1122,15 @@ def _collective_training(
                     for name, run in runners.items():
                         t[name].append(1.0 / run(s.collective_steps))
                 for name in C3A_SETUPS:
+                    n = threads_of[name]
                     rows.append(
                         _row(
-                            f"{scenario}, training, {name}, one thread",
+                            f"{scenario}, training, {name}, {n} numba thread{'s' * (n > 1)}",
                             "world steps/s",
                             t[name],
                             scenario=scenario,
                             setup=name,
-                            threads=1,
+                            threads=n,
                         )
                     )
                 for name in C3A_SETUPS:
@@ -1129,6 +1148,7 @@ def _collective_training(
         torch.set_num_threads(threads)
     summary = {
         "collective_train_speedup": speedups[f"leaders_followers/{TRAINING_SETUP}"],
+        "collective_train_speedup_one_thread": speedups[f"leaders_followers/{ONE_THREAD_SETUP}"],
         "collective_train_speedups": speedups,
     }
     return rows, ratios, summary
@@ -1214,8 +1234,8 @@ def bench_collective(s: BenchSettings, progress: Progress) -> dict[str, Any]:
     return {
         "status": "ok",
         "unit": "world steps per second of crestrl training (one env step of one world; a "
-        "training step over W worlds counts W), updates and acting included, one torch and "
-        "one numba thread; set-ups alternate within each round",
+        "training step over W worlds counts W), updates and acting included, one torch "
+        "thread and the numba threads each row names; set-ups alternate within each round",
         "rows": rows,
         "ratios": ratios,
         "directions": directions,
@@ -1436,6 +1456,7 @@ SUMMARY_KEYS: dict[str, tuple[str, ...]] = {
     "scaling": ("scaling_exponent_cells", "c3a_grid_exponent_nodes", "c3a_step_ms_by_grid"),
     "collective": (
         "collective_train_speedup",
+        "collective_train_speedup_one_thread",
         "c3a_direction_error_deg",
         "collective_train_speedups",
         "c3a_direction_errors_deg",
