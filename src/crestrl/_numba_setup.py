@@ -65,6 +65,7 @@ __all__ = [
     "configure_threading",
     "preload_pip_tbb",
     "simulator_threads",
+    "simulator_threads_here",
     "use_simulator_threads",
 ]
 
@@ -216,18 +217,21 @@ def active_threading_layer() -> str:
     return str(numba.threading_layer())
 
 
+def simulator_threads_here(requested: int, *, c3a: bool) -> int:
+    """:func:`simulator_threads` for this process: its threading layer and the threads it may
+    take (:func:`available_threads`)."""
+    return simulator_threads(
+        requested, c3a=c3a, layer=active_threading_layer(), available=available_threads()
+    )
+
+
 @contextlib.contextmanager
 def use_simulator_threads(requested: int, *, c3a: bool) -> Iterator[int]:
     """Run the enclosed code on :func:`simulator_threads` numba threads; restore the count."""
     import numba
 
     before = numba.get_num_threads()
-    n = simulator_threads(
-        requested,
-        c3a=c3a,
-        layer=active_threading_layer(),
-        available=available_threads(),
-    )
+    n = simulator_threads_here(requested, c3a=c3a)
     numba.set_num_threads(n)
     try:
         yield n

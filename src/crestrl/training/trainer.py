@@ -48,7 +48,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 from numpy.typing import NDArray
 
-from crestrl._numba_setup import active_threading_layer, available_threads, simulator_threads
+from crestrl._numba_setup import simulator_threads_here
 from crestrl.agents.ddpg import DDPG
 from crestrl.config import Config, DDPGConfig, load_config
 from crestrl.envs import task
@@ -188,12 +188,7 @@ class Trainer:
         self.k = tc.action_repeat
         # Both cores for the C3a fields, one thread for C3a-free worlds or under a spinning
         # threading layer (crestrl._numba_setup.simulator_threads; docs/model.md 2.9).
-        self.sim_threads = simulator_threads(
-            tc.sim_threads,
-            c3a=config.c3a.enabled,
-            layer=active_threading_layer(),
-            available=available_threads(),
-        )
+        self.sim_threads = simulator_threads_here(tc.sim_threads, c3a=config.c3a.enabled)
         numba.set_num_threads(self.sim_threads)
         self.env = BatchEnv(
             train_config_for_env(config),
