@@ -74,8 +74,11 @@ def test_a_shipped_31_actor_gives_the_reported_direction_error(tmp_path, capsys,
     ]
     assert cli.main(argv) == 0, capsys.readouterr().err
     summary = json.loads((tmp_path / "ev" / "summary.json").read_text())
+    # Equal to 1e-9 on the CPU that wrote the report; float32 products round differently on
+    # other instruction sets (1e-7 deg apart on an AVX2-only CPU), while another training of
+    # the same stage lands about 0.4 deg away, so 1e-5 still names the shipped actor.
     assert summary["direction_error_deg"] == pytest.approx(
-        reported["numbers"]["direction_error_deg"], abs=1e-9
+        reported["numbers"]["direction_error_deg"], abs=1e-5
     )
 
 
