@@ -65,6 +65,7 @@ import numpy as np
 
 from crestrl import __version__
 from crestrl.errors import CrestrlError
+from crestrl.experiments.metadata import cpu_name
 
 __all__ = [
     "LEVELS",
@@ -1490,17 +1491,6 @@ def _version(dist: str) -> str | None:
         return None
 
 
-def _cpu_name() -> str:
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
 def _load() -> list[float] | None:
     try:
         return [round(x, 2) for x in os.getloadavg()]
@@ -1524,7 +1514,7 @@ def environment() -> dict[str, Any]:
         "pettingzoo": _version("pettingzoo"),
         "stable_baselines3": _version("stable-baselines3"),
         "platform": platform.platform(),
-        "cpu": _cpu_name(),
+        "cpu": cpu_name(),
         "cpu_count": os.cpu_count(),
         "cpus_usable": usable,
         "numba_threads_max": _all_threads(),

@@ -183,6 +183,8 @@ def test_train_and_evaluate_end_to_end(tmp_path):
     assert main(["train", "single_leader", "--out", str(run), "--quiet", *TINY_TRAIN]) == 0
     for name in ("config.toml", "run.json", "progress.csv", "episodes.csv"):
         assert (run / name).is_file(), name
+    env = json.loads((run / "run.json").read_text())["environment"]
+    assert env["cpu"] and env["cpu_target"]  # training is bit-exact only on the same CPU type
     assert (run / "final" / "leader.pt").is_file()
     assert (run / "checkpoint" / "state.json").is_file()
     assert any((run / "tb").iterdir())

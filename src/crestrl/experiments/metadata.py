@@ -13,11 +13,26 @@ from crestrl import __version__
 from crestrl.config import Config
 from crestrl.io import atomic
 
-__all__ = ["environment_info", "write_run_metadata"]
+__all__ = ["cpu_name", "environment_info", "write_run_metadata"]
+
+
+def cpu_name() -> str:
+    """The CPU's model name (``/proc/cpuinfo``), else what ``platform`` knows."""
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
 
 
 def environment_info() -> dict[str, str]:
-    """Versions recorded beside every run."""
+    """Versions recorded beside every run, and the CPU: training is bit-exact only on the same
+    instruction set (float32 products round differently on another; docs/results/README.md).
+    ``cpu_target`` is the CPU numba compiles for (LLVM's name, e.g. ``znver3``)."""
+    import llvmlite.binding
     import numba
 
     return {
@@ -26,6 +41,8 @@ def environment_info() -> dict[str, str]:
         "numpy": np.__version__,
         "numba": numba.__version__,
         "platform": platform.platform(),
+        "cpu": cpu_name(),
+        "cpu_target": str(llvmlite.binding.get_host_cpu_name()),
     }
 
 
