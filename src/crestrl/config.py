@@ -26,7 +26,7 @@ from typing import Any, Literal
 
 import tomli_w
 
-from crestrl.errors import ConfigError
+from crestrl.errors import ConfigError, shown
 from crestrl.fields.diffusion import check_stability, stability_number
 
 __all__ = [
@@ -49,7 +49,9 @@ __all__ = [
     "apply_overrides",
     "available_memory",
     "bundled_scenarios",
+    "check_bytes",
     "check_memory",
+    "check_network_shape",
     "estimate_memory",
     "load_config",
     "resolve_config",
@@ -67,6 +69,32 @@ MAX_GRID_INTERVALS = 1_000_000
 MAX_SDF1_SUBSTEPS = 10_000_000
 #: sdf1.warmup_time is at most this many box diffusion times box.size^2 / sdf1.diffusivity.
 MAX_WARMUP_DIFFUSION_TIMES = 100.0
+# Limits before work: every count, size and shape a config or a file sets has a maximum, so
+# that no input can make crestrl allocate or loop without bound before a check refuses it.
+#: Largest seed: TOML integers are signed 64-bit, so a config.toml with it stays readable.
+MAX_SEED = 2**63 - 1
+#: Most bytes of a config file, checked before it is parsed (a scenario is a few KB).
+MAX_CONFIG_BYTES = 2**20
+#: Most entries of any list of a config (positions, regions, observations...).
+MAX_LIST_LENGTH = 10_000
+#: Most NC cells of one type, and most placodes.
+MAX_CELLS = 5000
+#: Most hidden layers, the widest one and the most parameters of one actor or critic.
+MAX_HIDDEN_LAYERS = 16
+MAX_HIDDEN_WIDTH = 4096
+MAX_NETWORK_PARAMETERS = 10_000_000
+#: Widest observation and action a learner sees (position, sdf1 and c3a directions; a
+#: direction), the shapes a network is checked against before it is built.
+MAX_OBS_DIM, MAX_ACT_DIM = 6, 2
+#: Most particle steps of one episode, and most transitions of one replay memory.
+MAX_EPISODE_STEPS = 10_000_000
+MAX_MEMORY_SIZE = 100_000_000
+#: Most env steps (and step-counted intervals) of one training run.
+MAX_ENV_STEPS = 10**12
+#: Most episodes of one evaluation or simulation.
+MAX_EPISODES = 1_000_000
+#: Most threads a setting may ask for.
+MAX_THREADS = 1024
 
 
 def _f(default: Any, doc: str, **limits: Any) -> Any:
@@ -98,7 +126,7 @@ class BoxConfig:
 class CellTypeConfig:
     """The ``[leaders]`` and ``[followers]`` tables: cell count and cue weight of one type."""
 
-    count: int = _f(0, "Number of cells of this type.", min=0, max=5000)
+    count: int = _f(0, "Number of cells of this type.", min=0, max=MAX_CELLS)
     w_local: float = _f(
         0.0,
         "Weight of the local C3a cue: reward R = w_local R_local + (1 - w_local) R_step, and "
@@ -140,7 +168,9 @@ class StartConfig:
     placode_clearance: float = _f(
         0.0, "Extra distance kept from placode contact when drawing random starts.", min=0.0
     )
-    max_tries: int = _f(100000, "Rejection-sampling attempts before giving up.", min=1)
+    max_tries: int = _f(
+        100000, "Rejection-sampling attempts before giving up.", min=1, max=100_000_000
+    )
 
 
 @dataclass(frozen=True)
@@ -153,7 +183,7 @@ class PlacodeConfig:
         "top wall (paper 3.3).",
     )
     positions: tuple[tuple[float, ...], ...] = _flist(((5.0, 5.0),), "Placode centres [x, y].")
-    count: int = _f(20, "Number of placode cells for layout 'top_row'.", min=1)
+    count: int = _f(20, "Number of placode cells for layout 'top_row'.", min=1, max=MAX_CELLS)
     diameter: float = _f(0.5, "Diameter of placode cells (paper: 0.5).", gt=0.0)
 
 
@@ -282,6 +312,7 @@ class C3aConfig:
         10,
         "Scheme 'window': the window spans 2 w + 1 grid nodes a side around the sensing cell.",
         min=3,
+        max=MAX_GRID_INTERVALS // 2,
     )
     window_substeps: int = _f(
         50,
@@ -311,7 +342,10 @@ class EpisodeConfig:
     """The ``[episode]`` table: the length of an episode."""
 
     max_steps: int = _f(
-        10000, "Particle steps before an episode is truncated (paper: 10,000).", min=1
+        10000,
+        "Particle steps before an episode is truncated (paper: 10,000).",
+        min=1,
+        max=MAX_EPISODE_STEPS,
     )
 
 
@@ -355,16 +389,25 @@ class DDPGConfig:
         min=0.0,
         max=1.0,
     )
-    batch_size: int = _f(64, "Minibatch size of one update.", min=1)
-    memory_size: int = _f(10000, "Replay capacity in transitions (authors' code: 10,000).", min=1)
+    batch_size: int = _f(64, "Minibatch size of one update.", min=1, max=1_000_000)
+    memory_size: int = _f(
+        10000,
+        "Replay capacity in transitions (authors' code: 10,000).",
+        min=1,
+        max=MAX_MEMORY_SIZE,
+    )
     learning_starts: int = _f(
         10000,
         "Transitions stored before updates begin (paper: training starts when the memory is "
         "full, so the default equals memory_size). Must not exceed memory_size.",
         min=0,
+        max=MAX_MEMORY_SIZE,
     )
     updates_per_step: int = _f(
-        1, "Gradient updates per call of DDPG.train_step (one per env step by default).", min=0
+        1,
+        "Gradient updates per call of DDPG.train_step (one per env step by default).",
+        min=0,
+        max=1000,
     )
     reward_scale: float = _f(
         1.0, "Factor applied to rewards when they are stored in the replay memory.", gt=0.0
@@ -407,6 +450,7 @@ class DDPGConfig:
         "Env steps over which the noise sigma decays linearly to sigma_final; 0 = no decay "
         "(the paper states none).",
         min=0,
+        max=MAX_ENV_STEPS,
     )
     torch_threads: int = _f(
         1,
@@ -414,6 +458,7 @@ class DDPGConfig:
         "one thread); backend 'numba' sets the threads of SciPy's OpenBLAS to it as well. 0 "
         "leaves both settings alone.",
         min=0,
+        max=MAX_THREADS,
     )
     backend: Literal["torch", "numba"] = _f(
         "torch",
@@ -428,7 +473,8 @@ class DDPGConfig:
         # as the loader's, then the checks that involve several fields.
         _check_fields(self)
         if any(isinstance(h, bool) or not isinstance(h, int) or h < 1 for h in self.hidden):
-            raise ConfigError(f"hidden = {list(self.hidden)} must list positive integers")
+            raise ConfigError(f"hidden = {shown(list(self.hidden))} must list positive integers")
+        check_network_shape(MAX_OBS_DIM, self.hidden)
         if self.learning_starts > self.memory_size:
             raise ConfigError(
                 f"learning_starts = {self.learning_starts} exceeds memory_size = "
@@ -474,14 +520,19 @@ class TrainConfig:
         "Cap on training episodes, which are then truncated and bootstrapped (0 = "
         "episode.max_steps, as in the paper). Evaluation uses episode.max_steps.",
         min=0,
+        max=MAX_EPISODE_STEPS,
     )
     total_env_steps: int = _f(
         1_000_000,
         "Training budget in env steps, summed over worlds (one world-step each).",
         min=1,
+        max=MAX_ENV_STEPS,
     )
     max_episodes: int = _f(
-        0, "Also stop after this many finished training episodes (0 = no cap).", min=0
+        0,
+        "Also stop after this many finished training episodes (0 = no cap).",
+        min=0,
+        max=MAX_ENV_STEPS,
     )
     max_minutes: float = _f(
         0.0, "Also stop after this much wall time (0 = no limit; not reproducible).", min=0.0
@@ -502,17 +553,23 @@ class TrainConfig:
         min=0.0,
         max=1.0,
     )
-    checkpoint_every: int = _f(500, "Write a checkpoint every this many finished episodes.", min=1)
+    checkpoint_every: int = _f(
+        500, "Write a checkpoint every this many finished episodes.", min=1, max=MAX_ENV_STEPS
+    )
     log_every: int = _f(
-        20_000, "Write scalar logs (CSV, TensorBoard) every this many env steps.", min=1
+        20_000,
+        "Write scalar logs (CSV, TensorBoard) every this many env steps.",
+        min=1,
+        max=MAX_ENV_STEPS,
     )
     eval_every: int = _f(
         0,
         "Run a quick evaluation (direction error, arrival on eval_episodes starts) every this "
         "many env steps (0 = only at the end).",
         min=0,
+        max=MAX_ENV_STEPS,
     )
-    eval_episodes: int = _f(500, "Episodes of each quick evaluation.", min=1)
+    eval_episodes: int = _f(500, "Episodes of each quick evaluation.", min=1, max=MAX_EPISODES)
     init_from: str = _f(
         "", "A previous run directory whose final networks initialise this run (paper 3.2)."
     )
@@ -529,6 +586,7 @@ class TrainConfig:
         "one (a C3a-free step is too little work to share); always one under numba's spinning "
         "'omp' threading layer. Torch keeps its own setting (*_agent.torch_threads).",
         min=0,
+        max=MAX_THREADS,
     )
     use_target_actor: bool = _f(
         False,
@@ -571,7 +629,9 @@ class EnvConfig:
 class Config:
     """The whole scenario. Sections mirror the TOML tables."""
 
-    seed: int = _f(0, "Root seed; every generator of a run is spawned from it.", min=0)
+    seed: int = _f(
+        0, "Root seed; every generator of a run is spawned from it.", min=0, max=MAX_SEED
+    )
     scenario: ScenarioInfo = field(default_factory=ScenarioInfo)
     box: BoxConfig = field(default_factory=BoxConfig)
     cells: CellsConfig = field(default_factory=CellsConfig)
@@ -645,6 +705,13 @@ def _read_source(source: str | Path) -> tuple[dict[str, Any], str]:
         if not path.is_file():
             raise ConfigError(f"config file {str(source)!r} does not exist")
         try:
+            # Refused before it is read or parsed: the size alone bounds what parsing costs.
+            size = path.stat().st_size
+            if size > MAX_CONFIG_BYTES:
+                raise ConfigError(
+                    f"config file {shown(str(source))} is {size / 2**20:.3g} MiB; at most "
+                    f"{MAX_CONFIG_BYTES // 2**20} MiB (a scenario is a few KB)"
+                )
             text = path.read_text(encoding="utf-8")
         except UnicodeDecodeError as exc:
             raise ConfigError(
@@ -669,6 +736,10 @@ def _read_source(source: str | Path) -> tuple[dict[str, Any], str]:
         return tomllib.loads(text), label
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{label}: not valid TOML ({exc})") from None
+    except RecursionError:
+        raise ConfigError(f"{label}: not valid TOML (arrays or tables nested too deeply)") from None
+    except ValueError as exc:  # e.g. an integer of more than 4300 digits
+        raise ConfigError(f"{label}: not valid TOML ({shown(str(exc), 120, bare=True)})") from None
 
 
 def _parse_value(text: str) -> Any:
@@ -676,6 +747,10 @@ def _parse_value(text: str) -> Any:
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
         return text  # bare words such as chain or zero_flux
+    except RecursionError:
+        raise ConfigError(f"--set value {shown(text)}: arrays nested too deeply") from None
+    except ValueError as exc:  # e.g. an integer of more than 4300 digits
+        raise ConfigError(f"--set value {shown(text)}: {shown(str(exc), 120, bare=True)}") from None
 
 
 def apply_overrides(raw: dict[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
@@ -685,17 +760,17 @@ def apply_overrides(raw: dict[str, Any], overrides: Sequence[str]) -> dict[str, 
         key, sep, value = item.partition("=")
         key = key.strip()
         if not sep or not key:
-            raise ConfigError(f"--set {item!r}: expected section.key=value")
+            raise ConfigError(f"--set {shown(item)}: expected section.key=value")
         parts = key.split(".")
         if len(parts) == 1:
             out[parts[0]] = _parse_value(value.strip())
         elif len(parts) == 2:
             section = out.setdefault(parts[0], {})
             if not isinstance(section, dict):
-                raise ConfigError(f"--set {item!r}: {parts[0]!r} is not a section")
+                raise ConfigError(f"--set {shown(item)}: {shown(parts[0])} is not a section")
             section[parts[1]] = _parse_value(value.strip())
         else:
-            raise ConfigError(f"--set {item!r}: expected section.key=value")
+            raise ConfigError(f"--set {shown(item)}: expected section.key=value")
     return out
 
 
@@ -733,7 +808,7 @@ def _check_choice(tp: Any, value: Any, key: str) -> None:
     choices = typing.get_args(tp)
     if value not in choices:
         allowed = ", ".join(repr(c) for c in choices)
-        raise ConfigError(f"{key} = {value!r} is not allowed; choose one of {allowed}")
+        raise ConfigError(f"{key} = {shown(value)} is not allowed; choose one of {allowed}")
 
 
 def _convert(tp: Any, value: Any, key: str) -> Any:
@@ -744,26 +819,30 @@ def _convert(tp: Any, value: Any, key: str) -> Any:
     if origin is tuple:
         args = typing.get_args(tp)
         if not isinstance(value, list | tuple):
-            raise ConfigError(f"{key} = {value!r} must be a list")
+            raise ConfigError(f"{key} = {shown(value)} must be a list")
+        if len(value) > MAX_LIST_LENGTH:  # before its entries are converted one by one
+            raise ConfigError(
+                f"{key} has {len(value)} entries; at most {MAX_LIST_LENGTH} (a config list)"
+            )
         inner = args[0]
         return tuple(_convert(inner, v, f"{key}[{i}]") for i, v in enumerate(value))
     if tp is bool:
         if not isinstance(value, bool):
-            raise ConfigError(f"{key} = {value!r} must be true or false")
+            raise ConfigError(f"{key} = {shown(value)} must be true or false")
         return value
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{key} = {value!r} must be an integer")
+            raise ConfigError(f"{key} = {shown(value)} must be an integer")
         return value
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ConfigError(f"{key} = {value!r} must be a number")
+            raise ConfigError(f"{key} = {shown(value)} must be a number")
         if not math.isfinite(value):
-            raise ConfigError(f"{key} = {value!r} must be a finite number")
+            raise ConfigError(f"{key} = {shown(value)} must be a finite number")
         return float(value)
     if tp is str:
         if not isinstance(value, str):
-            raise ConfigError(f"{key} = {value!r} must be a string")
+            raise ConfigError(f"{key} = {shown(value)} must be a string")
         return value
     raise TypeError(f"unsupported config type {tp!r} for {key}")  # pragma: no cover
 
@@ -775,13 +854,13 @@ def _check_limits(meta: Mapping[str, Any], value: Any, key: str) -> None:
     gt, lt = meta.get("gt"), meta.get("lt")
     why = f" ({meta['why']})" if "why" in meta else ""
     if lo is not None and value < lo:
-        raise ConfigError(f"{key} = {value!r} is out of range; it must be >= {lo}{why}")
+        raise ConfigError(f"{key} = {shown(value)} is out of range; it must be >= {lo}{why}")
     if hi is not None and value > hi:
-        raise ConfigError(f"{key} = {value!r} is out of range; it must be <= {hi}{why}")
+        raise ConfigError(f"{key} = {shown(value)} is out of range; it must be <= {hi}{why}")
     if gt is not None and value <= gt:
-        raise ConfigError(f"{key} = {value!r} is out of range; it must be > {gt}{why}")
+        raise ConfigError(f"{key} = {shown(value)} is out of range; it must be > {gt}{why}")
     if lt is not None and value >= lt:
-        raise ConfigError(f"{key} = {value!r} is out of range; it must be < {lt}{why}")
+        raise ConfigError(f"{key} = {shown(value)} is out of range; it must be < {lt}{why}")
 
 
 def _check_fields(obj: Any) -> None:
@@ -796,14 +875,15 @@ def _check_fields(obj: Any) -> None:
 
 def _build(cls: Any, raw: Any, prefix: str) -> Any:
     if not isinstance(raw, Mapping):
-        raise ConfigError(f"{prefix.rstrip('.')} must be a table, got {raw!r}")
+        raise ConfigError(f"{prefix.rstrip('.')} must be a table, got {shown(raw)}")
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(raw) - set(fields))
     if unknown:
         where = f"section [{prefix.rstrip('.')}]" if prefix else "the top level"
         raise ConfigError(
-            f"unknown key {prefix}{unknown[0]} in {where}; allowed: {', '.join(sorted(fields))}"
+            f"unknown key {shown(prefix + str(unknown[0]), bare=True)} in {where}; allowed: "
+            f"{', '.join(sorted(fields))}"
         )
     kwargs: dict[str, Any] = {}
     for name, value in raw.items():
@@ -1002,6 +1082,32 @@ def available_memory() -> int | None:
         return None
 
 
+def check_network_shape(obs_dim: int, hidden: Sequence[int]) -> None:
+    """Refuse, before anything is built, networks beyond the limits: an observation wider
+    than :data:`MAX_OBS_DIM`, more than :data:`MAX_HIDDEN_LAYERS` hidden layers, one wider
+    than :data:`MAX_HIDDEN_WIDTH` or more than :data:`MAX_NETWORK_PARAMETERS` parameters."""
+    if isinstance(obs_dim, bool) or not isinstance(obs_dim, int):
+        raise ConfigError(f"obs_dim = {shown(obs_dim)} must be an integer")
+    if not 1 <= obs_dim <= MAX_OBS_DIM:
+        raise ConfigError(f"obs_dim = {obs_dim} is out of range; it must be in 1..{MAX_OBS_DIM}")
+    if len(hidden) > MAX_HIDDEN_LAYERS:
+        raise ConfigError(
+            f"hidden has {len(hidden)} layers; at most {MAX_HIDDEN_LAYERS} (limits before work)"
+        )
+    widest = max(hidden, default=0)
+    if widest > MAX_HIDDEN_WIDTH:
+        raise ConfigError(
+            f"hidden = {shown(list(hidden))} has a layer of {widest} units; at most "
+            f"{MAX_HIDDEN_WIDTH}"
+        )
+    n = _mlp_parameters([obs_dim + MAX_ACT_DIM, *hidden, MAX_ACT_DIM])
+    if n > MAX_NETWORK_PARAMETERS:
+        raise ConfigError(
+            f"hidden = {shown(list(hidden))} makes networks of {n} parameters; at most "
+            f"{MAX_NETWORK_PARAMETERS}"
+        )
+
+
 def _gib(n: float) -> str:
     return f"{n / 2**30:.3g} GiB"
 
@@ -1009,7 +1115,11 @@ def _gib(n: float) -> str:
 def check_memory(cfg: Config, what: str, **sizes: Any) -> None:
     """Refuse, with one line naming the estimate and the memory available, a run whose
     :func:`estimate_memory` (``sizes`` are its keywords) exceeds the memory available."""
-    parts = estimate_memory(cfg, **sizes)
+    check_bytes(what, estimate_memory(cfg, **sizes))
+
+
+def check_bytes(what: str, parts: Mapping[str, int]) -> None:
+    """Refuse, in one line, work whose memory estimate (bytes by part) exceeds what is free."""
     total = sum(parts.values())
     free = available_memory()
     if free is None or total <= free:

@@ -16,3 +16,21 @@ class ConfigError(CrestrlError, ValueError):
 
 class OutputExistsError(CrestrlError, FileExistsError):
     """An output directory exists and would be overwritten."""
+
+
+def escaped(text: str) -> str:
+    """``text`` with its non-printable characters (terminal escapes, newlines, bidi controls)
+    written as ``repr`` writes them: safe to print on a terminal, and on one line."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
+def shown(value: object, limit: int = 80, *, bare: bool = False) -> str:
+    """``value`` as an error message may echo it: its ``repr`` (a string without its quotes
+    when ``bare``, e.g. a key name), :func:`escaped`, and cut to at most ``limit``
+    characters, so what a user typed can neither drive the terminal nor flood it."""
+    try:
+        text = value if bare and isinstance(value, str) else repr(value)
+    except (RecursionError, ValueError):  # nested thousands deep; an int of 5000 digits
+        text = f"<a {type(value).__name__} too large to show>"
+    text = escaped(text)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
