@@ -24,6 +24,8 @@ import copy
 import dataclasses
 import math
 import os
+import pickle
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -38,12 +40,21 @@ from crestrl.agents.compiled import NumbaBackend
 from crestrl.agents.networks import Actor, Critic
 from crestrl.agents.noise import GaussianAngleNoise, LinearSchedule, OUNoise
 from crestrl.agents.replay import ReplayBuffer, ReplaySample
-from crestrl.config import DDPGConfig
+from crestrl.config import (
+    MAX_HIDDEN_WIDTH,
+    MAX_NETWORK_PARAMETERS,
+    DDPGConfig,
+    check_bytes,
+    check_network_shape,
+)
+from crestrl.errors import ConfigError, shown
 from crestrl.io import atomic
 
 __all__ = ["DDPG", "TorchBackend", "discount_for", "make_backend", "soft_update", "td_target"]
 
 _FORMAT = 1  # version of the state_dict layout
+#: Most noise slots a checkpoint may ask for: train.n_worlds times the cells of two types.
+_MAX_NOISE_SLOTS = 4096 * 2 * 5000
 
 Noise = OUNoise | GaussianAngleNoise
 
@@ -530,17 +541,62 @@ class DDPG:
 
     @classmethod
     def from_checkpoint(cls, path: str | os.PathLike[str]) -> DDPG:
-        """A new agent built from the config, obs_dim and seed saved in ``path``, then loaded."""
+        """A new agent built from the config, obs_dim and seed saved in ``path``, then loaded.
+
+        The shapes the file asks for are checked against the limits of
+        :class:`DDPGConfig` before anything is built (:func:`check_saved_shapes`).
+        """
         state = _read_checkpoint(path)
         saved = dict(state["config"])
         saved["hidden"] = tuple(saved["hidden"])
-        agent = cls(int(state["obs_dim"]), DDPGConfig(**saved), int(state["seed"]))
+        config = DDPGConfig(**saved)  # its own limits: hidden, memory_size...
+        obs_dim = state["obs_dim"]
+        check_saved_shapes(obs_dim, config, [state.get(k) for k in STATE_KEYS[:4]])
+        noise = state.get("noise")
+        if isinstance(noise, dict) and not 1 <= int(noise.get("n_slots", 1)) <= _MAX_NOISE_SLOTS:
+            raise ConfigError(f"noise n_slots = {noise['n_slots']} is out of range")
+        check_bytes(
+            f"the learner of {os.fspath(path)}",
+            {"replay memory": config.memory_size * (2 * obs_dim + 4) * 4},
+        )
+        agent = cls(obs_dim, config, int(state["seed"]))
         agent.load_state_dict(state)
         return agent
 
 
+def check_saved_shapes(obs_dim: Any, config: DDPGConfig, nets: list[Any]) -> None:
+    """Refuse (ConfigError) a saved learner whose shapes exceed the limits, before any network
+    is built: ``obs_dim`` and ``config.hidden`` as :func:`check_network_shape` allows, and every
+    tensor of the saved state dicts ``nets`` (None entries skipped) at most
+    MAX_HIDDEN_WIDTH wide a side and MAX_NETWORK_PARAMETERS in all."""
+    check_network_shape(obs_dim, config.hidden)
+    for net in nets:
+        if net is None:
+            continue
+        if not isinstance(net, dict):
+            raise ConfigError("a saved network is not a table of tensors")
+        for name, t in net.items():
+            shape = tuple(getattr(t, "shape", ()))
+            if any(d > MAX_HIDDEN_WIDTH for d in shape) or math.prod(shape) > (
+                MAX_NETWORK_PARAMETERS
+            ):
+                raise ConfigError(
+                    f"saved tensor {shown(str(name), bare=True)} has shape {list(shape)}; at "
+                    f"most {MAX_HIDDEN_WIDTH} a side (limits before work)"
+                )
+
+
 def _read_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
-    state = torch.load(path, map_location="cpu", weights_only=True)
+    try:
+        with warnings.catch_warnings():  # torch warns about pickle protocols on stderr
+            warnings.simplefilter("ignore")
+            state = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError:
+        # torch's own message suggests weights_only=False, which would run the file's code.
+        raise ValueError(
+            "it holds pickled Python objects besides tensors and plain data, which crestrl "
+            "never loads"
+        ) from None
     if not isinstance(state, dict):
         raise ValueError(f"{os.fspath(path)!r} is not a DDPG checkpoint")
     return state

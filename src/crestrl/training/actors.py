@@ -14,15 +14,17 @@ from __future__ import annotations
 import dataclasses
 import io
 import json
+import math
 import pickle
 import zipfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
 
-from crestrl.agents.ddpg import DDPG
-from crestrl.config import DDPGConfig, load_config
+from crestrl.agents.ddpg import DDPG, check_saved_shapes
+from crestrl.config import MAX_NETWORK_PARAMETERS, DDPGConfig, load_config
 from crestrl.errors import CrestrlError
 from crestrl.io import atomic
 from crestrl.io.manifest import MANIFEST, verify_manifest, write_manifest
@@ -52,9 +54,12 @@ READ_ERRORS = (
     ValueError,
     KeyError,
     RuntimeError,
+    TypeError,  # a saved config with keys or values of the wrong kind
     pickle.UnpicklingError,
     zipfile.BadZipFile,
 )
+#: Most bytes of the settings (JSON) of an exported actor.
+_MAX_META_BYTES = 2**20
 
 
 def short_error(exc: BaseException) -> str:
@@ -126,8 +131,35 @@ def export_actors(run: Path, dest: Path, *, init_from: str = "") -> None:
     write_manifest(dest, kind=ACTORS_KIND, version=ACTORS_FORMAT, groups=sorted(agents))
 
 
+def _npz_shapes(path: Path) -> dict[str, tuple[tuple[int, ...], np.dtype[Any]]]:
+    """Shape and dtype of every array of an .npz, read from the headers alone (no data)."""
+    out = {}
+    with zipfile.ZipFile(path) as archive:
+        for name in archive.namelist():
+            with archive.open(name) as fh:
+                version = np.lib.format.read_magic(fh)
+                if version == (1, 0):
+                    shape, _, dtype = np.lib.format.read_array_header_1_0(fh)
+                else:
+                    shape, _, dtype = np.lib.format.read_array_header_2_0(fh)
+            out[name.removesuffix(".npy")] = (shape, dtype)
+    return out
+
+
+def _check_actor_arrays(path: Path) -> None:
+    """Refuse an actor file whose arrays exceed the limits, before any of them is read."""
+    for name, (shape, dtype) in _npz_shapes(path).items():
+        size = math.prod(shape) * dtype.itemsize
+        most = _MAX_META_BYTES if name == _META else 4 * MAX_NETWORK_PARAMETERS
+        if size > most:
+            raise ValueError(
+                f"array {name!r} of shape {list(shape)} is {size} bytes; at most {most}"
+            )
+
+
 def _load_actor(path: Path) -> DDPG:
     try:
+        _check_actor_arrays(path)
         with np.load(path, allow_pickle=False) as data:
             meta = json.loads(str(data[_META]))
             weights = {k: torch.from_numpy(data[k].copy()) for k in data.files if k != _META}
@@ -135,12 +167,14 @@ def _load_actor(path: Path) -> DDPG:
         saved["hidden"] = tuple(saved["hidden"])
         # Acting only: the smallest replay memory the settings allow, not the run's million.
         config = DDPGConfig(**saved)
+        check_saved_shapes(meta["obs_dim"], config, [weights])
         small = max(config.learning_starts, config.batch_size, 1)
         config = dataclasses.replace(config, memory_size=min(config.memory_size, small))
-        agent = DDPG(int(meta["obs_dim"]), config, seed=0)
+        agent = DDPG(meta["obs_dim"], config, seed=0)
         agent.actor.load_state_dict(weights)
         agent.actor_target.load_state_dict(weights)
     except (OSError, ValueError, KeyError, TypeError, RuntimeError, zipfile.BadZipFile) as exc:
+        # ValueError includes ConfigError: a shape or setting beyond the limits.
         text = " ".join(str(exc).split()) or type(exc).__name__
         raise CrestrlError(f"{path} is not a readable crestrl actor ({text[:200]})") from None
     return agent
