@@ -23,6 +23,8 @@ __all__ = ["EnvView", "HumanWindow", "LazyRenderer", "Renderer", "interactive_ba
 
 _log = logging.getLogger("crestrl.envs")
 
+#: Largest side of a frame in pixels (as for the videos: crestrl.drawing.video.MAX_PIXELS).
+MAX_PIXELS = 4096
 COLORS = {LEADER: KIND_COLOURS[LEADER], FOLLOWER: KIND_COLOURS[FOLLOWER]}
 PLACODE_COLOR = KIND_COLOURS[PLACODE]
 
@@ -41,6 +43,8 @@ class Renderer:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
 
+        if not 1 <= pixels <= MAX_PIXELS:  # a frame is pixels^2 x 4 bytes, drawn at once
+            raise ValueError(f"pixels must be in 1..{MAX_PIXELS}, got {pixels}")
         dpi = 100
         self.fig = Figure(figsize=(pixels / dpi, pixels / dpi), dpi=dpi)
         self.canvas = FigureCanvasAgg(self.fig)

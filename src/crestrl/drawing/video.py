@@ -67,6 +67,10 @@ _BACKGROUND = (30, 30, 30)  # title and status bars, gaps between panels
 _NO_FIELD = (235, 235, 235)  # the box when no field is shown
 _GAP = 4  # pixels between panels
 _MACRO_BLOCK = 16  # H.264 encoders work on 16-pixel blocks; padding avoids a rescale
+#: Largest side of a panel's box in pixels (limits before work: a frame is pixels^2 x 3 bytes).
+MAX_PIXELS = 4096
+#: Bytes of work arrays per pixel of a panel (float64 heat map and bilinear weights, disks).
+_PANEL_PIXEL_BYTES = 64
 
 
 def video_format(path: StrPath) -> Literal["mp4", "gif"]:
@@ -139,8 +143,8 @@ class FrameRenderer:
         pixels: int = 480,
         title: str | None = None,
     ) -> None:
-        if pixels < 32:
-            raise ValueError(f"pixels must be at least 32, got {pixels}")
+        if not 32 <= pixels <= MAX_PIXELS:
+            raise ValueError(f"pixels must be in 32..{MAX_PIXELS}, got {pixels}")
         self.traj = traj
         self.pixels = pixels
         self.title = title
@@ -440,6 +444,13 @@ def render_many(
     # One title bar for all panels or none, so that the panels line up.
     if any(t is not None for t in titles):
         titles = [t if t is not None else "" for t in titles]
+    if not 32 <= pixels <= MAX_PIXELS:
+        raise ValueError(f"pixels must be in 32..{MAX_PIXELS}, got {pixels}")
+    from crestrl.config import check_bytes
+
+    check_bytes(
+        f"rendering {n} panel(s) of {pixels} pixels", _render_memory(trajs, fmt, stride, pixels)
+    )
     renderers = [
         FrameRenderer(tr, field=field, config=c, pixels=pixels, title=ti)
         for tr, c, ti in zip(trajs, cfgs, titles, strict=True)
@@ -463,6 +474,21 @@ def render_many(
         else:
             _write_gif(tmp, frames(), fps, bar)
     return VideoInfo(path, len(indices), width, height, time.perf_counter() - start)
+
+
+def _render_memory(
+    trajs: Sequence[Trajectory], fmt: str, stride: int, pixels: int
+) -> dict[str, int]:
+    """Bytes a video will take, by part, before any frame is drawn: the work arrays of each
+    panel and, for a GIF, every frame of the canvas (kept until the file is written)."""
+    panel = pixels * (pixels + round(0.075 * pixels) + max(14, round(0.055 * pixels)))
+    frames = len(_frame_indices(max(tr.n_frames for tr in trajs), stride))
+    canvas = len(trajs) * (panel + _GAP * (pixels + _GAP))
+    return {
+        "panels": len(trajs) * panel * _PANEL_PIXEL_BYTES,
+        # A GIF keeps every frame at 1 byte a pixel; an MP4 streams them, an RGB frame or two.
+        "frames": frames * canvas if fmt == "gif" else 2 * canvas * 3,
+    }
 
 
 def render_video(
