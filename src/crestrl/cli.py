@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from crestrl import __version__
-from crestrl.errors import ConfigError, CrestrlError
+from crestrl.errors import ConfigError, CrestrlError, escaped, shown
 
 EXIT_USAGE = 2
 
@@ -27,34 +27,61 @@ _WRITE_ERRNOS = frozenset(
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:
-        # One line, as for every other user error (argparse prints usage too by default).
-        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see --help)\n")
+        # One line, as for every other user error (argparse prints usage too by default);
+        # escaped, since argparse echoes unrecognized arguments as they were typed.
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {escaped(message)} (see --help)\n")
 
 
-def _int_at_least(low: int) -> Any:
-    """An argparse type: an integer >= ``low``, refused with a one-line message otherwise."""
+# Limits before work: every integer option has a maximum, checked while parsing, so that no
+# number given on the command line sizes memory or time without bound (docs/guide/cli.md).
+#: Most episodes of one simulation or evaluation (and the C3a/frame intervals, in frames).
+MAX_EPISODES = 1_000_000
+#: Largest seed: TOML integers are signed 64-bit, and the seed goes into config.toml.
+MAX_SEED = 2**63 - 1
+#: Most processes, Ray actors or training seeds one command starts.
+MAX_JOBS = 1024
+MAX_TRAIN_SEEDS = 100
+#: Most seeds per sweep combination (the sweep's runs are limited too: sweep.MAX_SWEEP_RUNS).
+MAX_SWEEP_SEEDS = 1000
+#: Most env steps of the demo's training.
+MAX_TRAIN_STEPS = 10**12
+#: Video: playback rate, frame stride, panels per row (the pixels: video.MAX_PIXELS).
+MAX_FPS, MAX_STRIDE, MAX_COLUMNS = 1000, 10_000_000, 100
+
+
+def _int_in(low: int, high: int) -> Any:
+    """An argparse type: an integer in ``low..high``, refused with a one-line message
+    otherwise; its ``low`` and ``high`` are kept on it (for --help and the tests)."""
 
     def parse(text: str) -> int:
         try:
             value = int(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+            raise argparse.ArgumentTypeError(f"{shown(text)} is not an integer") from None
         if value < low:
             raise argparse.ArgumentTypeError(
                 f"{value} must be at least 1" if low == 1 else f"{value} must be {low} or more"
             )
+        if value > high:
+            raise argparse.ArgumentTypeError(f"{value} must be at most {high}")
         return value
 
+    parse.low, parse.high = low, high  # type: ignore[attr-defined]
     return parse
 
 
-_positive_int = _int_at_least(1)
-_nonneg_int = _int_at_least(0)
+_seed = _int_in(0, MAX_SEED)
+_episodes = _int_in(1, MAX_EPISODES)
+_jobs = _int_in(1, MAX_JOBS)
 
 
 def _episode_arg(text: str) -> int | str:
     """An argparse type: 'all' or an episode index >= 0."""
-    return "all" if text == "all" else _nonneg_int(text)
+    return "all" if text == "all" else _episode_index(text)
+
+
+_episode_index = _int_in(0, MAX_EPISODES)
+_episode_arg.low, _episode_arg.high = 0, MAX_EPISODES  # type: ignore[attr-defined]
 
 
 def _add_set_arg(p: argparse.ArgumentParser, example: str) -> None:
@@ -109,7 +136,7 @@ def _shared(
     replaces), ``--quiet`` unless None, and ``--seed`` as ``(default, help)`` when given."""
     p = _Parser(add_help=False)
     if seed is not None:
-        p.add_argument("--seed", type=_nonneg_int, default=seed[0], help=seed[1])
+        p.add_argument("--seed", type=_seed, default=seed[0], help=seed[1])
     p.add_argument("--force", action="store_true", help=force)
     if quiet is not None:
         p.add_argument("--quiet", action="store_true", help=quiet)
@@ -140,6 +167,7 @@ def _pretrained_set(args: argparse.Namespace) -> Any:
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every ``crestrl`` subcommand."""
     from crestrl.bench import SECTIONS
+    from crestrl.drawing.video import MAX_PIXELS
     from crestrl.reproduce.planning import BUDGETS, STAGES, TARGETS
 
     parser = _Parser(
@@ -173,19 +201,19 @@ def build_parser() -> argparse.ArgumentParser:
         "random directions (default: gradient)",
     )
     sim.add_argument(
-        "--episodes", type=_positive_int, default=100, help="number of episodes (default 100)"
+        "--episodes", type=_episodes, default=100, help="number of episodes (default 100)"
     )
     sim.add_argument("--out", type=Path, required=True, help="output directory (must not exist)")
     sim.add_argument(
         "--save-trajectories",
-        type=_nonneg_int,
+        type=_int_in(0, MAX_EPISODES),
         default=0,
         metavar="K",
         help="save full trajectories of the first K episodes (default 0)",
     )
     sim.add_argument(
         "--c3a-every",
-        type=_nonneg_int,
+        type=_int_in(0, MAX_EPISODES),
         default=0,
         metavar="K",
         help="store the C3a field in the saved trajectories every K frames, for videos "
@@ -212,7 +240,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--resume", type=Path, metavar="RUN", help="continue RUN from its checkpoint")
     tr.add_argument(
         "--rollout-workers",
-        type=_positive_int,
+        type=_jobs,
         default=None,
         metavar="N",
         help="collect transitions with N Ray actors, each stepping train.n_worlds worlds with "
@@ -244,7 +272,7 @@ def build_parser() -> argparse.ArgumentParser:
         nargs="?",
         help="a run directory made by crestrl train (or an exported actor directory)",
     )
-    ev.add_argument("--episodes", type=_positive_int, default=10000, help="episodes (10000)")
+    ev.add_argument("--episodes", type=_episodes, default=10000, help="episodes (10000)")
     ev.add_argument("--out", type=Path, default=None, help="output directory (RUN/eval)")
     _add_pretrained_args(
         ev,
@@ -286,7 +314,11 @@ def build_parser() -> argparse.ArgumentParser:
         "every combination runs, e.g. --grid leaders.w_local=0,0.5,1",
     )
     sw.add_argument(
-        "--seeds", type=_positive_int, default=1, metavar="K", help="seeds per combination (1)"
+        "--seeds",
+        type=_int_in(1, MAX_SWEEP_SEEDS),
+        default=1,
+        metavar="K",
+        help="seeds per combination (1)",
     )
     sw.add_argument("--out", type=Path, required=True, metavar="DIR", help="sweep directory")
     sw.add_argument(
@@ -296,12 +328,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sw.add_argument(
         "--eval-episodes",
-        type=_positive_int,
+        type=_episodes,
         default=1000,
         help="evaluation episodes of every run (1000)",
     )
     sw.add_argument(
-        "--eval-seed", type=_nonneg_int, default=2020, help="seed of the evaluation starts (2020)"
+        "--eval-seed", type=_seed, default=2020, help="seed of the evaluation starts (2020)"
     )
     sw.add_argument(
         "--executor",
@@ -312,7 +344,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sw.add_argument(
         "--jobs",
-        type=_positive_int,
+        type=_jobs,
         default=None,
         metavar="N",
         help="runs at once with --executor local (default: the CPUs / the CPUs a run uses)",
@@ -334,15 +366,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--train-steps env steps and evaluate it against the agent-based model (Fig. 4, S1).",
     )
     demo.add_argument("--out", type=Path, default=Path("runs/demo"), help="output directory")
-    demo.add_argument("--episodes", type=_positive_int, default=200, help="episodes (default 200)")
+    demo.add_argument("--episodes", type=_episodes, default=200, help="episodes (default 200)")
     demo.add_argument(
         "--train-steps",
-        type=_positive_int,
+        type=_int_in(1, MAX_TRAIN_STEPS),
         default=3_000_000,
         help="DDPG training budget in env steps (default 3,000,000: a few minutes)",
     )
     demo.add_argument(
-        "--eval-episodes", type=_positive_int, default=2000, help="evaluation episodes (2000)"
+        "--eval-episodes", type=_episodes, default=2000, help="evaluation episodes (2000)"
     )
 
     ren = sub.add_parser(
@@ -374,9 +406,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="episode of a run directory to render (repeatable; 'all' for every saved one; "
         "default: the first saved)",
     )
-    ren.add_argument("--fps", type=_positive_int, default=30, help="frames per second (30)")
+    ren.add_argument("--fps", type=_int_in(1, MAX_FPS), default=30, help="frames per second (30)")
     ren.add_argument(
-        "--stride", type=_positive_int, default=1, metavar="K", help="draw every K-th frame (1)"
+        "--stride",
+        type=_int_in(1, MAX_STRIDE),
+        default=1,
+        metavar="K",
+        help="draw every K-th frame (1)",
     )
     ren.add_argument(
         "--field",
@@ -385,10 +421,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="heat map under the cells (default auto: C3a when stored, else Sdf1)",
     )
     ren.add_argument(
-        "--pixels", type=_int_at_least(64), default=480, help="side of each box in pixels (480)"
+        "--pixels",
+        type=_int_in(64, MAX_PIXELS),
+        default=480,
+        help=f"side of each box in pixels (480; at most {MAX_PIXELS})",
     )
     ren.add_argument(
-        "--columns", type=_positive_int, default=None, help="panels per row (default: one row)"
+        "--columns",
+        type=_int_in(1, MAX_COLUMNS),
+        default=None,
+        help="panels per row (default: one row)",
     )
 
     rep = sub.add_parser(
@@ -429,7 +471,7 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--quick", action="store_true", help="the same as --budget quick")
     rep.add_argument(
         "--train-seeds",
-        type=_positive_int,
+        type=_int_in(1, MAX_TRAIN_SEEDS),
         default=None,
         metavar="K",
         help="train each learned stage from K independent seeds (default 3 for the full "
@@ -450,7 +492,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rep.add_argument(
         "--jobs",
-        type=_positive_int,
+        type=_jobs,
         default=None,
         metavar="N",
         help="stages trained at once with --executor local (default: the CPUs)",
@@ -869,7 +911,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(COMMANDS[args.command](args))
     except CrestrlError as exc:
-        print(f"crestrl: error: {exc}", file=sys.stderr)
+        # Escaped: a message may quote a path or value the user gave, and stays one line.
+        print(f"crestrl: error: {escaped(str(exc))}", file=sys.stderr)
         return EXIT_USAGE
     except OSError as exc:
         if exc.errno not in _WRITE_ERRNOS:
@@ -878,7 +921,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         # A failed write() names no file; the command's output is then the one to name.
         where = exc.filename if exc.filename is not None else getattr(args, "out", None)
         where = where if where is not None else "the output"
-        print(f"crestrl: error: cannot write {where}: {exc.strerror or exc}", file=sys.stderr)
+        print(
+            f"crestrl: error: {escaped(f'cannot write {where}: {exc.strerror or exc}')}",
+            file=sys.stderr,
+        )
         return EXIT_USAGE
     except KeyboardInterrupt:
         print("crestrl: interrupted; nothing was moved into the output directory", file=sys.stderr)

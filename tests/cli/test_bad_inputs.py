@@ -121,19 +121,25 @@ def test_a_box_too_big_for_memory_names_the_estimate(tmp_path, capsys, no_work, 
         main([*args, "--out", str(tmp_path / "out")])
 
 
-def test_too_many_episodes_are_refused_by_their_memory(tmp_path, capsys, no_work):
-    args = ["simulate", "single_leader", "--episodes", "1000000000000"]
+def test_too_many_episodes_are_refused_by_their_memory(tmp_path, capsys, no_work, monkeypatch):
+    # At most 10^6 episodes (limits before work); on a small machine even those do not fit.
+    monkeypatch.setattr(crestrl.config, "available_memory", lambda: GIB // 8)
+    args = ["simulate", "single_leader", "--episodes", "1000000"]
     _refused(capsys, tmp_path, [*args, "--out", str(tmp_path / "o")], "needs about", "episodes")
 
 
 @pytest.mark.parametrize(
     ("override", "part"),
     [
-        ("leader_agent.memory_size=100000000000", "replay memory"),
-        ("leader_agent.hidden=[200000,200000]", "networks"),
+        ("leader_agent.memory_size=100000000", "replay memory"),
+        ("leader_agent.hidden=[2048,2048]", "networks"),
     ],
 )
-def test_train_refuses_what_cannot_fit_before_writing(tmp_path, capsys, no_work, override, part):
+def test_train_refuses_what_cannot_fit_before_writing(
+    tmp_path, capsys, no_work, monkeypatch, override, part
+):
+    # Sizes within the limits (tests/cli/test_limits.py) that a 256 MiB machine cannot hold.
+    monkeypatch.setattr(crestrl.config, "available_memory", lambda: GIB // 4)
     out = tmp_path / "run"
     args = ["train", "single_leader", "--set", override, "--out", str(out), "--quiet"]
     _refused(capsys, tmp_path, args, "train needs about", part, "available")

@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from crestrl.config import Config, apply_overrides, check_memory, resolve_config
-from crestrl.errors import ConfigError, CrestrlError, OutputExistsError
+from crestrl.errors import ConfigError, CrestrlError, OutputExistsError, shown
 from crestrl.experiments.executors import Executor, Job, JobResult, current_job, limit_threads
 from crestrl.io import atomic
 
@@ -56,6 +56,9 @@ SPEC_FILE = "sweep.json"
 RUNS_DIR = "runs"
 TRIAL_FILE = "trial.json"
 SPEC_FORMAT = 1
+#: Most runs of one sweep (combinations times seeds), checked before any is planned: each
+#: run is a whole training, and planning alone validates every combination (~10 ms each).
+MAX_SWEEP_RUNS = 1000
 
 #: Numbers of a run in sweep.csv: its evaluation (crestrl evaluate's summary) and training.
 METRICS = (
@@ -120,17 +123,25 @@ def parse_grid(items: Sequence[str]) -> tuple[GridAxis, ...]:
         key, sep, rest = item.partition("=")
         key = key.strip()
         if not sep or not key:
-            raise ConfigError(f"--grid {item!r}: expected SECTION.KEY=V1,V2,...")
+            raise ConfigError(f"--grid {shown(item)}: expected SECTION.KEY=V1,V2,...")
         values = [v for v in _split_values(rest) if v]
         if not values:
-            raise ConfigError(f"--grid {item!r} lists no values; give KEY=V1,V2,...")
+            raise ConfigError(f"--grid {shown(item)} lists no values; give KEY=V1,V2,...")
         if key == "seed":
             raise ConfigError("--grid seed: seeds come from --seeds K, spawned from the root seed")
         if any(a.key == key for a in axes):
-            raise ConfigError(f"--grid {key} is given twice; list all its values in one --grid")
+            raise ConfigError(
+                f"--grid {shown(key, bare=True)} is given twice; list all its values in one --grid"
+            )
+        if len(values) > MAX_SWEEP_RUNS:  # before they are compared with each other
+            raise ConfigError(
+                f"--grid {shown(key, bare=True)} lists {len(values)} values; a sweep has at "
+                f"most {MAX_SWEEP_RUNS} runs"
+            )
         repeated = sorted({v for v in values if values.count(v) > 1})
         if repeated:
-            raise ConfigError(f"--grid {item!r} lists {repeated[0]} more than once")
+            twice = shown(repeated[0], bare=True)
+            raise ConfigError(f"--grid {shown(item)} lists {twice} more than once")
         axes.append(GridAxis(key, tuple(values)))
     if not axes:
         raise ConfigError("sweep needs at least one --grid KEY=V1,V2,...")
@@ -262,6 +273,12 @@ def plan_sweep(spec: SweepSpec) -> list[Trial]:
     Refuses (:class:`ConfigError`, one line naming the combination) a combination the loader
     refuses, before anything runs.
     """
+    runs = math.prod(len(axis.values) for axis in spec.grid) * spec.seeds
+    if runs > MAX_SWEEP_RUNS:
+        raise ConfigError(
+            f"the sweep has {runs} runs ({runs // spec.seeds} combinations x {spec.seeds} "
+            f"seeds); at most {MAX_SWEEP_RUNS}: sweep fewer values or seeds, or split it"
+        )
     base = tomllib.loads(spec.base_toml)
     label = spec.source or "config"
     seeds = trial_seeds(spec.root_seed, spec.seeds)
@@ -276,7 +293,14 @@ def plan_sweep(spec: SweepSpec) -> list[Trial]:
                 f"--grid {sets[0]}" if len(sets) == 1 else f"--grid combination {', '.join(sets)}"
             )
             raise ConfigError(f"{what}: {exc}") from None
-        check_memory(cfg, "a sweep run", worlds=cfg.train.n_worlds, training=True)
+        # A run trains, then evaluates the learned policy and the rule on eval_episodes each.
+        check_memory(
+            cfg,
+            "a sweep run",
+            worlds=cfg.train.n_worlds,
+            episodes=2 * spec.eval_episodes,
+            training=True,
+        )
         values = tuple((a.key, _value_at(cfg, a.key)) for a in spec.grid)
         for k, seed in enumerate(seeds):
             run_cfg = cfg.replace(seed=seed)
@@ -537,8 +561,10 @@ def prepare_out(out: Path, spec: SweepSpec | None, *, force: bool, resume: bool)
     if stored_path.is_file() and not force:
         try:
             stored = SweepSpec.from_json(json.loads(stored_path.read_text("utf-8")))
-        except (OSError, ValueError, KeyError, TypeError) as exc:
-            raise CrestrlError(f"{stored_path} is not a readable sweep file ({exc})") from None
+        except (OSError, ValueError, KeyError, TypeError, RecursionError) as exc:
+            raise CrestrlError(
+                f"{stored_path} is not a readable sweep file ({shown(str(exc), 120, bare=True)})"
+            ) from None
     if spec is None:
         if stored is None:
             raise CrestrlError(
