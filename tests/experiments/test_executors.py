@@ -42,6 +42,10 @@ def fail():
     raise ValueError("job failed on purpose")
 
 
+def refuse():
+    raise CrestrlError("a user error in a job")
+
+
 def _diamond(path):
     # a -> (b, c) -> d: d only after b and c, b and c only after a
     return [
@@ -129,6 +133,16 @@ def test_ray_tasks_respect_dependencies(tmp_path, ray_env):
     _check_diamond(results, path)
     assert all(r.executor == "ray" and len(r.node) > 20 for r in results.values())
     assert {(r.value["numba"], r.value["torch"]) for r in results.values()} == {(1, 1)}
+
+
+@pytest.mark.ray
+def test_failing_ray_tune_trials_stop_the_run_with_their_error(tmp_path, ray_env):
+    executor = make_executor("ray", num_cpus=1)
+    fragment = r"(?s)job bad failed on Ray:.*ValueError: job failed on"
+    with pytest.raises(RuntimeError, match=fragment):
+        executor.run([Job("bad", fail), Job("ok", stamp, (tmp_path / "x", 1))], trials=True)
+    with pytest.raises(CrestrlError, match=r"^a user error in a job$"):
+        executor.run([Job("user", refuse)], trials=True)
 
 
 @pytest.mark.ray

@@ -231,7 +231,7 @@ def test_ray_tune_gives_the_same_numbers_as_the_local_pool(
     local_sweep, tmp_path, ray_procs, capsys
 ):
     out = tmp_path / "ray"
-    # killed midway, then run again: Tune restores its experiment or starts the missing runs
+    # killed midway, then run again: a fresh Tuner for the runs without a trial.json
     finished = _kill_after_first_run(sweep_args(out, "--executor", "ray"), out, ray_procs.pids)
     assert 1 <= len(finished) < 8
     assert main(sweep_args(out, "--executor", "ray")) == 0
@@ -242,7 +242,7 @@ def test_ray_tune_gives_the_same_numbers_as_the_local_pool(
     assert {r["executor"] for r in rows} == {"ray"}
     assert all(len(r["node"]) > 20 for r in rows)  # Ray node ids
     assert metrics_by_run(rows) == metrics_by_run(read_rows(local_sweep))
-    assert (out / "ray").is_dir()  # Tune's experiment, for restoring
+    assert not (out / "ray").exists()  # Tune's experiment is kept out of the sweep
 
 
 @pytest.mark.ray

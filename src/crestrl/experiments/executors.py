@@ -15,10 +15,11 @@ the same job gives the same numbers whichever executor ran it, and reads its con
   started with ``spawn`` (fresh interpreters: nothing of the parent's numba or torch thread
   pools is inherited), each job submitted once its dependencies have finished.
 - ``ray``: Ray on this machine (embedded, listening on 127.0.0.1 only: :func:`ray_session`) or
-  on the cluster at ``address``. Independent jobs with a ``storage`` folder run as the trials
-  of a Ray Tune ``Tuner``, restored from that folder when a killed run is started again
-  (finished trials are not run again); otherwise each job is a Ray task whose dependencies are
-  passed as object references, so Ray starts it when they are done.
+  on the cluster at ``address``. Independent jobs run with ``trials=True`` are the trials of
+  a fresh Ray Tune ``Tuner`` whose experiment lives in a private temporary folder; Tune's
+  state is never restored (it is pickled), so a caller resuming a killed run passes only the
+  jobs its own records say are unfinished. Otherwise each job is a Ray task whose
+  dependencies are passed as object references, so Ray starts it when they are done.
 
 A job that raises stops the run: jobs not yet started are cancelled and the error propagates.
 """
@@ -37,7 +38,6 @@ import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 from crestrl.errors import CrestrlError
@@ -178,11 +178,11 @@ class Executor:
         jobs: Sequence[Job],
         on_done: OnDone | None = None,
         *,
-        storage: Path | None = None,
+        trials: bool = False,
     ) -> dict[str, JobResult]:
         """Run ``jobs`` (dependencies first), calling ``on_done`` in the driver as each one
-        finishes; ``storage``: a folder an executor may keep its own state in (Ray Tune's
-        experiment, for resuming), ignored by the others."""
+        finishes; ``trials``: run independent jobs as Ray Tune trials (ignored by the other
+        executors)."""
         raise NotImplementedError
 
 
@@ -211,7 +211,7 @@ class LocalExecutor(Executor):
         jobs: Sequence[Job],
         on_done: OnDone | None = None,
         *,
-        storage: Path | None = None,
+        trials: bool = False,
     ) -> dict[str, JobResult]:
         order = _check_jobs(jobs)
         results: dict[str, JobResult] = {}
@@ -335,19 +335,28 @@ def ray_session(
 
 
 def _tune_trainable(config: dict[str, Any], jobs: dict[str, Job]) -> None:
-    """A Ray Tune function trainable: run the job named by the trial's config."""
+    """A Ray Tune function trainable: run the job named by the trial's config.
+
+    A job's error is reported as text rather than raised, so that Tune writes no pickled
+    error for the driver to load back (:meth:`RayExecutor._run_tune`).
+    """
+    import traceback
+
     from ray import tune
 
-    job = jobs.get(config["key"])
-    if job is None:  # a restored trial whose job is done already (the driver knows)
-        tune.report({"value_json": "null", "node": "", "job_seconds": 0.0})
+    job = jobs[config["key"]]
+    try:
+        value, node, seconds = _call(job, "ray")
+    except Exception as exc:
+        user = isinstance(exc, CrestrlError)
+        text = str(exc) if user else "".join(traceback.format_exception(exc)).rstrip()
+        tune.report({"error": text, "user_error": user, "node": "", "job_seconds": 0.0})
         return
-    value, node, seconds = _call(job, "ray")
     tune.report({"value_json": json.dumps(value), "node": node, "job_seconds": seconds})
 
 
 class RayExecutor(Executor):
-    """Jobs on Ray: Ray Tune trials (independent jobs with ``storage``) or Ray tasks.
+    """Jobs on Ray: Ray Tune trials (independent jobs with ``trials``) or Ray tasks.
 
     ``address`` / ``listen`` / ``num_cpus``: as :func:`ray_session`, which each :meth:`run`
     opens (a Ray already connected in this process is used instead).
@@ -370,14 +379,14 @@ class RayExecutor(Executor):
         jobs: Sequence[Job],
         on_done: OnDone | None = None,
         *,
-        storage: Path | None = None,
+        trials: bool = False,
     ) -> dict[str, JobResult]:
         order = _check_jobs(jobs)
         if not order:
             return {}
         with ray_session(address=self.address, listen=self.listen, num_cpus=self.num_cpus):
-            if storage is not None and not any(j.after for j in order):
-                return self._run_tune(order, on_done, storage)
+            if trials and not any(j.after for j in order):
+                return self._run_tune(order, on_done)
             return self._run_tasks(order, on_done)
 
     def _run_tasks(self, order: list[Job], on_done: OnDone | None) -> dict[str, JobResult]:
@@ -406,9 +415,13 @@ class RayExecutor(Executor):
             raise
         return results
 
-    def _run_tune(
-        self, order: list[Job], on_done: OnDone | None, storage: Path
-    ) -> dict[str, JobResult]:
+    def _run_tune(self, order: list[Job], on_done: OnDone | None) -> dict[str, JobResult]:
+        """The jobs as the trials of a fresh Tuner. Tune keeps its experiment in a private
+        temporary folder, removed afterwards, and is never restored: what a killed run had
+        finished is known from the caller's own records (a sweep's ``trial.json``), so
+        nothing is ever unpickled from an output directory."""
+        import tempfile
+
         from ray import tune
 
         by_key = {j.key: j for j in order}
@@ -416,41 +429,32 @@ class RayExecutor(Executor):
         trainable = tune.with_resources(
             tune.with_parameters(_tune_trainable, jobs=by_key), {"cpu": cpus}
         )
-        storage = Path(os.path.abspath(storage))
         results: dict[str, JobResult] = {}
-        todo = list(by_key)
-        for attempt in range(2):
-            path = storage / f"tune-{attempt}"
-            if tune.Tuner.can_restore(str(path)):
-                # A killed run: Tune runs again only the trials it had not finished.
-                tuner = tune.Tuner.restore(
-                    str(path), trainable=trainable, resume_errored=False, restart_errored=True
-                )
-            else:
-                tuner = tune.Tuner(
-                    trainable,
-                    param_space={"key": tune.grid_search(todo)},
-                    tune_config=tune.TuneConfig(reuse_actors=False),
-                    run_config=tune.RunConfig(name=path.name, storage_path=str(storage), verbose=0),
-                )
+        with tempfile.TemporaryDirectory(prefix="crestrl-tune-") as storage:
+            tuner = tune.Tuner(
+                trainable,
+                param_space={"key": tune.grid_search(list(by_key))},
+                tune_config=tune.TuneConfig(reuse_actors=False),
+                run_config=tune.RunConfig(name="tune", storage_path=storage, verbose=0),
+            )
             grid = tuner.fit()
             for i in range(len(grid)):
                 res = grid[i]
-                if res.error is not None:
+                if res.error is not None:  # the trial's process died: Tune's own error
                     raise res.error
                 key = (res.config or {}).get("key")
                 if key not in by_key or key in results:
                     continue
                 m = res.metrics or {}
+                if "error" in m:
+                    if m.get("user_error"):
+                        raise CrestrlError(str(m["error"]))
+                    raise RuntimeError(f"job {key} failed on Ray:\n{m['error']}")
                 value = json.loads(m["value_json"])
                 results[key] = JobResult(key, value, self.name, m["node"], m["job_seconds"])
                 if on_done is not None:
                     on_done(results[key])
-            todo = [k for k in by_key if k not in results]
-            if not todo:
-                break
-            # The stored experiment was made for other jobs (an earlier run of fewer): the
-            # rest go into a new one.
+        todo = [k for k in by_key if k not in results]
         if todo:
             raise RuntimeError(f"Ray Tune returned no result for {', '.join(todo)}")
         return results

@@ -590,7 +590,7 @@ def run_sweep(
         jobs = [
             Job(t.name, run_trial, (t, os.path.abspath(runs[t.name])), cpus=t.cpus) for t in todo
         ]
-        executor.run(jobs, on_done, storage=out / "ray")
+        executor.run(jobs, on_done, trials=True)
         seconds = time.perf_counter() - started
         rows = [trial_row(t, runs[t.name]) for t in trials]
         written = write_outputs(out, spec, rows)
