@@ -1,13 +1,17 @@
 """A sweep directory handed over by someone else: nothing in it is unpickled (Ray Tune's state
-included)."""
+included), and the run names and paths its records give are checked before they are used."""
 
 import csv
+import json
+import os
 import pickle
 import shutil
 
 import pytest
 
 from crestrl.cli import main
+from crestrl.errors import CrestrlError
+from crestrl.experiments.sweep import run_path
 
 TINY = [
     "train.total_env_steps=600",
@@ -106,3 +110,62 @@ def test_ray_resume_unpickles_nothing_from_the_sweep_directory(sweep, tmp_path, 
     rows = read_rows(sweep)
     assert [r["run"] for r in rows] == ["runs/c000_s00", "runs/c001_s00"]
     assert [r["executor"] for r in rows] == ["local", "ray"]
+
+
+# ----------------------------------------------------------------------------- records as paths
+
+
+def _refused(sweep, capsys, fragment):
+    before = {p: p.read_bytes() for p in sweep.rglob("*") if p.is_file() and not p.is_symlink()}
+    assert main(["sweep", "--resume", "--out", str(sweep), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1, err
+    assert fragment in err, err
+    after = {p: p.read_bytes() for p in sweep.rglob("*") if p.is_file() and not p.is_symlink()}
+    assert after == before  # nothing written, nothing lost
+    return err
+
+
+@pytest.mark.parametrize("name", ["../../outside", "/tmp/outside", "c000_s00/../../x", "", 7])
+def test_a_run_record_naming_another_path_is_refused(sweep, capsys, name):
+    record = sweep / "runs" / "c000_s00" / "trial.json"
+    data = json.loads(record.read_text())
+    data["name"] = name
+    record.write_text(json.dumps(data))
+    err = _refused(sweep, capsys, "names run")
+    assert "cNNN_sNN" in err
+
+
+def test_a_run_record_that_is_not_a_json_object_is_refused(sweep, capsys):
+    (sweep / "runs" / "c000_s00" / "trial.json").write_text("[1, 2]")
+    _refused(sweep, capsys, "is not a sweep run record")
+
+
+def test_a_run_directory_that_is_a_symlink_is_refused(sweep, tmp_path, capsys):
+    elsewhere = tmp_path / "elsewhere"
+    shutil.move(sweep / "runs" / "c001_s00", elsewhere)
+    os.symlink(elsewhere, sweep / "runs" / "c001_s00")
+    _refused(sweep, capsys, "is a symbolic link")
+
+
+def test_a_runs_folder_that_is_a_symlink_is_refused(sweep, tmp_path, capsys):
+    elsewhere = tmp_path / "elsewhere"
+    shutil.move(sweep / "runs", elsewhere)
+    os.symlink(elsewhere, sweep / "runs")
+    _refused(sweep, capsys, "is a symbolic link")
+
+
+def test_a_record_file_linked_out_of_the_sweep_is_refused(sweep, tmp_path, capsys):
+    summary = sweep / "runs" / "c000_s00" / "eval" / "summary.json"
+    outside = tmp_path / "summary.json"
+    shutil.move(summary, outside)
+    os.symlink(outside, summary)
+    _refused(sweep, capsys, "is a symbolic link")
+
+
+@pytest.mark.parametrize(
+    "name", ["../x", "/tmp/x", "c000_s00/../../x", "c0_s0", "c\u0660\u0660\u0660_s00"]
+)
+def test_run_names_outside_the_pattern_are_refused(tmp_path, name):
+    with pytest.raises(CrestrlError, match="is not the name of a sweep run"):
+        run_path(tmp_path, name)

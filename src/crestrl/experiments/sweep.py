@@ -24,6 +24,7 @@ import itertools
 import json
 import math
 import os
+import re
 import shutil
 import time
 import tomllib
@@ -56,6 +57,9 @@ SPEC_FILE = "sweep.json"
 RUNS_DIR = "runs"
 TRIAL_FILE = "trial.json"
 SPEC_FORMAT = 1
+#: The name of every run of a sweep: its combination and seed numbers. Names and paths read
+#: from a sweep's records are checked against it before they are used.
+RUN_NAME = re.compile(r"c[0-9]{3,}_s[0-9]{2,}")
 
 #: Numbers of a run in sweep.csv: its evaluation (crestrl evaluate's summary) and training.
 METRICS = (
@@ -299,8 +303,57 @@ def plan_sweep(spec: SweepSpec) -> list[Trial]:
 # ----------------------------------------------------------------------------- one run
 
 
+def _no_links(root: Path, path: Path) -> Path:
+    """``path`` (under ``root``) after checking that none of its parts below ``root`` is a
+    symbolic link and that it resolves inside ``root``: a sweep's runs and records are read
+    and written only inside the sweep."""
+    here = root
+    for part in path.relative_to(root).parts:
+        here = here / part
+        if here.is_symlink():
+            raise CrestrlError(
+                f"{here} is a symbolic link; a sweep's runs and records must be plain "
+                "folders and files inside its directory"
+            )
+    if not path.resolve().is_relative_to(root.resolve()):
+        raise CrestrlError(f"{path} leads out of {root}; a sweep's runs must lie inside it")
+    return path
+
+
+def run_path(out: Path, name: object) -> Path:
+    """``DIR/runs/NAME`` of the run ``name``; refuses a name that is not ``cNNN_sNN`` and a
+    runs folder or run directory that is a symbolic link."""
+    if not isinstance(name, str) or not RUN_NAME.fullmatch(name):
+        raise CrestrlError(f"{name!r} is not the name of a sweep run (cNNN_sNN)")
+    return _no_links(out, out / RUNS_DIR / name)
+
+
+def _record(run: Path, *parts: str) -> dict[str, Any]:
+    """The JSON object in ``run/parts`` (a file of a sweep run, ``DIR/runs/NAME``), read
+    only if no part of it below DIR is a symbolic link."""
+    path = _no_links(run.parent.parent, run.joinpath(*parts))
+    try:
+        data = json.loads(path.read_text("utf-8"))
+    except (OSError, ValueError) as exc:
+        raise CrestrlError(f"{path} is not a readable sweep run record ({exc})") from None
+    if not isinstance(data, dict):
+        raise CrestrlError(f"{path} is not a sweep run record (expected a JSON object)")
+    return data
+
+
 def trial_finished(run: Path) -> bool:
-    return (run / TRIAL_FILE).is_file()
+    """Whether the run in ``run`` (``DIR/runs/NAME``) finished: its ``trial.json`` is there
+    and names that run; refuses a record naming another (one line)."""
+    path = run / TRIAL_FILE
+    if not os.path.lexists(path):
+        return False
+    name = _record(run, TRIAL_FILE).get("name")
+    if name != run.name or not RUN_NAME.fullmatch(run.name):
+        raise CrestrlError(
+            f"{path} names run {name!r}; a run's record must name its own run, "
+            f"{run.name} (cNNN_sNN)"
+        )
+    return True
 
 
 def run_trial(trial: Trial, run_dir: str) -> dict[str, Any]:
@@ -367,9 +420,9 @@ def run_trial(trial: Trial, run_dir: str) -> dict[str, Any]:
 
 def trial_row(trial: Trial, run: Path) -> dict[str, Any]:
     """The sweep.csv row of a finished run, read from its files."""
-    info = json.loads((run / TRIAL_FILE).read_text("utf-8"))
-    summary = json.loads((run / "eval" / "summary.json").read_text("utf-8"))
-    training = json.loads((run / "final" / "training.json").read_text("utf-8"))
+    info = _record(run, TRIAL_FILE)
+    summary = _record(run, "eval", "summary.json")
+    training = _record(run, "final", "training.json")
     row: dict[str, Any] = {
         "run": f"{RUNS_DIR}/{trial.name}",
         "combo": trial.combo,
@@ -579,10 +632,14 @@ def run_sweep(
     with locked(out, note="crestrl sweep"):
         if force and os.path.lexists(out):  # start over: nothing of DIR is kept
             shutil.rmtree(out) if out.is_dir() and not out.is_symlink() else out.unlink()
+        # the runs and their records checked before anything is written
+        runs = {t.name: run_path(out, t.name) for t in trials}
+        finished = {
+            t.name: trial_row(t, runs[t.name]) for t in trials if trial_finished(runs[t.name])
+        }
+        todo = [t for t in trials if t.name not in finished]
         (out / RUNS_DIR).mkdir(parents=True, exist_ok=True)
         atomic.write_json(out / SPEC_FILE, spec.to_json())
-        runs = {t.name: out / RUNS_DIR / t.name for t in trials}
-        todo = [t for t in trials if not trial_finished(runs[t.name])]
         skipped = len(trials) - len(todo)
         if on_start is not None:
             on_start(len(trials), skipped)
@@ -592,7 +649,7 @@ def run_sweep(
         ]
         executor.run(jobs, on_done, trials=True)
         seconds = time.perf_counter() - started
-        rows = [trial_row(t, runs[t.name]) for t in trials]
+        rows = [finished.get(t.name) or trial_row(t, runs[t.name]) for t in trials]
         written = write_outputs(out, spec, rows)
     return SweepOutcome(
         runs=len(trials),
