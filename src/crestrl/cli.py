@@ -87,15 +87,30 @@ def _add_ray_args(p: argparse.ArgumentParser, *, listen: bool) -> None:
         default=None,
         metavar="HOST:PORT",
         help="run on the Ray cluster started with `ray start --head` there (default: an "
-        "embedded Ray on this machine, listening on 127.0.0.1 only)",
+        "embedded Ray on this machine, listening on 127.0.0.1 only). What that cluster "
+        "exposes is set by its `ray start`, not by crestrl: Ray binds every interface of its "
+        "nodes, and whoever reaches them with the cluster's token (RAY_AUTH_MODE=token, Ray's "
+        "default, sent unencrypted; none if the cluster disabled it) runs code there; see "
+        "docs/distributed.md",
     )
     if listen:
         p.add_argument(
             "--listen",
             default=None,
             metavar="ADDR",
-            help="start the embedded Ray with this machine's address ADDR so other machines "
-            "can join it; it then accepts unauthenticated connections from the network",
+            help="start the embedded Ray with node address ADDR, an IP address of this machine, "
+            "so other machines can join it with `ray start --address ADDR:PORT`. Ray then binds "
+            "its servers (GCS, raylet, object manager, workers) on every interface of this "
+            "machine, not on ADDR alone; they check only Ray's token (unencrypted), and whoever "
+            "reaches them with it runs code as you. Refused without "
+            "--listen-all-interfaces-i-understand, except for ADDR 127.0.0.1 (Ray keeps that "
+            "on the loopback)",
+        )
+        p.add_argument(
+            "--listen-all-interfaces-i-understand",
+            dest="listen_all_interfaces",
+            action="store_true",
+            help="confirm --listen ADDR, knowing that Ray binds every interface, not ADDR",
         )
 
 
@@ -648,12 +663,24 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         plan_sweep(spec)  # every combination validated before DIR is looked at
     jobs = args.jobs
     if args.executor == "ray" or args.jobs is not None:
-        executor = make_executor(args.executor, jobs=jobs, address=args.address, listen=args.listen)
+        executor = make_executor(
+            args.executor,
+            jobs=jobs,
+            address=args.address,
+            listen=args.listen,
+            all_interfaces=args.listen_all_interfaces,
+        )
     spec = prepare_out(args.out, spec, force=args.force, resume=args.resume)
     if args.executor == "local" and jobs is None:
         # as many runs at once as the CPUs hold, each with the CPUs its config uses
         jobs = max(1, available_cpus() // max(t.cpus for t in plan_sweep(spec)))
-    executor = make_executor(args.executor, jobs=jobs, address=args.address, listen=args.listen)
+    executor = make_executor(
+        args.executor,
+        jobs=jobs,
+        address=args.address,
+        listen=args.listen,
+        all_interfaces=args.listen_all_interfaces,
+    )
     return sweep_command(spec, args.out, executor, force=args.force, progress=not args.quiet)
 
 
@@ -752,13 +779,18 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
         raise ConfigError("--pretrained and --rule-only exclude each other")
     pset = _pretrained_set(args) if pretrained else None
     executor = None
-    if args.executor is None and (args.jobs, args.address, args.listen) != (None, None, None):
+    ray_options = (args.jobs, args.address, args.listen, args.listen_all_interfaces)
+    if args.executor is None and ray_options != (None, None, None, False):
         raise ConfigError("--jobs, --address and --listen need --executor local or ray")
     if args.executor is not None:
         from crestrl.experiments.executors import make_executor
 
         executor = make_executor(
-            args.executor, jobs=args.jobs, address=args.address, listen=args.listen
+            args.executor,
+            jobs=args.jobs,
+            address=args.address,
+            listen=args.listen,
+            all_interfaces=args.listen_all_interfaces,
         )
     report = reproduce(
         targets,

@@ -2,6 +2,7 @@
 same results on every executor; an embedded Ray listens on the loopback only."""
 
 import contextlib
+import json
 import os
 import subprocess
 import sys
@@ -14,6 +15,7 @@ from crestrl.errors import CrestrlError
 from crestrl.experiments.executors import (
     Job,
     LocalExecutor,
+    check_listen,
     current_job,
     make_executor,
     ray_session,
@@ -211,3 +213,80 @@ def _zombie(pid: int) -> bool:
         return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z"
     except OSError:
         return True
+
+
+# ----------------------------------------------------------------------------- --listen
+
+
+@pytest.mark.parametrize(
+    ("listen", "confirmed", "fragment"),
+    [
+        ("127.0.0.2", False, "binds its servers on every interface of this machine"),
+        ("::1", False, "add --listen-all-interfaces-i-understand"),
+        ("my-host", True, "expected an IP address of this machine"),
+        ("192.0.2.254", True, "not an address of this machine"),
+        (None, True, "confirms --listen ADDR"),
+    ],
+)
+def test_listen_is_refused_unless_ray_keeps_it_or_the_user_confirms(listen, confirmed, fragment):
+    with pytest.raises(CrestrlError, match=fragment):
+        check_listen(listen, confirmed)
+
+
+def test_listen_127_0_0_1_and_confirmed_addresses_pass_the_check():
+    check_listen("127.0.0.1")
+    check_listen("127.0.0.2", True)
+    check_listen(None)
+
+
+def test_the_cli_refuses_listen_in_one_line_before_anything(tmp_path, capsys):
+    from crestrl.cli import main
+
+    out = tmp_path / "s"
+    args = ["sweep", "single_leader", "--grid", "leader_agent.gamma=0.9", "--out", str(out)]
+    assert main([*args, "--executor", "ray", "--listen", "127.0.0.2"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1
+    assert "every interface" in err and "--listen-all-interfaces-i-understand" in err
+    assert not out.exists()
+
+
+@pytest.mark.ray
+def test_listen_127_0_0_1_keeps_every_ray_server_on_the_loopback(ray_procs):
+    with ray_session(listen="127.0.0.1", num_cpus=1) as ray:
+        assert ray.get(ray.remote(lambda: 1).remote()) == 1
+        sockets = ray_procs.listening([os.getpid(), *ray_procs.pids()])
+    assert len(sockets) >= 3
+    assert [(str(a), p) for a, p in sockets if not a.is_loopback] == []
+
+
+_LISTEN_PROBE = """
+import json, os, sys
+sys.path.insert(0, sys.argv[2])
+from conftest import listening_addresses, ray_pids
+from crestrl.experiments.executors import ray_session
+with ray_session(listen=sys.argv[1], all_interfaces=True, num_cpus=1) as ray:
+    assert ray.get(ray.remote(lambda: 1).remote()) == 1
+    pids = [os.getpid(), *ray_pids(os.environ["RAY_TMPDIR"])]
+    print(json.dumps(sorted({str(a) for a, _ in listening_addresses(pids)})))
+"""
+
+
+@pytest.mark.ray
+def test_listen_elsewhere_binds_every_interface_as_documented(ray_procs, tmp_path):
+    """What --listen exposes, measured where nothing outside can reach it: in a network
+    namespace of its own (unshare) whose only interface, the loopback, also has 10.9.9.9."""
+    setup = "ip link set lo up && ip addr add 10.9.9.9/32 dev lo"
+    if subprocess.run(["unshare", "-rn", "sh", "-c", setup], capture_output=True).returncode:
+        pytest.skip("no network namespace (unshare -rn) on this machine")
+    script = tmp_path / "probe.py"
+    script.write_text(_LISTEN_PROBE)
+    tests = str(Path(__file__).resolve().parent.parent)
+    cmd = f'{setup} && exec "{sys.executable}" "{script}" 10.9.9.9 "{tests}"'
+    done = subprocess.run(
+        ["unshare", "-rn", "sh", "-c", cmd], capture_output=True, text=True, timeout=240
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    bound = set(json.loads(done.stdout.strip().splitlines()[-1]))
+    # the GCS, raylet and workers on every interface; Ray's runtime-env agent alone on ADDR
+    assert {"::", "10.9.9.9"} <= bound or {"0.0.0.0", "10.9.9.9"} <= bound, bound

@@ -47,6 +47,8 @@ def test_runs_must_name_a_stage_and_a_finished_run(tmp_path):
         (["--jobs", "2"], "need --executor local or ray"),
         (["--executor", "local", "--address", "h:1"], "options of --executor ray"),
         (["--executor", "ray", "--jobs", "2"], "--jobs sets the local pool"),
+        (["--executor", "ray", "--listen", "127.0.0.2"], "on every interface of this machine"),
+        (["--listen-all-interfaces-i-understand"], "need --executor local or ray"),
     ],
 )
 def test_executor_options_that_do_not_fit_are_one_line(tmp_path, capsys, flags, said):

@@ -44,6 +44,7 @@ from crestrl.errors import CrestrlError
 from crestrl.threads import limit_threads
 
 __all__ = [
+    "ALL_INTERFACES_FLAG",
     "EXECUTORS",
     "Executor",
     "Job",
@@ -52,6 +53,7 @@ __all__ = [
     "LocalExecutor",
     "RayExecutor",
     "available_cpus",
+    "check_listen",
     "current_job",
     "limit_threads",
     "make_executor",
@@ -268,11 +270,53 @@ _EMBEDDED_ENV = {
 _CLUSTER_ENV = {"RAY_USAGE_STATS_ENABLED": "0", "RAY_CHDIR_TO_TRIAL_DIR": "0"}
 
 
+#: The option that confirms ``--listen``: Ray then binds every interface (:func:`check_listen`).
+ALL_INTERFACES_FLAG = "--listen-all-interfaces-i-understand"
+
+
+def check_listen(listen: str | None, all_interfaces: bool = False) -> None:
+    """Refuse a ``listen`` address Ray would not keep its servers on, unless confirmed.
+
+    Ray 2.61 keeps its servers (GCS, raylet and object manager, every worker) on the loopback
+    only for the node address 127.0.0.1; for any other it binds them on every interface of
+    the machine (``::``), whatever the address, and has no option to bind one address (only
+    its runtime-env agent uses it). So ``listen`` must be an address of this machine, and any
+    but 127.0.0.1 needs ``all_interfaces`` (``--listen-all-interfaces-i-understand``).
+    """
+    import ipaddress
+
+    if listen is None:
+        if all_interfaces:
+            raise CrestrlError(f"{ALL_INTERFACES_FLAG} confirms --listen ADDR; give --listen")
+        return
+    try:
+        ip = ipaddress.ip_address(listen)
+    except ValueError:
+        raise CrestrlError(
+            f"--listen {listen!r}: expected an IP address of this machine, e.g. 192.168.1.10"
+        ) from None
+    try:
+        with socket.socket(socket.AF_INET6 if ip.version == 6 else socket.AF_INET) as probe:
+            probe.bind((listen, 0))
+    except OSError as exc:
+        raise CrestrlError(
+            f"--listen {listen}: not an address of this machine (cannot bind it: "
+            f"{exc.strerror or exc})"
+        ) from None
+    if listen != "127.0.0.1" and not all_interfaces:
+        raise CrestrlError(
+            f"--listen {listen}: Ray binds its servers on every interface of this machine, not "
+            f"on {listen} alone, and whoever reaches them with Ray's token runs code as you; "
+            f"add {ALL_INTERFACES_FLAG} to start it so (see docs/distributed.md)"
+        )
+
+
 @contextlib.contextmanager
 def ray_session(
     *,
     address: str | None = None,
     listen: str | None = None,
+    all_interfaces: bool = False,
     num_cpus: int | None = None,
 ) -> Iterator[Any]:
     """Connect to Ray for the block and disconnect after it; yields the ``ray`` module.
@@ -281,15 +325,17 @@ def ray_session(
       servers listening on 127.0.0.1 only and no dashboard;
     - ``address`` (``HOST:PORT`` of ``ray start --head``, or ``auto``): join that cluster;
     - ``listen`` (an address of this machine): start Ray embedded with that node address, so
-      that other machines can join it with ``ray start --address``; its servers then accept
-      connections from the network, without authentication (see docs/distributed.md).
+      that other machines can join it with ``ray start --address``. Ray then binds its servers
+      on every interface, not on ``listen`` alone, so any address but 127.0.0.1 needs
+      ``all_interfaces`` (:func:`check_listen`; see docs/distributed.md).
 
     A Ray already connected in this process (a test's cluster) is used as it is and left
     running.
     """
-    ray = require_ray()
     if address is not None and listen is not None:
         raise CrestrlError("--address joins a running cluster and --listen starts one; give one")
+    check_listen(listen, all_interfaces)
+    ray = require_ray()
     if ray.is_initialized():
         yield ray
         return
@@ -358,8 +404,9 @@ def _tune_trainable(config: dict[str, Any], jobs: dict[str, Job]) -> None:
 class RayExecutor(Executor):
     """Jobs on Ray: Ray Tune trials (independent jobs with ``trials``) or Ray tasks.
 
-    ``address`` / ``listen`` / ``num_cpus``: as :func:`ray_session`, which each :meth:`run`
-    opens (a Ray already connected in this process is used instead).
+    ``address`` / ``listen`` / ``all_interfaces`` / ``num_cpus``: as :func:`ray_session`,
+    which each :meth:`run` opens (a Ray already connected in this process is used instead);
+    they are checked here, before anything runs.
     """
 
     name = "ray"
@@ -369,10 +416,17 @@ class RayExecutor(Executor):
         *,
         address: str | None = None,
         listen: str | None = None,
+        all_interfaces: bool = False,
         num_cpus: int | None = None,
     ) -> None:
+        if address is not None and listen is not None:
+            raise CrestrlError(
+                "--address joins a running cluster and --listen starts one; give one"
+            )
+        check_listen(listen, all_interfaces)
         require_ray()
         self.address, self.listen, self.num_cpus = address, listen, num_cpus
+        self.all_interfaces = all_interfaces
 
     def run(
         self,
@@ -384,7 +438,12 @@ class RayExecutor(Executor):
         order = _check_jobs(jobs)
         if not order:
             return {}
-        with ray_session(address=self.address, listen=self.listen, num_cpus=self.num_cpus):
+        with ray_session(
+            address=self.address,
+            listen=self.listen,
+            all_interfaces=self.all_interfaces,
+            num_cpus=self.num_cpus,
+        ):
             if trials and not any(j.after for j in order):
                 return self._run_tune(order, on_done)
             return self._run_tasks(order, on_done)
@@ -466,11 +525,12 @@ def make_executor(
     jobs: int | None = None,
     address: str | None = None,
     listen: str | None = None,
+    all_interfaces: bool = False,
     num_cpus: int | None = None,
 ) -> Executor:
     """The executor ``name`` (``local`` or ``ray``); options that do not apply are refused."""
     if name == "local":
-        if address is not None or listen is not None:
+        if address is not None or listen is not None or all_interfaces:
             raise CrestrlError("--address and --listen are options of --executor ray")
         return LocalExecutor(jobs)
     if name == "ray":
@@ -478,5 +538,7 @@ def make_executor(
             raise CrestrlError(
                 "--jobs sets the local pool; Ray runs as many trials as its CPUs allow"
             )
-        return RayExecutor(address=address, listen=listen, num_cpus=num_cpus)
+        return RayExecutor(
+            address=address, listen=listen, all_interfaces=all_interfaces, num_cpus=num_cpus
+        )
     raise CrestrlError(f"--executor {name!r}: expected one of {', '.join(EXECUTORS)}")
