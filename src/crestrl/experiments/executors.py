@@ -15,10 +15,11 @@ the same job gives the same numbers whichever executor ran it, and reads its con
   started with ``spawn`` (fresh interpreters: nothing of the parent's numba or torch thread
   pools is inherited), each job submitted once its dependencies have finished.
 - ``ray``: Ray on this machine (embedded, listening on 127.0.0.1 only: :func:`ray_session`) or
-  on the cluster at ``address``. Independent jobs with a ``storage`` folder run as the trials
-  of a Ray Tune ``Tuner``, restored from that folder when a killed run is started again
-  (finished trials are not run again); otherwise each job is a Ray task whose dependencies are
-  passed as object references, so Ray starts it when they are done.
+  on the cluster at ``address``. Independent jobs run with ``trials=True`` are the trials of
+  a fresh Ray Tune ``Tuner`` whose experiment lives in a private temporary folder; Tune's
+  state is never restored (it is pickled), so a caller resuming a killed run passes only the
+  jobs its own records say are unfinished. Otherwise each job is a Ray task whose
+  dependencies are passed as object references, so Ray starts it when they are done.
 
 A job that raises stops the run: jobs not yet started are cancelled and the error propagates.
 """
@@ -37,13 +38,13 @@ import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 from crestrl.errors import CrestrlError
 from crestrl.threads import limit_threads
 
 __all__ = [
+    "ALL_INTERFACES_FLAG",
     "EXECUTORS",
     "Executor",
     "Job",
@@ -52,6 +53,7 @@ __all__ = [
     "LocalExecutor",
     "RayExecutor",
     "available_cpus",
+    "check_listen",
     "current_job",
     "limit_threads",
     "make_executor",
@@ -178,11 +180,11 @@ class Executor:
         jobs: Sequence[Job],
         on_done: OnDone | None = None,
         *,
-        storage: Path | None = None,
+        trials: bool = False,
     ) -> dict[str, JobResult]:
         """Run ``jobs`` (dependencies first), calling ``on_done`` in the driver as each one
-        finishes; ``storage``: a folder an executor may keep its own state in (Ray Tune's
-        experiment, for resuming), ignored by the others."""
+        finishes; ``trials``: run independent jobs as Ray Tune trials (ignored by the other
+        executors)."""
         raise NotImplementedError
 
 
@@ -211,7 +213,7 @@ class LocalExecutor(Executor):
         jobs: Sequence[Job],
         on_done: OnDone | None = None,
         *,
-        storage: Path | None = None,
+        trials: bool = False,
     ) -> dict[str, JobResult]:
         order = _check_jobs(jobs)
         results: dict[str, JobResult] = {}
@@ -268,11 +270,53 @@ _EMBEDDED_ENV = {
 _CLUSTER_ENV = {"RAY_USAGE_STATS_ENABLED": "0", "RAY_CHDIR_TO_TRIAL_DIR": "0"}
 
 
+#: The option that confirms ``--listen``: Ray then binds every interface (:func:`check_listen`).
+ALL_INTERFACES_FLAG = "--listen-all-interfaces-i-understand"
+
+
+def check_listen(listen: str | None, all_interfaces: bool = False) -> None:
+    """Refuse a ``listen`` address Ray would not keep its servers on, unless confirmed.
+
+    Ray 2.61 keeps its servers (GCS, raylet and object manager, every worker) on the loopback
+    only for the node address 127.0.0.1; for any other it binds them on every interface of
+    the machine (``::``), whatever the address, and has no option to bind one address (only
+    its runtime-env agent uses it). So ``listen`` must be an address of this machine, and any
+    but 127.0.0.1 needs ``all_interfaces`` (``--listen-all-interfaces-i-understand``).
+    """
+    import ipaddress
+
+    if listen is None:
+        if all_interfaces:
+            raise CrestrlError(f"{ALL_INTERFACES_FLAG} confirms --listen ADDR; give --listen")
+        return
+    try:
+        ip = ipaddress.ip_address(listen)
+    except ValueError:
+        raise CrestrlError(
+            f"--listen {listen!r}: expected an IP address of this machine, e.g. 192.168.1.10"
+        ) from None
+    try:
+        with socket.socket(socket.AF_INET6 if ip.version == 6 else socket.AF_INET) as probe:
+            probe.bind((listen, 0))
+    except OSError as exc:
+        raise CrestrlError(
+            f"--listen {listen}: not an address of this machine (cannot bind it: "
+            f"{exc.strerror or exc})"
+        ) from None
+    if listen != "127.0.0.1" and not all_interfaces:
+        raise CrestrlError(
+            f"--listen {listen}: Ray binds its servers on every interface of this machine, not "
+            f"on {listen} alone, and whoever reaches them with Ray's token runs code as you; "
+            f"add {ALL_INTERFACES_FLAG} to start it so (see docs/distributed.md)"
+        )
+
+
 @contextlib.contextmanager
 def ray_session(
     *,
     address: str | None = None,
     listen: str | None = None,
+    all_interfaces: bool = False,
     num_cpus: int | None = None,
 ) -> Iterator[Any]:
     """Connect to Ray for the block and disconnect after it; yields the ``ray`` module.
@@ -281,15 +325,17 @@ def ray_session(
       servers listening on 127.0.0.1 only and no dashboard;
     - ``address`` (``HOST:PORT`` of ``ray start --head``, or ``auto``): join that cluster;
     - ``listen`` (an address of this machine): start Ray embedded with that node address, so
-      that other machines can join it with ``ray start --address``; its servers then accept
-      connections from the network, without authentication (see docs/distributed.md).
+      that other machines can join it with ``ray start --address``. Ray then binds its servers
+      on every interface, not on ``listen`` alone, so any address but 127.0.0.1 needs
+      ``all_interfaces`` (:func:`check_listen`; see docs/distributed.md).
 
     A Ray already connected in this process (a test's cluster) is used as it is and left
     running.
     """
-    ray = require_ray()
     if address is not None and listen is not None:
         raise CrestrlError("--address joins a running cluster and --listen starts one; give one")
+    check_listen(listen, all_interfaces)
+    ray = require_ray()
     if ray.is_initialized():
         yield ray
         return
@@ -335,22 +381,32 @@ def ray_session(
 
 
 def _tune_trainable(config: dict[str, Any], jobs: dict[str, Job]) -> None:
-    """A Ray Tune function trainable: run the job named by the trial's config."""
+    """A Ray Tune function trainable: run the job named by the trial's config.
+
+    A job's error is reported as text rather than raised, so that Tune writes no pickled
+    error for the driver to load back (:meth:`RayExecutor._run_tune`).
+    """
+    import traceback
+
     from ray import tune
 
-    job = jobs.get(config["key"])
-    if job is None:  # a restored trial whose job is done already (the driver knows)
-        tune.report({"value_json": "null", "node": "", "job_seconds": 0.0})
+    job = jobs[config["key"]]
+    try:
+        value, node, seconds = _call(job, "ray")
+    except Exception as exc:
+        user = isinstance(exc, CrestrlError)
+        text = str(exc) if user else "".join(traceback.format_exception(exc)).rstrip()
+        tune.report({"error": text, "user_error": user, "node": "", "job_seconds": 0.0})
         return
-    value, node, seconds = _call(job, "ray")
     tune.report({"value_json": json.dumps(value), "node": node, "job_seconds": seconds})
 
 
 class RayExecutor(Executor):
-    """Jobs on Ray: Ray Tune trials (independent jobs with ``storage``) or Ray tasks.
+    """Jobs on Ray: Ray Tune trials (independent jobs with ``trials``) or Ray tasks.
 
-    ``address`` / ``listen`` / ``num_cpus``: as :func:`ray_session`, which each :meth:`run`
-    opens (a Ray already connected in this process is used instead).
+    ``address`` / ``listen`` / ``all_interfaces`` / ``num_cpus``: as :func:`ray_session`,
+    which each :meth:`run` opens (a Ray already connected in this process is used instead);
+    they are checked here, before anything runs.
     """
 
     name = "ray"
@@ -360,24 +416,36 @@ class RayExecutor(Executor):
         *,
         address: str | None = None,
         listen: str | None = None,
+        all_interfaces: bool = False,
         num_cpus: int | None = None,
     ) -> None:
+        if address is not None and listen is not None:
+            raise CrestrlError(
+                "--address joins a running cluster and --listen starts one; give one"
+            )
+        check_listen(listen, all_interfaces)
         require_ray()
         self.address, self.listen, self.num_cpus = address, listen, num_cpus
+        self.all_interfaces = all_interfaces
 
     def run(
         self,
         jobs: Sequence[Job],
         on_done: OnDone | None = None,
         *,
-        storage: Path | None = None,
+        trials: bool = False,
     ) -> dict[str, JobResult]:
         order = _check_jobs(jobs)
         if not order:
             return {}
-        with ray_session(address=self.address, listen=self.listen, num_cpus=self.num_cpus):
-            if storage is not None and not any(j.after for j in order):
-                return self._run_tune(order, on_done, storage)
+        with ray_session(
+            address=self.address,
+            listen=self.listen,
+            all_interfaces=self.all_interfaces,
+            num_cpus=self.num_cpus,
+        ):
+            if trials and not any(j.after for j in order):
+                return self._run_tune(order, on_done)
             return self._run_tasks(order, on_done)
 
     def _run_tasks(self, order: list[Job], on_done: OnDone | None) -> dict[str, JobResult]:
@@ -406,9 +474,13 @@ class RayExecutor(Executor):
             raise
         return results
 
-    def _run_tune(
-        self, order: list[Job], on_done: OnDone | None, storage: Path
-    ) -> dict[str, JobResult]:
+    def _run_tune(self, order: list[Job], on_done: OnDone | None) -> dict[str, JobResult]:
+        """The jobs as the trials of a fresh Tuner. Tune keeps its experiment in a private
+        temporary folder, removed afterwards, and is never restored: what a killed run had
+        finished is known from the caller's own records (a sweep's ``trial.json``), so
+        nothing is ever unpickled from an output directory."""
+        import tempfile
+
         from ray import tune
 
         by_key = {j.key: j for j in order}
@@ -416,41 +488,32 @@ class RayExecutor(Executor):
         trainable = tune.with_resources(
             tune.with_parameters(_tune_trainable, jobs=by_key), {"cpu": cpus}
         )
-        storage = Path(os.path.abspath(storage))
         results: dict[str, JobResult] = {}
-        todo = list(by_key)
-        for attempt in range(2):
-            path = storage / f"tune-{attempt}"
-            if tune.Tuner.can_restore(str(path)):
-                # A killed run: Tune runs again only the trials it had not finished.
-                tuner = tune.Tuner.restore(
-                    str(path), trainable=trainable, resume_errored=False, restart_errored=True
-                )
-            else:
-                tuner = tune.Tuner(
-                    trainable,
-                    param_space={"key": tune.grid_search(todo)},
-                    tune_config=tune.TuneConfig(reuse_actors=False),
-                    run_config=tune.RunConfig(name=path.name, storage_path=str(storage), verbose=0),
-                )
+        with tempfile.TemporaryDirectory(prefix="crestrl-tune-") as storage:
+            tuner = tune.Tuner(
+                trainable,
+                param_space={"key": tune.grid_search(list(by_key))},
+                tune_config=tune.TuneConfig(reuse_actors=False),
+                run_config=tune.RunConfig(name="tune", storage_path=storage, verbose=0),
+            )
             grid = tuner.fit()
             for i in range(len(grid)):
                 res = grid[i]
-                if res.error is not None:
+                if res.error is not None:  # the trial's process died: Tune's own error
                     raise res.error
                 key = (res.config or {}).get("key")
                 if key not in by_key or key in results:
                     continue
                 m = res.metrics or {}
+                if "error" in m:
+                    if m.get("user_error"):
+                        raise CrestrlError(str(m["error"]))
+                    raise RuntimeError(f"job {key} failed on Ray:\n{m['error']}")
                 value = json.loads(m["value_json"])
                 results[key] = JobResult(key, value, self.name, m["node"], m["job_seconds"])
                 if on_done is not None:
                     on_done(results[key])
-            todo = [k for k in by_key if k not in results]
-            if not todo:
-                break
-            # The stored experiment was made for other jobs (an earlier run of fewer): the
-            # rest go into a new one.
+        todo = [k for k in by_key if k not in results]
         if todo:
             raise RuntimeError(f"Ray Tune returned no result for {', '.join(todo)}")
         return results
@@ -462,11 +525,12 @@ def make_executor(
     jobs: int | None = None,
     address: str | None = None,
     listen: str | None = None,
+    all_interfaces: bool = False,
     num_cpus: int | None = None,
 ) -> Executor:
     """The executor ``name`` (``local`` or ``ray``); options that do not apply are refused."""
     if name == "local":
-        if address is not None or listen is not None:
+        if address is not None or listen is not None or all_interfaces:
             raise CrestrlError("--address and --listen are options of --executor ray")
         return LocalExecutor(jobs)
     if name == "ray":
@@ -474,5 +538,7 @@ def make_executor(
             raise CrestrlError(
                 "--jobs sets the local pool; Ray runs as many trials as its CPUs allow"
             )
-        return RayExecutor(address=address, listen=listen, num_cpus=num_cpus)
+        return RayExecutor(
+            address=address, listen=listen, all_interfaces=all_interfaces, num_cpus=num_cpus
+        )
     raise CrestrlError(f"--executor {name!r}: expected one of {', '.join(EXECUTORS)}")
