@@ -48,7 +48,7 @@ def environment_info() -> dict[str, str]:
 
 def write_run_metadata(directory: Path, config: Config, **extra: Any) -> None:
     """Write ``config.toml`` (resolved, seed included) and ``run.json``."""
-    atomic.write_text(directory / "config.toml", config.to_toml())
+    atomic.write_text(directory / "config.toml", config.to_toml(), inside=directory)
     atomic.write_json(
         directory / "run.json",
         {
@@ -58,4 +58,5 @@ def write_run_metadata(directory: Path, config: Config, **extra: Any) -> None:
             "environment": environment_info(),
             **extra,
         },
+        inside=directory,
     )

@@ -8,7 +8,11 @@ half written:
   dictionary of arrays).
 - :mod:`crestrl.io.rundir`: :func:`staged_run_dir`, a run directory that appears only when
   the run succeeds, :func:`check_can_write`, its up-front refusal check, and
-  :func:`claim_run_dir`, the lock and the check for writers that work before staging.
+  :func:`claim_run_dir`, the lock and the check for writers that work before staging;
+  ``--force`` replaces only a directory crestrl wrote (its marker file, ``check_replaceable``).
+- :mod:`crestrl.io.paths`: :func:`inside`, a name read from a file (a run key, a manifest's
+  file) checked to be plain and to resolve inside its root, and :func:`write_path`, a path to
+  write inside a run directory with no symbolic link below it.
 - :mod:`crestrl.io.lock`: the one-writer lock of a run directory (``fcntl.flock`` on a file
   beside it), taken by :func:`claim_run_dir` and :func:`staged_run_dir`.
 - :mod:`crestrl.io.manifest`: ``manifest.json``, the size and sha256 of every file of a
@@ -22,6 +26,7 @@ This package depends on nothing else in crestrl except :mod:`crestrl.errors`.
 """
 
 from crestrl.io.atomic import atomic_path, save_npz, write_csv, write_json, write_text
+from crestrl.io.paths import UnsafePathError, inside, write_path
 from crestrl.io.rundir import check_can_write, claim_run_dir, staged_run_dir
 from crestrl.io.trajectory import (
     ARRIVED,
@@ -46,9 +51,11 @@ __all__ = [
     "PLACODE",
     "REMOVED",
     "Trajectory",
+    "UnsafePathError",
     "atomic_path",
     "check_can_write",
     "claim_run_dir",
+    "inside",
     "load_trajectory",
     "save_npz",
     "save_trajectory",
@@ -56,5 +63,6 @@ __all__ = [
     "write_csv",
     "write_extxyz",
     "write_json",
+    "write_path",
     "write_text",
 ]

@@ -19,6 +19,8 @@ from typing import IO, Any
 
 import numpy as np
 
+from crestrl.io.paths import write_path
+
 __all__ = [
     "atomic_path",
     "fsync_dir",
@@ -60,7 +62,7 @@ def fsync_dir(directory: Path) -> None:
 
 
 @contextmanager
-def atomic_path(path: StrPath) -> Iterator[Path]:
+def atomic_path(path: StrPath, *, inside: StrPath | None = None) -> Iterator[Path]:
     """Yield a temporary path to write to; move it onto ``path`` when the block succeeds.
 
     The temporary file lives in the same directory as ``path`` (``os.replace`` is only atomic
@@ -71,8 +73,12 @@ def atomic_path(path: StrPath) -> Iterator[Path]:
     On normal exit the file is fsynced and renamed onto ``path``, replacing any existing file.
     If the block raises, the temporary file is removed, ``path`` is left untouched and the
     exception propagates.
+
+    A symbolic link at ``path`` is replaced, never written through. ``inside``: the directory
+    ``path`` must stay in (a run directory); :func:`crestrl.io.paths.write_path` refuses a link
+    on any part of ``path`` below it before anything is written.
     """
-    final = Path(path)
+    final = Path(path) if inside is None else write_path(inside, path)
     tmp = final.with_name(f".{final.name}.{secrets.token_hex(6)}.tmp")
     try:
         yield tmp
@@ -107,20 +113,27 @@ class _Writes:
         self._fh.flush()
 
 
-def write_stream(path: StrPath, write: Callable[[Any], object]) -> None:
+def write_stream(
+    path: StrPath, write: Callable[[Any], object], *, inside: StrPath | None = None
+) -> None:
     """Write ``path`` atomically by calling ``write(file)`` with a binary file object.
 
     A failed write raises ``OSError`` naming ``path`` (ENOSPC, EROFS, ...), whatever the
     writing library would have made of it.
     """
     final = Path(path)
-    with atomic_path(final) as tmp, open(tmp, "wb") as fh:
+    with atomic_path(final, inside=inside) as tmp, open(tmp, "wb") as fh:
         write(_Writes(fh, final))
 
 
-def write_text(path: StrPath, text: str, *, encoding: str = "utf-8") -> None:
+def write_text(
+    path: StrPath, text: str, *, encoding: str = "utf-8", inside: StrPath | None = None
+) -> None:
     """Write ``text`` to ``path`` atomically; newlines are written as given (no translation)."""
-    with atomic_path(path) as tmp, open(tmp, "w", encoding=encoding, newline="") as fh:
+    with (
+        atomic_path(path, inside=inside) as tmp,
+        open(tmp, "w", encoding=encoding, newline="") as fh,
+    ):
         fh.write(text)
 
 
@@ -135,14 +148,14 @@ def _json_default(obj: object) -> Any:
     raise TypeError(f"Object of type {type(obj).__name__} is not JSON serializable")
 
 
-def write_json(path: StrPath, obj: object) -> None:
+def write_json(path: StrPath, obj: object, *, inside: StrPath | None = None) -> None:
     """Write ``obj`` as JSON (indent 2, keys in insertion order, trailing newline) atomically.
 
     NumPy scalars and arrays are converted to Python numbers and lists. NaN and infinity are
     refused with ``ValueError`` because they are not valid JSON and many readers reject them.
     """
     text = json.dumps(obj, indent=2, sort_keys=False, allow_nan=False, default=_json_default)
-    write_text(path, text + "\n")
+    write_text(path, text + "\n", inside=inside)
 
 
 def write_csv(path: StrPath, header: list[str], rows: Iterable[Sequence[Any]]) -> None:

@@ -6,6 +6,11 @@ included), so a lock is never stale; a lock file left behind by a killed process
 taken over by the next writer. A second process asking for the lock is refused at once with
 :class:`RunDirBusyError` instead of waiting.
 
+The lock file is opened with ``O_NOFOLLOW`` and must be a regular file: a symbolic link or a
+file that is not a crestrl lock (``pid N: note``) at its place is refused in one line and
+left as it is; a crestrl lock left by a killed process is unlinked and made afresh, never
+emptied and rewritten.
+
 The lock file lives beside the run directory rather than in it because the staged writers
 (``simulate``, ``evaluate``, ``demo``) create the directory only when they finish, and
 because a run directory's contents should be the run's results only.
@@ -17,7 +22,10 @@ succeeds and leaves it held until the first holder releases it.
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
+import re
+import stat
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -87,17 +95,45 @@ class RunDirLock:
         os.close(fd)
 
 
+#: What a crestrl lock file holds: ``pid N`` and an optional note (written by :func:`_acquire`).
+_LOCK_TEXT = re.compile(rb"(pid [0-9]+(: [^\n]*)?\n?)?")
+# Never follow a link; O_NONBLOCK: opening a FIFO planted there does not hang.
+_NOFOLLOW = getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0) | os.O_NONBLOCK
+
+
+def _open_lock_file(out: Path, path: Path) -> tuple[int, bool]:
+    """The descriptor of the lock file, created if missing, and whether this call created it.
+
+    Opened with ``O_NOFOLLOW``: a symbolic link at ``path`` is refused, never followed, and so
+    is anything but a regular file.
+    """
+    cannot = f"cannot lock output directory {out}"
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            fd, created = os.open(path, os.O_RDWR | os.O_CREAT | os.O_EXCL | _NOFOLLOW, 0o644), True
+        except FileExistsError:
+            fd, created = os.open(path, os.O_RDWR | _NOFOLLOW), False
+    except OSError as exc:
+        if exc.errno == errno.ELOOP or os.path.islink(path):
+            raise CrestrlError(
+                f"{cannot}: {path} is a symbolic link, not a crestrl lock file; remove it"
+            ) from None
+        raise CrestrlError(f"{cannot}: cannot create {path} ({exc.strerror})") from None
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        os.close(fd)
+        raise CrestrlError(f"{cannot}: {path} is not a regular file, not a crestrl lock file")
+    return fd, created
+
+
 def _acquire(out: Path, path: Path, note: str) -> RunDirLock:
     if fcntl is None:  # pragma: no cover
         return RunDirLock(out, path, None)
     while True:
         try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
-        except OSError as exc:
-            raise CrestrlError(
-                f"cannot lock output directory {out}: cannot create {path} ({exc.strerror})"
-            ) from None
+            fd, created = _open_lock_file(out, path)
+        except FileNotFoundError:  # pragma: no cover - deleted between the two opens
+            continue
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -110,14 +146,27 @@ def _acquire(out: Path, path: Path, note: str) -> RunDirLock:
             os.close(fd)
             raise CrestrlError(f"cannot lock {path} ({exc.strerror})") from None
         try:
-            same = os.stat(path).st_ino == os.fstat(fd).st_ino
+            same = os.stat(path, follow_symlinks=False).st_ino == os.fstat(fd).st_ino
         except FileNotFoundError:
             same = False
         if not same:  # the previous holder deleted this file after we opened it
             os.close(fd)
             continue
+        if not created:
+            # Left by a killed crestrl (its lock died with it), or someone else's file. Never
+            # emptied: ours is unlinked and made afresh, anything else is refused untouched.
+            content = os.pread(fd, 4097, 0)
+            if len(content) > 4096 or not _LOCK_TEXT.fullmatch(content):
+                os.close(fd)
+                raise CrestrlError(
+                    f"cannot lock output directory {out}: {path} exists and is not a crestrl "
+                    "lock file; move it away or choose another --out"
+                )
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(path)
+            os.close(fd)
+            continue
         with contextlib.suppress(OSError):
-            os.ftruncate(fd, 0)
             os.write(fd, f"pid {os.getpid()}{note}\n".encode())
         return RunDirLock(out, path, fd)
 

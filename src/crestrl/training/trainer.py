@@ -57,6 +57,7 @@ from crestrl.envs.task import FeatureGroup
 from crestrl.errors import CrestrlError
 from crestrl.io import atomic
 from crestrl.io.manifest import ManifestError, verify_manifest, write_manifest
+from crestrl.io.paths import refuse_links, write_path
 from crestrl.policies.rules import gradient_directions
 from crestrl.seeding import TRAIN
 from crestrl.training.actors import READ_ERRORS as _READ_ERRORS
@@ -475,12 +476,12 @@ class Trainer:
                 return None
             # purge_step drops events a killed run wrote after its last checkpoint
             self._writer = SummaryWriter(
-                str(self.run_dir / "tb"), purge_step=self.c.env_steps or None
+                str(write_path(self.run_dir, "tb")), purge_step=self.c.env_steps or None
             )
         return self._writer
 
     def _append_csv(self, name: str, header: tuple[str, ...], row: list[Any]) -> None:
-        path = self.run_dir / name
+        path = write_path(self.run_dir, name)
         new = not path.exists()
         with path.open("a", newline="") as fh:
             w = csv.writer(fh)
@@ -606,7 +607,7 @@ class Trainer:
         new one is complete, checkpoint/ becomes checkpoint.prev/ and the new one checkpoint/.
         """
         run = self.run_dir
-        tmp, final, prev = run / STAGING_DIR, run / CHECKPOINT_DIR, run / PREVIOUS_DIR
+        tmp, final, prev = (write_path(run, n) for n in (STAGING_DIR, CHECKPOINT_DIR, PREVIOUS_DIR))
         try:
             if final.exists():
                 shutil.rmtree(prev if self._checkpoint_sound else final, ignore_errors=False)
@@ -686,8 +687,8 @@ class Trainer:
                 )
             # Killed before its first checkpoint: from the start is where it stands.
             print(f"{run} has no checkpoint yet; training it from the beginning", file=sys.stderr)
-            _truncate_csv(run / "progress.csv", 0)
-            _truncate_csv(run / "episodes.csv", 0)
+            _truncate_csv(write_path(run, "progress.csv"), 0)
+            _truncate_csv(write_path(run, "episodes.csv"), 0)
             return
         if problems:
             print(
@@ -764,19 +765,19 @@ class Trainer:
         c.losses.clear()
         for i, key in enumerate(meta["losses"]):
             c.losses[key] = arrays[f"loss.{i}"].tolist()
-        _truncate_csv(self.run_dir / "progress.csv", c.progress_rows)
-        _truncate_csv(self.run_dir / "episodes.csv", c.episode_rows)
+        _truncate_csv(write_path(self.run_dir, "progress.csv"), c.progress_rows)
+        _truncate_csv(write_path(self.run_dir, "episodes.csv"), c.episode_rows)
 
     def save_final(self) -> None:
         """Write ``final/`` (networks only) and ``final/summary.json`` of the training run."""
-        out = self.run_dir / "final"
+        out = write_path(self.run_dir, "final")
         out.mkdir(exist_ok=True)
         for name, agent in self.agents.items():
             # A type driven by the rule has no trained network to export.
             if name in self.learning or name in self.initialised:
-                agent.save(out / f"{name}.pt", include_replay=False)
+                agent.save(write_path(out, f"{name}.pt"), include_replay=False)
         atomic.write_json(
-            out / "training.json",
+            write_path(out, "training.json"),
             {
                 "env_steps": self.c.env_steps,
                 "episodes": self.c.episodes,
@@ -898,6 +899,8 @@ def train_run(
     ``resumed``: called once a checkpoint has been restored, before training goes on.
     """
     if resume:
+        # A run handed over may hold links (final/ -> elsewhere): refused before any write.
+        refuse_links(run_dir, f"cannot resume {run_dir}")
         config = load_config(run_dir / "config.toml")
     trainer = Trainer(config, run_dir, evaluate=evaluate)
     if resume:
