@@ -125,6 +125,12 @@ def test_existing_output_is_not_overwritten(tmp_path):
     code = main(
         ["simulate", "single_leader", "--episodes", "1", "--out", str(out), "--quiet", "--force"]
     )
+    # not crestrl's: --force does not replace it either (tests/cli/test_cli_safety.py)
+    assert code == 2 and (out / "precious.txt").read_text() == "keep"
+    (out / "run.json").write_text('{"environment": {"crestrl": "0"}}')  # an older crestrl run
+    code = main(
+        ["simulate", "single_leader", "--episodes", "1", "--out", str(out), "--quiet", "--force"]
+    )
     assert code == 0 and not (out / "precious.txt").exists()
 
 

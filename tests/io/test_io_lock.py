@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from crestrl.io.lock import RunDirBusyError, hold_lock, lock_path, locked
-from crestrl.io.rundir import claim_run_dir, staged_run_dir
+from crestrl.io.rundir import claim_run_dir, mark_output, staged_run_dir
 
 HOLD = """
 import sys, time
@@ -65,6 +65,10 @@ def test_claim_rechecks_the_output_under_the_lock(tmp_path):
     (out / "keep").write_text("1")
     with pytest.raises(FileExistsError, match="--force"), claim_run_dir(out):
         pass
+    with pytest.raises(FileExistsError, match="not written by crestrl"):
+        with claim_run_dir(out, force=True):
+            pass
+    mark_output(out)
     with claim_run_dir(out, force=True):
         pass
     assert (out / "keep").exists() and not lock_path(out).exists()

@@ -8,6 +8,7 @@ import pytest
 
 from crestrl.errors import CrestrlError, OutputExistsError
 from crestrl.io import check_can_write, staged_run_dir
+from crestrl.io.rundir import MARKER
 
 
 def _snapshot(root: Path) -> dict[str, bytes | None]:
@@ -19,7 +20,9 @@ def _snapshot(root: Path) -> dict[str, bytes | None]:
 
 
 def _make_old_run(out: Path) -> None:
+    """An earlier run's directory, marked as crestrl's (so --force may replace it)."""
     (out / "sub").mkdir(parents=True)
+    (out / MARKER).write_text("crestrl\n")
     (out / "metrics.json").write_text('{"old": true}\n')
     (out / "sub" / "traj.npz").write_bytes(b"\x00\x01old")
 
@@ -83,16 +86,16 @@ def test_force_replaces_old_dir(tmp_path: Path) -> None:
         # The old results stay in place while the run is working.
         assert (out / "metrics.json").exists()
         (stage / "result.txt").write_text("new")
-    assert _snapshot(out) == {"result.txt": b"new"}
+    assert _snapshot(out) == {MARKER: _snapshot(out)[MARKER], "result.txt": b"new"}
     assert [p.name for p in tmp_path.iterdir()] == ["run"]  # backup deleted
 
 
-def test_force_replaces_file(tmp_path: Path) -> None:
+def test_force_does_not_replace_a_file(tmp_path: Path) -> None:
     out = tmp_path / "run"
     out.write_text("old file")
-    with staged_run_dir(str(out), force=True) as stage:
-        (stage / "result.txt").write_text("new")
-    assert _snapshot(out) == {"result.txt": b"new"}
+    with pytest.raises(OutputExistsError, match="is a file"), staged_run_dir(str(out), force=True):
+        pass
+    assert out.read_text() == "old file"
     assert [p.name for p in tmp_path.iterdir()] == ["run"]
 
 
@@ -101,7 +104,7 @@ def test_empty_dir_is_replaced_without_force(tmp_path: Path) -> None:
     out.mkdir()
     with staged_run_dir(out) as stage:
         (stage / "result.txt").write_text("new")
-    assert _snapshot(out) == {"result.txt": b"new"}
+    assert sorted(_snapshot(out)) == [MARKER, "result.txt"]
     assert [p.name for p in tmp_path.iterdir()] == ["run"]
 
 

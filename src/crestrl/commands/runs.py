@@ -17,7 +17,7 @@ from crestrl.config import Config
 from crestrl.experiments.metadata import write_run_metadata
 from crestrl.experiments.simulate import EpisodeResult, simulate
 from crestrl.io import atomic
-from crestrl.io.rundir import claim_run_dir, staged_run_dir
+from crestrl.io.rundir import claim_run_dir, mark_output, remove_output, staged_run_dir
 from crestrl.io.trajectory import Trajectory, save_npz, write_extxyz
 from crestrl.policies import make_policy
 
@@ -316,8 +316,6 @@ def _train_command(
     existing: bool,
     shown_as: Path | None,
 ) -> int:
-    import shutil
-
     from crestrl.config import load_config
     from crestrl.errors import CrestrlError
     from crestrl.experiments.evaluate import quick_evaluation
@@ -329,9 +327,10 @@ def _train_command(
         config = load_config(out / "config.toml")
     elif not existing:
         assert config is not None
-        if out.exists() and force:
-            shutil.rmtree(out) if out.is_dir() else out.unlink()
+        if force:
+            remove_output(out)  # only what crestrl wrote (checked again under the lock)
         out.mkdir(parents=True, exist_ok=True)
+        mark_output(out)
         write_run_metadata(out, config, command=command, kind="train")
     assert config is not None
     tc = config.train
@@ -493,8 +492,6 @@ def distributed_train_command(
     command: list[str] | None = None,
 ) -> int:
     """``crestrl train --rollout-workers N``: the learner here, N rollout actors on Ray."""
-    import shutil
-
     from crestrl.experiments.evaluate import quick_evaluation
     from crestrl.experiments.executors import available_cpus, ray_session
     from crestrl.training.rollouts import train_distributed, worker_cpus
@@ -510,9 +507,10 @@ def distributed_train_command(
             raise CrestrlError(
                 f"--rollout-workers {workers} need {need} CPUs; the Ray cluster has {have}"
             )
-        if out.exists() and force:
-            shutil.rmtree(out) if out.is_dir() else out.unlink()
+        if force:
+            remove_output(out)  # only what crestrl wrote (checked again under the lock)
         out.mkdir(parents=True, exist_ok=True)
+        mark_output(out)
         write_run_metadata(
             out,
             config,

@@ -24,7 +24,6 @@ import itertools
 import json
 import math
 import os
-import shutil
 import time
 import tomllib
 from collections.abc import Callable, Sequence
@@ -574,12 +573,14 @@ def run_sweep(
     each run finishes. Holds DIR's lock for the whole sweep.
     """
     from crestrl.io.lock import locked
+    from crestrl.io.rundir import mark_output, remove_output
 
     trials = plan_sweep(spec)
     with locked(out, note="crestrl sweep"):
-        if force and os.path.lexists(out):  # start over: nothing of DIR is kept
-            shutil.rmtree(out) if out.is_dir() and not out.is_symlink() else out.unlink()
+        if force:  # start over: nothing of DIR is kept, if crestrl wrote it
+            remove_output(out)
         (out / RUNS_DIR).mkdir(parents=True, exist_ok=True)
+        mark_output(out)
         atomic.write_json(out / SPEC_FILE, spec.to_json())
         runs = {t.name: out / RUNS_DIR / t.name for t in trials}
         todo = [t for t in trials if not trial_finished(runs[t.name])]

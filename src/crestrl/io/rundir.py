@@ -7,11 +7,17 @@ earlier run at the same path.
 
 A process writing a run directory holds its lock (:mod:`crestrl.io.lock`) from before the
 work starts until the directory is in place, so a second writer is refused at once.
+
+``--force`` replaces only what crestrl wrote (:func:`check_replaceable`): a directory holding
+the marker file :data:`MARKER`, which every staged run directory gets, or one of the records
+crestrl wrote at the top of its outputs before the marker existed (:data:`RECORDS`); an empty
+directory; never the current directory, one of its parents or the home directory.
 """
 
 from __future__ import annotations
 
 import atexit
+import json
 import os
 import secrets
 import shutil
@@ -22,12 +28,120 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from crestrl.errors import CrestrlError, OutputExistsError
-from crestrl.io.atomic import fsync_dir
+from crestrl.io.atomic import fsync_dir, write_text
 from crestrl.io.lock import hold_lock, locked, release_lock
 
-__all__ = ["check_can_write", "check_writable", "claim_run_dir", "staged_run_dir"]
+__all__ = [
+    "MARKER",
+    "RECORDS",
+    "check_can_write",
+    "check_replaceable",
+    "check_writable",
+    "claim_run_dir",
+    "is_crestrl_output",
+    "mark_output",
+    "remove_output",
+    "staged_run_dir",
+]
 
 StrPath = str | os.PathLike[str]
+
+#: The marker file of a directory crestrl made; ``--force`` replaces only such directories.
+MARKER = ".crestrl"
+_MARKER_TEXT = "written by crestrl: `--force` may replace this directory\n"
+#: Records at the top of the outputs crestrl wrote before :data:`MARKER` existed (runs,
+#: sweeps, reproduce reports, pretrained sets, benchmarks, evaluations), each with a key its
+#: JSON object always holds; such a directory counts as crestrl's too.
+RECORDS = {
+    "run.json": "environment",
+    "sweep.json": "base_config",
+    "report.json": "claims",
+    "pretrained.json": "kind",
+    "bench.json": "level",
+    "summary.json": "actor",
+}
+
+
+def mark_output(directory: StrPath) -> None:
+    """Write :data:`MARKER` into ``directory``: crestrl made it, ``--force`` may replace it."""
+    write_text(Path(directory) / MARKER, _MARKER_TEXT, inside=directory)
+
+
+def _is_record(path: Path, key: str) -> bool:
+    if path.is_symlink() or not path.is_file() or path.stat().st_size > 64 << 20:
+        return False
+    try:
+        data = json.loads(path.read_bytes())
+    except (OSError, ValueError):
+        return False
+    return isinstance(data, dict) and key in data
+
+
+def is_crestrl_output(directory: StrPath) -> bool:
+    """Whether ``directory`` holds :data:`MARKER` or one of the :data:`RECORDS` (a real file)."""
+    d = Path(directory)
+    marker = d / MARKER
+    if marker.is_file() and not marker.is_symlink():
+        return True
+    return any(_is_record(d / name, key) for name, key in RECORDS.items())
+
+
+def _protected(out: Path) -> str | None:
+    """Why ``out`` may never be replaced (the current directory, a parent, home), or None."""
+    real = Path(os.path.realpath(out))
+    try:
+        cwd = Path(os.path.realpath(os.getcwd()))
+    except OSError:  # the current directory was deleted: nothing of it to protect
+        cwd = None
+    if cwd is not None and real == cwd:
+        return "is the current directory"
+    if cwd is not None and real in cwd.parents:
+        return "contains the current directory"
+    if real == Path(os.path.realpath(Path.home())):
+        return "is the home directory"
+    return None
+
+
+def check_replaceable(out: StrPath) -> None:
+    """Raise :class:`~crestrl.errors.OutputExistsError` unless ``--force`` may replace ``out``.
+
+    Allowed: nothing there, an empty directory, or a directory crestrl wrote
+    (:func:`is_crestrl_output`). Refused, in one line: the current directory, one of its
+    parents or the home directory (always), a file, a symbolic link, any other directory.
+    """
+    path = Path(out)
+    if not os.path.lexists(path):
+        return
+    why = _protected(path)
+    if why is not None:
+        raise OutputExistsError(
+            f"output directory {out} {why}; crestrl never replaces it, its parents or the home "
+            "directory: choose another --out"
+        )
+    if path.is_symlink():
+        raise OutputExistsError(
+            f"output path {out} is a symbolic link; --force replaces only directories crestrl "
+            "wrote: choose another --out"
+        )
+    if not path.is_dir():
+        raise OutputExistsError(
+            f"output path {out} is a file, not a directory crestrl wrote; --force does not "
+            "replace it: choose another --out"
+        )
+    if _refusal(path) is not None and not is_crestrl_output(path):
+        raise OutputExistsError(
+            f"output directory {out} was not written by crestrl (no {MARKER} or crestrl record "
+            f"such as run.json in it); --force replaces only crestrl's outputs: choose another "
+            "--out or remove it yourself"
+        )
+
+
+def remove_output(out: StrPath) -> None:
+    """Delete ``out`` for ``--force``, once :func:`check_replaceable` allows it."""
+    check_replaceable(out)
+    path = Path(out)
+    if path.is_dir():
+        shutil.rmtree(path)
 
 
 def _refusal(out: Path) -> str | None:
@@ -46,8 +160,10 @@ def _refusal(out: Path) -> str | None:
 def check_can_write(out: StrPath, force: bool = False, *, hold: bool = False) -> None:
     """Raise :class:`~crestrl.errors.OutputExistsError` if a run may not write to ``out``.
 
-    ``out`` may be written if it does not exist, is an empty directory, or ``force`` is true.
-    Nothing is created or changed on disk, so a CLI can call this before starting long work.
+    ``out`` may be written if it does not exist, is an empty directory, or ``force`` is true
+    and :func:`check_replaceable` allows it; never the current directory, one of its parents
+    or the home directory. Nothing is created or changed on disk, so a CLI can call this
+    before starting long work.
 
     ``hold``: first take the lock of ``out`` (creating its lock file beside it) and keep it
     until :func:`staged_run_dir` of ``out`` finishes or the process exits; raises
@@ -57,6 +173,8 @@ def check_can_write(out: StrPath, force: bool = False, *, hold: bool = False) ->
         lock = hold_lock(out)
         if lock is not None:
             atexit.register(lock.release)  # deletes the lock file unless released before
+    if force or (os.path.lexists(out) and _protected(Path(out)) is not None):
+        check_replaceable(out)
     if force:
         return
     reason = _refusal(Path(out))
@@ -124,14 +242,16 @@ def _remove(path: Path) -> None:
 def _commit(staging: Path, target: Path, force: bool) -> None:
     """Move ``staging`` onto ``target``, replacing an existing ``target`` (checked by caller)."""
     if os.path.lexists(target):
-        if not force:
-            # Something appeared at target while the run was working. Keep the results in the
-            # staging directory rather than deleting hours of work.
-            reason = _refusal(target)
-            if reason is not None:
-                raise OutputExistsError(
-                    f"{reason} (it appeared during the run); the results were kept in {staging}"
-                )
+        # Something may have appeared at target while the run was working (or, with force,
+        # changed into something crestrl may not replace). Keep the results in the staging
+        # directory rather than deleting hours of work.
+        try:
+            if force or _protected(target) is not None:
+                check_replaceable(target)
+            elif (reason := _refusal(target)) is not None:
+                raise OutputExistsError(f"{reason} (it appeared during the run)")
+        except OutputExistsError as exc:
+            raise OutputExistsError(f"{exc}; the results were kept in {staging}") from None
         # Two renames: POSIX cannot rename a directory onto a non-empty one, and Windows onto
         # any existing one. Between them target briefly does not exist, but it is never partial.
         backup = _free_sibling_name(target, "old")
@@ -198,6 +318,7 @@ def _staged(given: Path, force: bool) -> Iterator[Path]:
     staging = _new_sibling_dir(target, "staging")
     try:
         yield staging
+        mark_output(staging)  # written last: the block may want its directory empty
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise

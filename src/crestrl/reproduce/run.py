@@ -21,7 +21,8 @@ from crestrl.config import Config, load_config
 from crestrl.errors import ConfigError, CrestrlError
 from crestrl.experiments.simulate import SimulationResult
 from crestrl.io import atomic
-from crestrl.io.rundir import check_can_write
+from crestrl.io.paths import refuse_links
+from crestrl.io.rundir import check_can_write, mark_output
 from crestrl.reproduce import claims as cl
 from crestrl.reproduce.cases import (
     CONTACT_FACTOR,
@@ -421,7 +422,10 @@ def reproduce(
     else:
         seeds = training_seeds(seed, train_seeds or BUDGETS[budget].train_seeds)
     check_can_write(out, force=force, hold=True)  # out stays locked until the process exits
+    if out.is_dir():  # an earlier output, written into again: no link may lead elsewhere
+        refuse_links(out, f"cannot write into {out}")
     out.mkdir(parents=True, exist_ok=True)
+    mark_output(out)
     b = BUDGETS[budget]
     t0 = time.perf_counter()
     notes: list[str] = []
