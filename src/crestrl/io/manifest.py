@@ -17,6 +17,7 @@ from typing import Any
 
 from crestrl.errors import CrestrlError
 from crestrl.io import atomic
+from crestrl.io.paths import UnsafePathError, inside
 
 __all__ = ["MANIFEST", "ManifestError", "file_sha256", "verify_manifest", "write_manifest"]
 
@@ -46,7 +47,7 @@ def write_manifest(directory: Path, *, kind: str, version: int, **meta: Any) -> 
             continue
         files[path.name] = {"bytes": path.stat().st_size, "sha256": file_sha256(path)}
     manifest = {"kind": kind, "format": version, **meta, "files": files}
-    atomic.write_json(directory / MANIFEST, manifest)
+    atomic.write_json(directory / MANIFEST, manifest, inside=directory)
     atomic.fsync_dir(directory)
     return manifest
 
@@ -81,8 +82,12 @@ def verify_manifest(
         if name not in files:
             raise ManifestError(f"{path} does not list {name}")
     for name, entry in files.items():
-        file = directory / name
-        if os.path.basename(name) != name or name in ("", ".", ".."):
+        # A plain file name (the fixed pattern of crestrl.io.paths), resolving inside directory.
+        try:
+            file = inside(directory, name, what=f"{path}: file")
+        except UnsafePathError as exc:
+            raise ManifestError(str(exc)) from None
+        if os.path.basename(name) != name:
             raise ManifestError(f"{path} lists {name!r}, which is not a file of {directory}")
         if not isinstance(entry, dict):
             raise ManifestError(f"{path}: the entry of {name} is not an object")

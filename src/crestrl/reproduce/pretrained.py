@@ -16,6 +16,7 @@ shipped with the package lives in ``crestrl/pretrained/agents`` (see
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,6 +25,7 @@ from typing import Any
 from crestrl.errors import ConfigError, CrestrlError
 from crestrl.io import atomic
 from crestrl.io.manifest import MANIFEST, ManifestError, file_sha256, verify_manifest
+from crestrl.io.paths import UnsafePathError, inside
 from crestrl.io.rundir import staged_run_dir
 from crestrl.reproduce.planning import STAGES
 from crestrl.reproduce.report import verdicts
@@ -90,6 +92,20 @@ class PretrainedSet:
         return f"pretrained:{path.relative_to(self.root).as_posix()}"
 
 
+#: A run key: PREFIX/STAGE (``seed0/single_leader``, ``budget2x/leaders_coa``).
+_KEY = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.-]*/[A-Za-z0-9_][A-Za-z0-9_.-]*")
+
+
+def _key(key: object, what: str) -> str:
+    """``key`` once it is a run key PREFIX/STAGE of plain names, else a one-line error."""
+    if not isinstance(key, str) or not _KEY.fullmatch(key):
+        raise UnsafePathError(
+            f"{what} key {key!r} is not PREFIX/STAGE of plain names (letters, digits, '_', '.' "
+            "and '-'; no absolute path, no '..')"
+        )
+    return key
+
+
 def _refuse(path: Path, why: str) -> CrestrlError:
     if path.resolve() == PACKAGE_SET:
         return CrestrlError(
@@ -109,8 +125,15 @@ def load_set(path: Path, label: str | None = None) -> PretrainedSet:
         meta = json.loads(index.read_bytes())
         if meta.get("kind") != SET_KIND or meta.get("format") != SET_FORMAT:
             raise ValueError(f"kind {meta.get('kind')!r}, format {meta.get('format')!r}")
-        runs = {str(k): path / str(v) for k, v in meta["runs"].items()}
-        sums = {str(k): str(v) for k, v in meta["manifests"].items()}
+        # Keys and directories as the fixed pattern allows, inside the set (crestrl.io.paths).
+        runs = {
+            _key(k, f"{index}: run"): inside(path, v, what=f"{index}: run {k!r} lies in")
+            for k, v in meta["runs"].items()
+        }
+        sums = {
+            inside(path, k, what=f"{index}: manifest of").relative_to(path).as_posix(): str(v)
+            for k, v in meta["manifests"].items()
+        }
         train_seeds = tuple(int(s) for s in meta["train_seeds"])
         budget, seed = str(meta["budget"]), int(meta["seed"])
         source = meta.get("source")
@@ -120,6 +143,8 @@ def load_set(path: Path, label: str | None = None) -> PretrainedSet:
                 "seed": int(source["seed"]),
                 "verdicts": {str(k): dict(v) for k, v in source["verdicts"].items()},
             }
+    except UnsafePathError:
+        raise
     except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
         raise CrestrlError(f"{index} is not a readable pretrained index ({exc})") from None
     for name, digest in sums.items():
@@ -164,6 +189,8 @@ def export_set(source: Path, dest: Path, *, force: bool = False) -> PretrainedSe
         raise CrestrlError(f"{source} trained no runs (it was a --rule-only run)")
     where: dict[Path, str] = {}
     runs: dict[str, str] = {}
+    for key in named:
+        _key(key, f"{report_path}: run")  # every key before anything is read or written
     for key, rel in named.items():
         run = (source / rel).resolve()
         if not (run / "config.toml").is_file():
@@ -177,7 +204,9 @@ def export_set(source: Path, dest: Path, *, force: bool = False) -> PretrainedSe
             init = STAGES[name].init if name in STAGES else None
             init_key = runs.get(f"{prefix}/{init}", "") if init else ""
             export_actors(
-                next(r for r, k in where.items() if k == key), stage / key, init_from=init_key
+                next(r for r, k in where.items() if k == key),
+                inside(stage, key, what=f"{report_path}: run key"),
+                init_from=init_key,
             )
         sums = {k: file_sha256(stage / k / MANIFEST) for k in sorted(set(runs.values()))}
         atomic.write_json(
