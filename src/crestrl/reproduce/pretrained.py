@@ -127,7 +127,7 @@ def load_set(path: Path, label: str | None = None) -> PretrainedSet:
             raise ValueError(f"kind {meta.get('kind')!r}, format {meta.get('format')!r}")
         # Keys and directories as the fixed pattern allows, inside the set (crestrl.io.paths).
         runs = {
-            _key(k, f"{index}: run"): inside(path, v, what=f"{index}: run {k!r} lies in")
+            _key(k, f"{index}: run"): inside(path, v, what=f"{index}: run {k!r} directory")
             for k, v in meta["runs"].items()
         }
         sums = {
