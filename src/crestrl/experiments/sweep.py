@@ -25,7 +25,6 @@ import json
 import math
 import os
 import re
-import shutil
 import time
 import tomllib
 from collections.abc import Callable, Sequence
@@ -653,11 +652,12 @@ def run_sweep(
     each run finishes. Holds DIR's lock for the whole sweep.
     """
     from crestrl.io.lock import locked
+    from crestrl.io.rundir import mark_output, remove_output
 
     trials = plan_sweep(spec)
     with locked(out, note="crestrl sweep"):
-        if force and os.path.lexists(out):  # start over: nothing of DIR is kept
-            shutil.rmtree(out) if out.is_dir() and not out.is_symlink() else out.unlink()
+        if force:  # start over: nothing of DIR is kept, if crestrl wrote it
+            remove_output(out)
         # the runs and their records checked before anything is written
         runs = {t.name: run_path(out, t.name) for t in trials}
         finished = {
@@ -665,6 +665,7 @@ def run_sweep(
         }
         todo = [t for t in trials if t.name not in finished]
         (out / RUNS_DIR).mkdir(parents=True, exist_ok=True)
+        mark_output(out)
         atomic.write_json(out / SPEC_FILE, spec.to_json())
         skipped = len(trials) - len(todo)
         if on_start is not None:
