@@ -272,7 +272,8 @@ def test_kernel_ignores_what_the_scratch_held_before(dtype: type[np.floating]) -
             boundary = "absorbing" if absorbing else "zero_flux"
             ref = diffuse_reference(C, held, 1.0, 0.2, 0.0, boundary, substeps)
             scratch = np.full(need, np.nan, dtype=dtype)
-            kernels._run(C, nodes, count, 1.0, 0.2, 0.0, absorbing, substeps, scratch)
+            values = np.ones(count, dtype=dtype)
+            kernels._run(C, nodes, values, count, 0.2, 0.0, absorbing, substeps, scratch)
             assert np.isfinite(C).all()
             assert np.abs(C.astype(np.float64) - ref).max() <= (
                 1e-12 if dtype == np.float64 else 1e-5
@@ -322,7 +323,7 @@ def test_diffuse_sources_equals_one_call_of_diffuse_per_job(
     numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
     try:
         fk.diffuse_sources(
-            shared, leaders, own, stack, jobs, 1.0, R, decay_dt, boundary == "absorbing", 37
+            shared, leaders, own, stack, jobs, np.ones(S), R, decay_dt, boundary == "absorbing", 37
         )
     finally:
         numba.set_num_threads(before)
@@ -351,3 +352,41 @@ def test_diffuse_sources_refuses_jobs_outside_its_arrays() -> None:
                 False,
                 1,
             )
+
+
+def test_diffuse_sources_with_per_source_values_equals_the_reference() -> None:
+    # Sources of different values, two of them overlapping (the node they share keeps the
+    # larger value) and one of value 0 (it holds nothing): compiled = reference.
+    from crestrl.fields import kernels as fk
+    from crestrl.fields.diffusion import held_values
+
+    rng = np.random.default_rng(8)
+    centres = _centres(rng, 5)
+    centres[1] = centres[0] + (0.3, 0.0)  # disks of radius 0.25 share nodes
+    table = GRID.source_table(centres, RADIUS)
+    values = np.array([0.4, 1.0, 0.0, 0.7, 0.4])
+    own = rng.random((1, 2, N, N))
+    shared = np.zeros((1, N, N))
+    jobs = np.array(
+        [(fk.OWN, 0, 0, 0, 3, 5), (fk.OWN, 0, 0, 1, -1, 5), (fk.SHARED, 0, 0, 0, -1, 2)],
+        dtype=np.int64,
+    )
+    want = []
+    for kind, _, _, slot, exclude, stop in jobs:
+        keep = [s for s in range(stop) if s != exclude]
+        nodes, vals = held_values(table[keep], values[keep])
+        start = own[0, slot] if kind == fk.OWN else shared[0]
+        want.append(diffuse_reference(start, nodes, vals, R, 0.0, "zero_flux", 23))
+    assert set(held_values(table[:2], values[:2])[1]) == {0.4, 1.0}
+    fk.diffuse_sources(shared, own[:0, 0], own, table[None], jobs, values, R, 0.0, False, 23)
+    for got, ref in zip((own[0, 0], own[0, 1], shared[0]), want, strict=True):
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12)
+    # The value-0 source holds nothing: the same as a source without nodes.
+    empty = table.copy()
+    empty[2] = -1
+    again = np.zeros((1, N, N))
+    jobs0 = np.array([(fk.SHARED, 0, 0, 0, -1, 5)], dtype=np.int64)
+    fk.diffuse_sources(again, own[:0, 0], own[:0], table[None], jobs0, values, R, 0.0, False, 9)
+    plain = np.zeros((1, N, N))
+    fk.diffuse_sources(plain, own[:0, 0], own[:0], empty[None], jobs0, values, R, 0.0, False, 9)
+    np.testing.assert_array_equal(again, plain)

@@ -266,3 +266,76 @@ def test_schemes_follow_the_heat_kernel(half: int) -> None:
         errors.append(err)
     assert errors[1] < errors[0] < 0.05, errors
     assert errors[1] < 0.01, errors
+
+
+@pytest.mark.parametrize("half", [0, 4])
+def test_compiled_nested_step_with_per_cell_values_equals_reference(half: int) -> None:
+    # Overlapping disks of different values and a cell of value 0 (it holds nothing).
+    pos, mask = _cluster()
+    values = np.array([1.0, 0.5, 0.5, 0.0, 1.0, 0.25, 0.5, 1.0])
+    cg = Grid(10.0, 0.25)
+    size = 2 * half + 1 if half else 0
+    rng = np.random.default_rng(5)
+    coarse = rng.random((1, 8, cg.n, cg.n))
+    window = rng.random((1, 8, size, size))
+    origin = np.full((1, 8, 2), -1, dtype=np.int64)
+    kw = _kw(0.25, 8, 50)
+    want = {}
+    for f in range(8):
+        src, val = pos[0][mask[f]], values[mask[f]]
+        c, w, o = coarse[0, f], window[0, f], (-1, -1)
+        for _ in range(2):
+            if half:
+                c, w, o = ne.nested_step_reference(
+                    c,
+                    w,
+                    o,
+                    pos[0, f],
+                    src,
+                    grid=GRID,
+                    coarse_grid=cg,
+                    radius=RADIUS,
+                    value=val,
+                    boundary="zero_flux",
+                    **kw,
+                )
+            else:
+                c = ne.coarse_step_reference(
+                    c,
+                    src,
+                    coarse_grid=cg,
+                    radius=RADIUS,
+                    value=val,
+                    r=kw["r_coarse"],
+                    decay_dt=0.0,
+                    boundary="zero_flux",
+                    substeps=8,
+                )
+        want[f] = (c, w)
+    for _ in range(2):
+        nk.advance_nested(
+            pos,
+            np.ones((1, 8), bool),
+            np.ones((1, 8), bool),
+            mask,
+            coarse,
+            window,
+            origin,
+            n=N,
+            spacing=GRID.spacing,
+            coarse_spacing=0.25,
+            radius=RADIUS,
+            value=values,
+            absorbing=False,
+            **kw,
+        )
+    for f, (c, w) in want.items():
+        np.testing.assert_allclose(coarse[0, f], c, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(window[0, f], w, rtol=0, atol=1e-12)
+    # A node two disks cover is held toward the larger w v; a value-0 disk holds nothing.
+    nodes, w, v = ne.coverage_holds(
+        cg, [(5.0, 5.0), (5.1, 5.0), (7.0, 7.0)], RADIUS, [0.25, 1.0, 0.0]
+    )
+    ref_nodes, _ = ne.coverage_weights(cg, [(5.1, 5.0)], RADIUS)
+    assert set(ref_nodes.tolist()) <= set(nodes.tolist())
+    assert v.max() == 1.0 and not set(ne.coverage_weights(cg, [(7.0, 7.0)], RADIUS)[0]) & set(nodes)

@@ -15,7 +15,8 @@ Boundaries:
     ``"absorbing"``: the wall nodes are set to 0 after every update (a perfect sink).
 
 Sources are disks whose covered nodes are *held* at a value ``C0``: they are reset before the
-first substep and after every substep, and a held node wins over an absorbing wall.
+first substep and after every substep, and a held node wins over an absorbing wall. Sources may
+hold different values (:func:`held_values`): a node two disks cover keeps the larger one.
 
 The compiled kernels in :mod:`crestrl.fields.kernels` reproduce these functions to rounding.
 """
@@ -36,6 +37,7 @@ __all__ = [
     "check_stability",
     "diffuse_reference",
     "ftcs_step_reference",
+    "held_values",
     "stability_number",
 ]
 
@@ -130,10 +132,31 @@ def ftcs_step_reference(
     return new
 
 
+def held_values(
+    table: npt.ArrayLike, values: npt.ArrayLike
+) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]:
+    """Held nodes of several sources and the value each is held at: ``(nodes, node_values)``.
+
+    ``table`` is ``(S, K)`` (rows of :meth:`crestrl.fields.Grid.source_table`, ``-1`` padded),
+    ``values`` ``(S,)``; a source of value 0 or less holds nothing (it secretes nothing; it is
+    no sink), and a node two sources cover keeps the larger value.
+    """
+    rows = np.asarray(table, dtype=np.int64)
+    vals = np.broadcast_to(np.asarray(values, dtype=np.float64), rows.shape[:1])
+    best: dict[int, float] = {}
+    for row, v in zip(rows, vals, strict=True):
+        if v <= 0:
+            continue
+        for node in row[row >= 0].tolist():
+            best[node] = max(best.get(node, v), v)
+    nodes = np.array(sorted(best), dtype=np.int64)
+    return nodes, np.array([best[k] for k in nodes.tolist()], dtype=np.float64)
+
+
 def diffuse_reference(
     C: npt.NDArray[Any],
     held: npt.ArrayLike,
-    value: float,
+    value: float | npt.ArrayLike,
     r: float,
     decay_dt: float,
     boundary: str,
@@ -145,7 +168,8 @@ def diffuse_reference(
         C: field ``C[iy, ix]`` of shape ``(n, n)``; not modified.
         held: ``(K,)`` flat indices ``iy * n + ix`` of held nodes; ``-1`` entries are padding
             and ignored; may be empty.
-        value: concentration C0 imposed on the held nodes.
+        value: concentration C0 imposed on the held nodes, or one value per entry of
+            ``held`` (see :func:`held_values`).
         r: ``D dt / dx^2``.
         decay_dt: ``k dt`` of the linear decay.
         boundary: ``"zero_flux"`` or ``"absorbing"``.
@@ -156,12 +180,13 @@ def diffuse_reference(
     """
     check_boundary(boundary)
     nodes = np.asarray(held, dtype=np.int64).reshape(-1)
+    vals = np.broadcast_to(np.asarray(value, dtype=np.float64), nodes.shape)[nodes >= 0]
     nodes = nodes[nodes >= 0]
     out = np.array(C, copy=True)
     if not np.issubdtype(out.dtype, np.floating):
         out = out.astype(np.float64)
-    out.flat[nodes] = value
+    out.flat[nodes] = vals
     for _ in range(int(substeps)):
         out = ftcs_step_reference(out, r, decay_dt, boundary)
-        out.flat[nodes] = value
+        out.flat[nodes] = vals
     return out

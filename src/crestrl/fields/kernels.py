@@ -126,9 +126,10 @@ def _held_nodes(held: Array, ny: int, nx: int, p: int, lo: int, out: Array) -> i
 
 
 @njit(cache=True, inline="always")
-def _hold(buf: Array, nodes: Array, count: int, value: Any) -> None:
+def _hold(buf: Array, nodes: Array, values: Array, count: int) -> None:
+    """Hold ``nodes[j]`` at ``values[j]``; a node listed twice keeps its last value."""
     for j in range(count):
-        buf[nodes[j]] = value
+        buf[nodes[j]] = values[j]
 
 
 @njit(cache=True, inline="always")
@@ -285,8 +286,8 @@ def source_tables(positions: Array, secreting: Array, radius: float, n: int, h: 
 def _run(
     C: Array,
     nodes: Array,
+    values: Array,
     count: int,
-    value: float,
     r: float,
     decay_dt: float,
     absorbing: bool,
@@ -295,22 +296,22 @@ def _run(
 ) -> None:
     """``substeps`` substeps on ``C`` through the padded scratch (see the module docstring).
 
-    ``nodes[:count]`` are held nodes as scratch indices (from :func:`_held_nodes`);
-    ``scratch`` is a 1-D array of ``C``'s dtype with at least ``_layout(...)[3]`` entries.
+    ``nodes[:count]`` are held nodes as scratch indices (from :func:`_held_nodes`), held at
+    ``values[:count]`` (``C``'s dtype); ``scratch`` is a 1-D array of ``C``'s dtype with at
+    least ``_layout(...)[3]`` entries.
     """
     ny, nx = C.shape
     # Scalars in the field's dtype: a float64 r would silently promote float32 arithmetic.
-    coef = np.empty(3, dtype=C.dtype)
+    coef = np.empty(2, dtype=C.dtype)
     coef[0] = r
     coef[1] = 1.0 - 4.0 * r - decay_dt
-    coef[2] = value
-    rr, aa, val = coef[0], coef[1], coef[2]
+    rr, aa = coef[0], coef[1]
     zero = aa - aa
     p, lo, span, _ = _layout(ny, nx, C.itemsize)
     size = (ny + 2) * p + 2 * (_ALIGN // C.itemsize)
     A, B = _buffers(scratch, span, size)
     _load(C, A, B, p, lo, zero)
-    _hold(A, nodes, count, val)
+    _hold(A, nodes, values, count)
     for it in range(substeps):
         # Double buffering: even substeps go A -> B, odd ones B -> A.
         if it % 2 == 0:
@@ -318,13 +319,13 @@ def _run(
             _stencil(A, B, ny, p, lo, rr, aa)
             if absorbing:
                 _absorb(B, ny, nx, p, lo, zero)
-            _hold(B, nodes, count, val)
+            _hold(B, nodes, values, count)
         else:
             _fill_ghosts(B, ny, nx, p, lo)
             _stencil(B, A, ny, p, lo, rr, aa)
             if absorbing:
                 _absorb(A, ny, nx, p, lo, zero)
-            _hold(A, nodes, count, val)
+            _hold(A, nodes, values, count)
     _store(C, B if substeps % 2 == 1 else A, p, lo)
 
 
@@ -374,7 +375,8 @@ def diffuse(
     p, lo, _, need = _layout(ny, nx, C.itemsize)
     nodes = np.empty(held.shape[0], dtype=np.uint64)
     count = _held_nodes(held, ny, nx, p, lo, nodes)
-    _run(C, nodes, count, value, r, decay_dt, absorbing, substeps, np.empty(need, C.dtype))
+    values = np.full(count, value, dtype=C.dtype)
+    _run(C, nodes, values, count, r, decay_dt, absorbing, substeps, np.empty(need, C.dtype))
 
 
 @njit(cache=True, parallel=True)
@@ -402,6 +404,7 @@ def _diffuse_others_nb(
     scratch = np.empty((chunks, need), dtype=fields.dtype)
     nodes = np.empty((chunks, S * K), dtype=np.uint64)
     held = np.empty((chunks, S * K), dtype=np.int64)
+    values = np.full(S * K, value, dtype=fields.dtype)
     for c in prange(chunks):
         for f in range(c, F, chunks):
             m = 0
@@ -411,7 +414,7 @@ def _diffuse_others_nb(
                         held[c, m] = table[s, j]
                         m += 1
             count = _held_nodes(held[c, :m], ny, nx, p, lo, nodes[c])
-            _run(fields[f], nodes[c], count, value, r, decay_dt, absorbing, substeps, scratch[c])
+            _run(fields[f], nodes[c], values, count, r, decay_dt, absorbing, substeps, scratch[c])
 
 
 def diffuse_others(
@@ -472,10 +475,11 @@ def _diffuse_batch_nb(
     chunks = max(1, min(chunks, F))
     scratch = np.empty((chunks, need), dtype=fields.dtype)
     nodes = np.empty((chunks, held_per_field.shape[1]), dtype=np.uint64)
+    values = np.full(held_per_field.shape[1], value, dtype=fields.dtype)
     for c in prange(chunks):
         for f in range(c, F, chunks):
             count = _held_nodes(held_per_field[f], ny, nx, p, lo, nodes[c])
-            _run(fields[f], nodes[c], count, value, r, decay_dt, absorbing, substeps, scratch[c])
+            _run(fields[f], nodes[c], values, count, r, decay_dt, absorbing, substeps, scratch[c])
 
 
 def diffuse_batch(
@@ -525,7 +529,7 @@ def _diffuse_sources_nb(
     own: Array,
     tables: Array,
     jobs: Array,
-    value: float,
+    values: Array,
     r: float,
     decay_dt: float,
     absorbing: bool,
@@ -534,6 +538,8 @@ def _diffuse_sources_nb(
 ) -> None:
     J = jobs.shape[0]
     _, S, K = tables.shape
+    if values.shape[0] != S:
+        raise ValueError("diffuse_sources: values must have one entry per source")
     _check_stack(shared)  # here, not inside prange, where exceptions do not propagate
     ny, nx = shared.shape[1], shared.shape[2]
     if leaders.shape[1:] != shared.shape[1:] or own.shape[2:] != shared.shape[1:]:
@@ -557,27 +563,34 @@ def _diffuse_sources_nb(
     chunks = max(1, min(chunks, J))
     scratch = np.empty((chunks, need), dtype=shared.dtype)
     nodes = np.empty((chunks, S * K), dtype=np.uint64)
-    held = np.empty((chunks, S * K), dtype=np.int64)
+    held = np.empty((chunks, S * K), dtype=shared.dtype)  # the value of each held node
+    # Sources in increasing value (stable): a node two disks share keeps the larger value.
+    order = np.argsort(values, kind="mergesort")
+    size = ny * nx
     for c in prange(chunks):
         for j in range(c, J, chunks):
             kind = jobs[j, JOB_FIELD]
             b = jobs[j, JOB_WORLD]
             t = jobs[j, JOB_TABLE]
             exclude = jobs[j, JOB_EXCLUDE]
+            stop = jobs[j, JOB_STOP]
             m = 0
-            for s in range(jobs[j, JOB_STOP]):
-                if s != exclude:
+            for q in range(S):
+                s = order[q]
+                if s < stop and s != exclude and values[s] > 0:  # 0: secretes nothing
                     for k in range(K):
-                        held[c, m] = tables[t, s, k]
-                        m += 1
-            count = _held_nodes(held[c, :m], ny, nx, p, lo, nodes[c])
+                        h = tables[t, s, k]
+                        if 0 <= h < size:
+                            nodes[c, m] = lo + (h // nx) * p + h % nx
+                            held[c, m] = values[s]
+                            m += 1
             if kind == SHARED:
                 field = shared[b]
             elif kind == LEADERS:
                 field = leaders[b]
             else:
                 field = own[b, jobs[j, JOB_SLOT]]
-            _run(field, nodes[c], count, value, r, decay_dt, absorbing, substeps, scratch[c])
+            _run(field, nodes[c], held[c], m, r, decay_dt, absorbing, substeps, scratch[c])
 
 
 def diffuse_sources(
@@ -586,7 +599,7 @@ def diffuse_sources(
     own: Array,
     tables: Array,
     jobs: Array,
-    value: float,
+    values: Array,
     r: float,
     decay_dt: float,
     absorbing: bool,
@@ -612,7 +625,9 @@ def diffuse_sources(
         jobs: ``(J, 6)`` int64 rows ``(field, world, table, slot, exclude, stop)``; the
             ``JOB_*`` constants name the columns and ``SHARED``, ``LEADERS``, ``OWN`` the
             field kinds; ``exclude = -1`` holds every source below ``stop``.
-        value, r, decay_dt, absorbing, substeps: as in :func:`diffuse`.
+        values: the value each source holds its nodes at, ``(S,)`` or one for all; a node
+            that two sources hold keeps the larger value; a source of value 0 holds nothing.
+        r, decay_dt, absorbing, substeps: as in :func:`diffuse`.
     """
     threads = numba.get_num_threads()
     chunks = 1 if threads == 1 else threads * _CHUNKS_PER_THREAD
@@ -623,7 +638,9 @@ def diffuse_sources(
             own,
             tables,
             jobs,
-            value,
+            np.ascontiguousarray(
+                np.broadcast_to(np.asarray(values, np.float64), tables.shape[1:2])
+            ),
             r,
             decay_dt,
             absorbing,

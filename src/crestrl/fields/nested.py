@@ -43,6 +43,7 @@ from crestrl.fields.grid import Grid
 __all__ = [
     "COVER_SAMPLES",
     "coarse_step_reference",
+    "coverage_holds",
     "coverage_weights",
     "diffuse_partial_reference",
     "nested_gradient_reference",
@@ -67,12 +68,27 @@ def coverage_weights(
     of a centre, the largest over the sources. Returns ``(nodes, weights)``: sorted flat
     indices ``iy * n + ix`` and weights in ``(0, 1]``.
     """
+    nodes, weights, _ = coverage_holds(grid, centers, radius, 1.0)
+    return nodes, weights
+
+
+def coverage_holds(
+    grid: Grid, centers: npt.ArrayLike, radius: float, values: float | npt.ArrayLike
+) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """:func:`coverage_weights` for sources of values ``values`` (one, or one per centre):
+    ``(nodes, weights, node_values)``. Each node is held by the source with the largest
+    covered fraction times value (the largest fraction when the values are equal); a source of
+    value 0 or less holds nothing."""
     pts = np.asarray(centers, dtype=np.float64).reshape(-1, 2)
+    vals = np.broadcast_to(np.asarray(values, dtype=np.float64), pts.shape[:1])
     n, h = grid.n, float(grid.spacing)
     s = COVER_SAMPLES
     offsets = h * ((np.arange(s) + 0.5) / s - 0.5)
-    best = np.zeros(n * n)
-    for cx, cy in pts:
+    best = np.zeros(n * n)  # weight times value of the holding source
+    weight, value = np.zeros(n * n), np.zeros(n * n)
+    for (cx, cy), v in zip(pts, vals, strict=True):
+        if v <= 0:
+            continue
         reach = radius + h / 2
         ix = np.arange(
             max(0, math.ceil((cx - reach) / h)), min(n - 1, math.floor((cx + reach) / h)) + 1
@@ -86,28 +102,31 @@ def coverage_weights(
                 dy = j * h + offsets - cy
                 inside = dy[:, None] ** 2 + dx[None, :] ** 2 <= radius * radius
                 w = inside.sum() / (s * s)
-                best[j * n + i] = max(best[j * n + i], w)
+                k = j * n + i
+                if w * v > best[k]:
+                    best[k], weight[k], value[k] = w * v, w, v
     nodes = np.flatnonzero(best > 0)
-    return nodes.astype(np.int64), best[nodes]
+    return nodes.astype(np.int64), weight[nodes], value[nodes]
 
 
 def diffuse_partial_reference(
     C: Array,
     nodes: npt.ArrayLike,
     weights: npt.ArrayLike,
-    value: float,
+    value: float | npt.ArrayLike,
     r: float,
     decay_dt: float,
     boundary: str,
     substeps: int,
 ) -> Array:
     """``substeps`` FTCS substeps of eq. 9 with nodes held in part: ``C <- C + w (value - C)``
-    before the first and after every substep (``w = 1`` holds a node at ``value``)."""
+    before the first and after every substep (``w = 1`` holds a node at ``value``; ``value``
+    is one for all nodes or one per node)."""
     check_boundary(boundary)
     idx = np.asarray(nodes, dtype=np.int64).reshape(-1)
     w = np.asarray(weights, dtype=C.dtype).reshape(-1)
     out = np.array(C, copy=True)
-    val = out.dtype.type(value)
+    val = np.broadcast_to(np.asarray(value, dtype=out.dtype), idx.shape)
 
     def hold(field: Array) -> None:
         flat = field.reshape(-1)
@@ -168,15 +187,16 @@ def coarse_step_reference(
     *,
     coarse_grid: Grid,
     radius: float,
-    value: float,
+    value: float | npt.ArrayLike,
     r: float,
     decay_dt: float,
     boundary: str,
     substeps: int,
 ) -> Array:
-    """One particle step of the coarse field held in part at the disks of ``sources`` (S, 2)."""
-    nodes, weights = coverage_weights(coarse_grid, sources, radius)
-    return diffuse_partial_reference(coarse, nodes, weights, value, r, decay_dt, boundary, substeps)
+    """One particle step of the coarse field held in part at the disks of ``sources`` (S, 2),
+    each at ``value`` (one for all, or one per source; see :func:`coverage_holds`)."""
+    nodes, weights, vals = coverage_holds(coarse_grid, sources, radius, value)
+    return diffuse_partial_reference(coarse, nodes, weights, vals, r, decay_dt, boundary, substeps)
 
 
 def nested_step_reference(
@@ -189,7 +209,7 @@ def nested_step_reference(
     grid: Grid,
     coarse_grid: Grid,
     radius: float,
-    value: float,
+    value: float | npt.ArrayLike,
     r_coarse: float,
     decay_coarse: float,
     r_window: float,
@@ -206,6 +226,8 @@ def nested_step_reference(
             ``origin = (-1, -1)`` means no window yet (it is filled from the coarse field).
         point: the sensing cell's centre at the end of the step.
         sources: ``(S, 2)`` centres of the disks held in this field (the other cells).
+        value: the value the disks hold, one for all or one per source (0: holds nothing);
+            a window node two disks share keeps the larger value.
         r_coarse, decay_coarse: ``D dt / h^2`` and ``k dt`` of a coarse substep.
         r_window, decay_window: the same for a window substep.
 
@@ -241,15 +263,21 @@ def nested_step_reference(
         substeps=coarse_substeps,
     )
     e1 = interpolate(coarse, pts[edges], hc)
-    # The other cells' disk nodes that fall inside the window, in local flat indices.
+    # The other cells' disk nodes that fall inside the window, in local flat indices, each
+    # at the largest value of the disks that cover it.
     oy, ox = new_origin
-    held: list[int] = []
-    for c in np.asarray(sources, dtype=np.float64).reshape(-1, 2):
+    centres = np.asarray(sources, dtype=np.float64).reshape(-1, 2)
+    best: dict[int, float] = {}
+    values = np.broadcast_to(np.asarray(value, dtype=np.float64), centres.shape[:1])
+    for c, v in zip(centres, values, strict=True):
+        if v <= 0:
+            continue
         rows, cols = np.divmod(grid.disk_nodes(c, radius), n)
         ok = (rows >= oy) & (rows < oy + size) & (cols >= ox) & (cols < ox + size)
-        held += ((rows[ok] - oy) * size + (cols[ok] - ox)).tolist()
-    held_nodes = np.unique(np.asarray(held, dtype=np.int64))
-    val = win.dtype.type(value)
+        for q in ((rows[ok] - oy) * size + (cols[ok] - ox)).tolist():
+            best[q] = max(best.get(q, v), v)
+    held_nodes = np.array(sorted(best), dtype=np.int64)
+    val = np.array([best[q] for q in held_nodes.tolist()], dtype=win.dtype)
     flat = win.reshape(-1)
     flat[edges] = e0
     flat[held_nodes] = val

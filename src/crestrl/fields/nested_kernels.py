@@ -75,10 +75,10 @@ def _cover_row(
 
 
 @njit(cache=True, inline="always")
-def _hold_partial(buf: Array, nodes: Array, w: Array, count: int, value: Any) -> None:
+def _hold_partial(buf: Array, nodes: Array, w: Array, v: Array, count: int) -> None:
     for j in range(count):
         i = nodes[j]
-        buf[i] = buf[i] + w[j] * (value - buf[i])
+        buf[i] = buf[i] + w[j] * (v[j] - buf[i])
 
 
 @njit(cache=True, inline="always")
@@ -92,27 +92,27 @@ def _run_partial(
     C: Array,
     nodes: Array,
     w: Array,
+    v: Array,
     count: int,
-    value: float,
     r: float,
     decay_dt: float,
     absorbing: bool,
     substeps: int,
     scratch: Array,
 ) -> None:
-    """``kernels._run`` with partial holds: ``nodes[:count]`` (scratch indices) weighted ``w``."""
+    """``kernels._run`` with partial holds: ``nodes[:count]`` (scratch indices) weighted ``w``
+    toward the values ``v``."""
     ny, nx = C.shape
-    coef = np.empty(3, dtype=C.dtype)
+    coef = np.empty(2, dtype=C.dtype)
     coef[0] = r
     coef[1] = 1.0 - 4.0 * r - decay_dt
-    coef[2] = value
-    rr, aa, val = coef[0], coef[1], coef[2]
+    rr, aa = coef[0], coef[1]
     zero = aa - aa
     p, lo, span, _ = _layout(ny, nx, C.itemsize)
     size = (ny + 2) * p + 2 * (_ALIGN // C.itemsize)
     A, B = _buffers(scratch, span, size)
     _load(C, A, B, p, lo, zero)
-    _hold_partial(A, nodes, w, count, val)
+    _hold_partial(A, nodes, w, v, count)
     for it in range(substeps):
         # Two spelled-out branches, as in kernels._run: swapping the buffers through a tuple
         # keeps LLVM from vectorising the sweep.
@@ -121,13 +121,13 @@ def _run_partial(
             _stencil(A, B, ny, p, lo, rr, aa)
             if absorbing:
                 _absorb(B, ny, nx, p, lo, zero)
-            _hold_partial(B, nodes, w, count, val)
+            _hold_partial(B, nodes, w, v, count)
         else:
             _fill_ghosts(B, ny, nx, p, lo)
             _stencil(B, A, ny, p, lo, rr, aa)
             if absorbing:
                 _absorb(A, ny, nx, p, lo, zero)
-            _hold_partial(A, nodes, w, count, val)
+            _hold_partial(A, nodes, w, v, count)
     _store(C, B if substeps % 2 == 1 else A, p, lo)
 
 
@@ -135,8 +135,8 @@ def _run_partial(
 def _run_window(
     C: Array,
     nodes: Array,
+    values: Array,
     count: int,
-    value: float,
     edges: Array,
     e0: Array,
     e1: Array,
@@ -149,18 +149,18 @@ def _run_window(
     scratch: Array,
 ) -> None:
     """``kernels._run`` on a window: ``edges[:n_edges]`` (scratch indices) are held at
-    ``e0 + s (e1 - e0)`` after the fraction ``s`` of the substeps, then the sources.
+    ``e0 + s (e1 - e0)`` after the fraction ``s`` of the substeps, then the sources
+    (``nodes[:count]`` at ``values[:count]``).
 
     The mirror ghosts are refilled only when the window touches a box wall (``walls``): on the
     other sides they feed only edge nodes, which the edge hold overwrites. ``scratch`` must
     hold finite values (it is allocated zeroed), as the ghosts are then never written.
     """
     ny, nx = C.shape
-    coef = np.empty(3, dtype=C.dtype)
+    coef = np.empty(2, dtype=C.dtype)
     coef[0] = r
     coef[1] = 1.0 - 4.0 * r - decay_dt
-    coef[2] = value
-    rr, aa, val = coef[0], coef[1], coef[2]
+    rr, aa = coef[0], coef[1]
     zero = aa - aa
     p, lo, span, _ = _layout(ny, nx, C.itemsize)
     size = (ny + 2) * p + 2 * (_ALIGN // C.itemsize)
@@ -168,7 +168,7 @@ def _run_window(
     _load(C, A, B, p, lo, zero)
     for j in range(n_edges):
         A[edges[j]] = e0[j]
-    _hold(A, nodes, count, val)
+    _hold(A, nodes, values, count)
     for it in range(substeps):
         s = (it + 1) / substeps
         if it % 2 == 0:
@@ -178,7 +178,7 @@ def _run_window(
             if absorbing:
                 _absorb(B, ny, nx, p, lo, zero)
             _hold_edges(B, edges, e0, e1, n_edges, s)
-            _hold(B, nodes, count, val)
+            _hold(B, nodes, values, count)
         else:
             if walls:
                 _fill_ghosts(B, ny, nx, p, lo)
@@ -186,7 +186,7 @@ def _run_window(
             if absorbing:
                 _absorb(A, ny, nx, p, lo, zero)
             _hold_edges(A, edges, e0, e1, n_edges, s)
-            _hold(A, nodes, count, val)
+            _hold(A, nodes, values, count)
     _store(C, B if substeps % 2 == 1 else A, p, lo)
 
 
@@ -261,7 +261,7 @@ def _advance_nested_nb(
     h: float,
     hc: float,
     radius: float,
-    value: float,
+    values: Array,
     r_coarse: float,
     decay_coarse: float,
     r_window: float,
@@ -303,16 +303,26 @@ def _advance_nested_nb(
     pc, loc, _, need_c = _layout(nC, nC, coarse.itemsize)
     chunks = max(1, min(chunks, B * F))
     sc = np.empty((chunks, need_c), dtype=coarse.dtype)
-    best = np.zeros((chunks, nC * nC), dtype=coarse.dtype)
+    best = np.zeros((chunks, nC * nC), dtype=coarse.dtype)  # w v of the chosen source
+    best_w = np.zeros((chunks, nC * nC), dtype=coarse.dtype)
+    best_v = np.zeros((chunks, nC * nC), dtype=coarse.dtype)
     hold_idx = np.empty((chunks, nC * nC), dtype=np.int64)
     hold_nodes = np.empty((chunks, nC * nC), dtype=np.uint64)
     hold_w = np.empty((chunks, nC * nC), dtype=coarse.dtype)
+    hold_v = np.empty((chunks, nC * nC), dtype=coarse.dtype)
+    cval = np.empty(N, dtype=coarse.dtype)
+    wval = np.empty(N, dtype=window.dtype)
+    for j in range(N):
+        cval[j] = values[j]
+        wval[j] = values[j]
     ws = max(size, 2)
     pw, low, _, need_w = _layout(ws, ws, window.itemsize)
     sw = np.zeros((chunks, need_w), dtype=window.dtype)
     tmp = np.empty((chunks, ws * ws), dtype=window.dtype)
     mark = np.zeros((chunks, ws * ws), dtype=np.bool_)
     w_nodes = np.empty((chunks, ws * ws), dtype=np.uint64)
+    w_val = np.empty((chunks, ws * ws), dtype=window.dtype)
+    w_slot = np.empty((chunks, ws * ws), dtype=np.int64)
     w_loc = np.empty((chunks, ws * ws), dtype=np.int64)
     e_loc = np.empty((chunks, 4 * ws), dtype=np.int64)
     e_idx = np.empty((chunks, 4 * ws), dtype=np.uint64)
@@ -324,21 +334,27 @@ def _advance_nested_nb(
             f = t % F
             if not advance[b, f]:
                 continue
-            # Partial holds of the sources of field f: the largest weight per coarse node.
+            # Partial holds of the sources of field f: per coarse node the source with the
+            # largest weight times value (the largest weight when every value is the same).
             m = 0
             for j in range(N):
-                if not (secreting[b, j] and mask[f, j]):
+                if not (secreting[b, j] and mask[f, j] and values[j] > 0):
                     continue
                 for k in range(c_count[b, j]):
                     node = c_nodes[b, j, k]
                     if best[c, node] == 0:
                         hold_idx[c, m] = node
                         m += 1
-                    best[c, node] = max(best[c, node], c_w[b, j, k])
+                    score = c_w[b, j, k] * cval[j]
+                    if score > best[c, node]:
+                        best[c, node] = score
+                        best_w[c, node] = c_w[b, j, k]
+                        best_v[c, node] = cval[j]
             for k in range(m):
                 node = hold_idx[c, k]
                 hold_nodes[c, k] = loc + (node // nC) * pc + node % nC
-                hold_w[c, k] = best[c, node]
+                hold_w[c, k] = best_w[c, node]
+                hold_v[c, k] = best_v[c, node]
                 best[c, node] = 0
             C = coarse[b, f]
             if size:
@@ -367,8 +383,8 @@ def _advance_nested_nb(
                 C,
                 hold_nodes[c],
                 hold_w[c],
+                hold_v[c],
                 m,
-                value,
                 r_coarse,
                 decay_coarse,
                 absorbing,
@@ -381,11 +397,15 @@ def _advance_nested_nb(
                 q = e_loc[c, k]
                 e1[c, k] = _interp(C, (ox + q % size) * h, (oy + q // size) * h, hc)
                 e_idx[c, k] = low + (q // size) * pw + q % size
-            # The other cells' disk nodes inside the window, once each.
+            # The other cells' disk nodes inside the window, once each, at the largest value.
+            # The origin is read back from memory: numba's parfor lowering lost the value of
+            # ox in this loop (it read 0) once _run_partial took per-node values.
+            oy = origin[b, f, 0]
+            ox = origin[b, f, 1]
             cnt = 0
             reach = radius + h
             for j in range(N):
-                if not (secreting[b, j] and mask[f, j]):
+                if not (secreting[b, j] and mask[f, j] and values[j] > 0):
                     continue
                 # Disks that cannot reach the window hold none of its nodes.
                 qx, qy = positions[b, j, 0], positions[b, j, 1]
@@ -396,18 +416,27 @@ def _advance_nested_nb(
                 for k in range(f_count[b, j]):
                     iy = f_iy[b, j, k] - oy
                     ix = f_ix[b, j, k] - ox
-                    if 0 <= iy < size and 0 <= ix < size and not mark[c, iy * size + ix]:
-                        mark[c, iy * size + ix] = True
-                        w_loc[c, cnt] = iy * size + ix
+                    if not (0 <= iy < size and 0 <= ix < size):
+                        continue
+                    node = iy * size + ix
+                    if mark[c, node]:
+                        at = w_slot[c, node]
+                        if wval[j] > w_val[c, at]:
+                            w_val[c, at] = wval[j]
+                    else:
+                        mark[c, node] = True
+                        w_slot[c, node] = cnt
+                        w_loc[c, cnt] = node
                         w_nodes[c, cnt] = low + iy * pw + ix
+                        w_val[c, cnt] = wval[j]
                         cnt += 1
             for k in range(cnt):
                 mark[c, w_loc[c, k]] = False
             _run_window(
                 window[b, f],
                 w_nodes[c],
+                w_val[c],
                 cnt,
-                value,
                 e_idx[c],
                 e0[c],
                 e1[c],
@@ -419,6 +448,12 @@ def _advance_nested_nb(
                 window_substeps,
                 sw[c],
             )
+
+
+def _per_cell(value: float | Array, n: int) -> Array:
+    """``value`` as ``(n,)`` float64, one held value per cell."""
+    out = np.ascontiguousarray(np.broadcast_to(np.asarray(value, dtype=np.float64), (n,)))
+    return out
 
 
 def advance_nested(
@@ -434,7 +469,7 @@ def advance_nested(
     spacing: float,
     coarse_spacing: float,
     radius: float,
-    value: float,
+    value: float | Array,
     r_coarse: float,
     decay_coarse: float,
     r_window: float,
@@ -446,7 +481,10 @@ def advance_nested(
     """One particle step of the per-cell fields of every world, in place.
 
     Field ``f`` of world ``b`` belongs to the cell ``f`` (the first F cells sense) and holds the
-    disks of the cells ``j`` with ``secreting[b, j] and mask[f, j]``.
+    disks of the cells ``j`` with ``secreting[b, j] and mask[f, j]`` at ``value`` (one for all,
+    or ``(N,)``, one per cell; a cell of value 0 holds nothing). A window node two disks share
+    is held at the larger value; a coarse node at the value of the disk with the largest
+    covered fraction times value.
 
     Args:
         positions: ``(B, N, 2)`` cell centres at the end of the step.
@@ -471,7 +509,7 @@ def advance_nested(
         spacing,
         coarse_spacing,
         radius,
-        value,
+        _per_cell(value, positions.shape[1]),
         r_coarse,
         decay_coarse,
         r_window,
@@ -491,7 +529,7 @@ def advance_coarse(
     *,
     coarse_spacing: float,
     radius: float,
-    value: float,
+    value: float | Array,
     r: float,
     decay_dt: float,
     absorbing: bool,
@@ -499,7 +537,7 @@ def advance_coarse(
 ) -> None:
     """One particle step of one coarse field per world, ``(B, nc, nc)``, held in part at every
     secreting cell (the shared field of the cheap schemes); in place, for the ``worlds`` (B,)
-    marked True."""
+    marked True. ``value``: as in :func:`advance_nested`."""
     B, N = secreting.shape
     _advance_nested_nb(
         positions,
@@ -513,7 +551,7 @@ def advance_coarse(
         coarse_spacing,
         coarse_spacing,
         radius,
-        value,
+        _per_cell(value, N),
         r,
         decay_dt,
         r,
