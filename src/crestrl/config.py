@@ -39,6 +39,7 @@ __all__ = [
     "DDPGConfig",
     "EnvConfig",
     "EpisodeConfig",
+    "FollowerTypeConfig",
     "GridConfig",
     "PhysicsConfig",
     "PlacodeConfig",
@@ -106,6 +107,30 @@ class CellTypeConfig:
         min=0.0,
         max=1.0,
     )
+    force_law: Literal["physics", "constant", "proportional"] = _f(
+        "physics",
+        "Self-driven force magnitude of this type: 'physics' follows physics.force_law; "
+        "'constant' or 'proportional' set it for this type alone (docs/model.md 2.19).",
+    )
+    cue_mix: Literal["unit", "raw"] = _f(
+        "unit",
+        "How the agent-based rule mixes the two cues: 'unit' weighs the unit gradient "
+        "directions, unit((1 - w) u_sdf1 + w u_c3a); 'raw' the raw gradients, unit((1 - w) "
+        "grad Sdf1 + w grad C3a) (docs/model.md 2.19). Learned policies and rewards ignore it.",
+    )
+
+
+@dataclass(frozen=True)
+class FollowerTypeConfig(CellTypeConfig):
+    """The ``[followers]`` table: a cell type's keys and the followers-per-leader ratio."""
+
+    per_leader: float = _f(
+        0.0,
+        "Followers per leader: when > 0, followers.count = per_leader leaders.count rounded "
+        "half up, overriding followers.count; 0 keeps followers.count (docs/model.md 2.19).",
+        min=0.0,
+        max=1000.0,
+    )
 
 
 @dataclass(frozen=True)
@@ -137,10 +162,22 @@ class StartConfig:
         "[xmin, xmax, ymin, ymax] for the followers only (layout 'region'); empty = `region`.",
     )
     positions: tuple[tuple[float, ...], ...] = _flist((), "Explicit [x, y] of every NC cell.")
+    region_height: float = _f(
+        0.0,
+        "When > 0, the height of `region`: its ymax becomes ymin + region_height (the leader "
+        "and follower regions are kept); 0 keeps `region` as given (docs/model.md 2.19).",
+        min=0.0,
+    )
     placode_clearance: float = _f(
         0.0, "Extra distance kept from placode contact when drawing random starts.", min=0.0
     )
     max_tries: int = _f(100000, "Rejection-sampling attempts before giving up.", min=1)
+
+    def __post_init__(self) -> None:
+        # One place applies the height, whatever built the section (loader, replace, tests).
+        if self.region_height > 0 and len(self.region) == 4:
+            x0, x1, y0, _ = self.region
+            object.__setattr__(self, "region", (x0, x1, y0, y0 + self.region_height))
 
 
 @dataclass(frozen=True)
@@ -239,6 +276,20 @@ class C3aConfig:
     boundary: Literal["zero_flux", "absorbing"] = _f("zero_flux", "Wall condition.")
     decay: float = _f(0.0, "Linear decay rate k.", min=0.0)
     source_value: float = _f(1.0, "Value held on the nodes a cell covers (paper: 1).", gt=0.0)
+    leader_source_factor: float = _f(
+        1.0,
+        "A leader holds the nodes it covers at leader_source_factor source_value; 0 = leaders "
+        "secrete nothing (they hold no node: not a sink at 0). Where two cells' disks share a "
+        "node, the larger value is held (docs/model.md 2.19).",
+        min=0.0,
+        max=1.0,
+    )
+    follower_source_factor: float = _f(
+        1.0,
+        "As leader_source_factor, for the followers.",
+        min=0.0,
+        max=1.0,
+    )
     sensing: Literal["others", "ring"] = _f(
         "others",
         "How a cell reads C3a without its own secretion (docs/model.md 2.4): 'others' keeps one "
@@ -303,6 +354,13 @@ class ArrivalConfig:
     )
     required: Literal["all", "leaders"] = _f(
         "all", "Which NC cells must arrive for the episode to end early."
+    )
+    chain_max_distance: float = _f(
+        0.0,
+        "Rule 'chain': touching an arrived cell counts as arriving only for a cell whose centre "
+        "lies within this distance of the nearest placode centre (touching a placode always "
+        "counts); 0 = any distance, as before (docs/model.md 2.19).",
+        min=0.0,
     )
 
 
@@ -576,7 +634,7 @@ class Config:
     box: BoxConfig = field(default_factory=BoxConfig)
     cells: CellsConfig = field(default_factory=CellsConfig)
     leaders: CellTypeConfig = field(default_factory=lambda: CellTypeConfig(count=1))
-    followers: CellTypeConfig = field(default_factory=lambda: CellTypeConfig(w_local=1.0))
+    followers: FollowerTypeConfig = field(default_factory=lambda: FollowerTypeConfig(w_local=1.0))
     start: StartConfig = field(default_factory=StartConfig)
     placodes: PlacodeConfig = field(default_factory=PlacodeConfig)
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
@@ -589,6 +647,14 @@ class Config:
     leader_agent: DDPGConfig = field(default_factory=DDPGConfig)
     follower_agent: DDPGConfig = field(default_factory=lambda: DDPGConfig(gamma=0.0))
     train: TrainConfig = field(default_factory=TrainConfig)
+
+    def __post_init__(self) -> None:
+        # followers.per_leader derives the count here, whatever built the config.
+        f = self.followers
+        if f.per_leader > 0:
+            count = math.floor(f.per_leader * self.leaders.count + 0.5)  # half up
+            if count != f.count:
+                object.__setattr__(self, "followers", dataclasses.replace(f, count=count))
 
     @property
     def n_cells(self) -> int:
@@ -824,6 +890,7 @@ def _build(cls: Any, raw: Any, prefix: str) -> Any:
 
 def _validate(cfg: Config) -> None:
     size, d = cfg.box.size, cfg.cells.diameter
+    _validate_open_choices(cfg)
     if cfg.n_cells < 1:
         raise ConfigError("leaders.count + followers.count must be at least 1")
     substeps = cfg.physics.dt / cfg.c3a.dt
@@ -921,6 +988,26 @@ def _validate(cfg: Config) -> None:
                         f"start.positions[{i}] = {list(p)} touches placode {k} (distance "
                         f"{math.dist(p, q):.3g} <= {contact})"
                     )
+
+
+def _validate_open_choices(cfg: Config) -> None:
+    """The keys that derive other values (docs/model.md 2.19): refuse what they would make."""
+    f, most = cfg.followers, _field_meta(CellTypeConfig, "count")["max"]
+    if f.per_leader > 0 and f.count > most:
+        raise ConfigError(
+            f"followers.per_leader = {f.per_leader:g} is out of range: it makes "
+            f"followers.count = {f.count} for {cfg.leaders.count} leaders; at most {most}"
+        )
+    st = cfg.start
+    if st.region_height > 0 and len(st.region) == 4 and st.region[3] > cfg.box.size:
+        raise ConfigError(
+            f"start.region_height = {st.region_height:g} is out of range; it must be <= "
+            f"{cfg.box.size - st.region[2]:g} (box.size - ymin of start.region)"
+        )
+
+
+def _field_meta(cls: type, name: str) -> Mapping[str, Any]:
+    return next(f.metadata for f in dataclasses.fields(cls) if f.name == name)
 
 
 # ----------------------------------------------------------------------------- memory

@@ -100,3 +100,45 @@ def test_episode_max_steps_is_checked_like_every_limit():
         ConfigError, match=r"episode.max_steps = 0 is out of range; it must be >= 1"
     ):
         load_config("single_leader", ["episode.max_steps=0"])
+
+
+def test_open_choice_keys_default_to_today_and_derive_what_they_say():
+    from crestrl.config import load_config
+
+    cfg = load_config("leaders_followers")
+    assert cfg.followers.per_leader == 0.0 and cfg.followers.count == 15
+    assert cfg.start.region_height == 0.0 and cfg.start.region == (2.5, 7.5, 0.5, 3.5)
+    assert cfg.c3a.leader_source_factor == cfg.c3a.follower_source_factor == 1.0
+    assert cfg.leaders.force_law == cfg.followers.force_law == "physics"
+    assert cfg.arrival.chain_max_distance == 0.0
+    more = load_config("leaders_followers", ["followers.per_leader=2.5", "start.region_height=6"])
+    assert more.followers.count == 13  # 2.5 x 5 = 12.5, rounded half up
+    assert more.start.region == (2.5, 7.5, 0.5, 6.5)
+    again = load_config(_toml_file(more))
+    assert again == more
+
+
+def _toml_file(cfg):
+    import tempfile
+    from pathlib import Path
+
+    path = Path(tempfile.mkdtemp()) / "c.toml"
+    path.write_text(cfg.to_toml())
+    return path
+
+
+@pytest.mark.parametrize(
+    ("item", "message"),
+    [
+        ("followers.per_leader=1001", "followers.per_leader = 1001.0 is out of range"),
+        ("start.region_height=9.6", "start.region_height = 9.6 is out of range"),
+        ("c3a.follower_source_factor=-0.1", "c3a.follower_source_factor = -0.1 is out of range"),
+        ("arrival.chain_max_distance=-1", "arrival.chain_max_distance = -1.0 is out of range"),
+        ("followers.cue_mix=both", "followers.cue_mix = 'both' is not allowed"),
+    ],
+)
+def test_open_choice_keys_refuse_bad_values(item, message):
+    from crestrl.config import load_config
+
+    with pytest.raises(ConfigError, match=message.replace("(", r"\(")):
+        load_config("leaders_followers", [item])

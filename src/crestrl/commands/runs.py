@@ -120,9 +120,10 @@ def _write_simulation(
         rows = []
         kinds = ["leader"] * config.leaders.count + ["follower"] * config.followers.count
         for k, ep in enumerate(result.episodes):
-            for i, s in enumerate(ep.arrival_steps):
-                rows.append((k, i, kinds[i], s))
-        atomic.write_csv(stage / "arrivals.csv", ["episode", "cell", "kind", "arrival_step"], rows)
+            for i, (s, y) in enumerate(zip(ep.arrival_steps, ep.arrival_heights, strict=True)):
+                rows.append((k, i, kinds[i], s, y))
+        columns = ["episode", "cell", "kind", "arrival_step", "arrival_y"]
+        atomic.write_csv(stage / "arrivals.csv", columns, rows)
         for k, ep in enumerate(result.episodes[:save_trajectories]):
             assert ep.trajectory is not None
             save_run_trajectory(stage, k, ep.trajectory)

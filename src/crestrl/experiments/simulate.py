@@ -46,13 +46,15 @@ DEFAULT_BATCH = 64
 @dataclass
 class EpisodeResult:
     """One finished episode: arrival step of every NC cell (None = did not arrive), its length,
-    whether it terminated, and its trajectory when kept.
+    whether it terminated, its trajectory when kept, and the height (y) of each cell's centre
+    when it was counted arrived (None = did not arrive; ``World.arrival_y``).
     """
 
     arrival_steps: list[int | None]  # per NC cell
     steps: int
     terminated: bool
     trajectory: Trajectory | None = None
+    arrival_heights: list[float | None] = field(default_factory=list)  # per NC cell
 
 
 @dataclass
@@ -318,6 +320,10 @@ def _simulate_cases(
                 steps=int(world.step_count[slot]),
                 terminated=bool(out.terminated[slot]),
                 trajectory=rec.trajectory(world, slot) if rec is not None else None,
+                arrival_heights=[
+                    float(y) if s >= 0 else None
+                    for s, y in zip(steps, world.arrival_y[slot], strict=True)
+                ],
             )
             results[slot_case[slot]][k] = ep
             done += 1

@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 from crestrl.agents.ddpg import DDPG
 from crestrl.config import Config
 from crestrl.envs import task
-from crestrl.policies.rules import gradient_directions
+from crestrl.policies.rules import rule_directions
 from crestrl.world import Sensing, cell_weights
 
 __all__ = ["LearnedPolicy"]
@@ -56,7 +56,7 @@ class LearnedPolicy:
         the others.
         """
         s = observations
-        out = gradient_directions(s.sdf1, s.c3a, self.w_local)
+        out = rule_directions(s, self.w_local)
         obs = task.observe_groups(s, self.groups, self.config.box.size)
         for g in self.groups:
             if g.name in self.agents:

@@ -57,7 +57,7 @@ from crestrl.envs.task import FeatureGroup
 from crestrl.errors import CrestrlError
 from crestrl.io import atomic
 from crestrl.io.manifest import ManifestError, verify_manifest, write_manifest
-from crestrl.policies.rules import gradient_directions
+from crestrl.policies.rules import rule_directions
 from crestrl.seeding import TRAIN
 from crestrl.training.actors import READ_ERRORS as _READ_ERRORS
 from crestrl.training.actors import load_agents
@@ -358,9 +358,7 @@ class Trainer:
                 )
                 self.directions[:, g.cells] = dirs.reshape(nb, n, 2)
             else:
-                self.directions[:, g.cells] = gradient_directions(
-                    s.sdf1[:, g.cells], s.c3a[:, g.cells], self.env.world.w_local[g.cells]
-                )
+                self.directions[:, g.cells] = rule_directions(s, self.env.world.w_local, g.cells)
 
     def _learn(self) -> None:
         self.c.rounds += 1
@@ -538,6 +536,7 @@ class Trainer:
             "world.velocities": w.velocities,
             "world.states": w.states,
             "world.arrival_step": w.arrival_step,
+            "world.arrival_y": w.arrival_y,
             "world.step_count": w.step_count,
             "world.ended": w.ended,
             "world.accel_contact": w._accel_contact,
@@ -726,6 +725,8 @@ class Trainer:
         w.velocities[...] = arrays["world.velocities"]
         w.states[...] = arrays["world.states"]
         w.arrival_step[...] = arrays["world.arrival_step"]
+        if "world.arrival_y" in arrays:  # absent from checkpoints written before it existed
+            w.arrival_y[...] = arrays["world.arrival_y"]
         w.step_count[...] = arrays["world.step_count"]
         w.ended[...] = arrays["world.ended"]
         w._accel_contact[...] = arrays["world.accel_contact"]

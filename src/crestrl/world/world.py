@@ -44,6 +44,7 @@ __all__ = [
     "Sensing",
     "StepResult",
     "World",
+    "c3a_source_values",
     "cell_weights",
     "sdf1_field",
 ]
@@ -62,7 +63,8 @@ class Sensing:
 
     ``sdf1`` and ``c3a`` are unit gradient directions (B, N, 2), exactly zero where the
     gradient vanishes; ``*_norm`` are the raw gradient magnitudes (B, N). ``c3a`` excludes each
-    cell's own secretion (config ``c3a.sensing``). ``moving`` marks cells that have not arrived.
+    cell's own secretion (config ``c3a.sensing``). ``moving`` marks cells that have not arrived;
+    ``raw_mix`` those whose agent-based rule mixes raw gradients (their kind's ``cue_mix``).
     """
 
     positions: Array
@@ -72,6 +74,7 @@ class Sensing:
     c3a_norm: Array
     kinds: NDArray[np.int8]
     moving: NDArray[np.bool_]
+    raw_mix: NDArray[np.bool_]
 
 
 @dataclass(frozen=True)
@@ -93,6 +96,15 @@ def cell_weights(cfg: Config) -> Array:
     the agent-based direction and in the reward (paper 3.2)."""
     leader = np.arange(cfg.n_cells) < cfg.leaders.count
     return np.where(leader, cfg.leaders.w_local, cfg.followers.w_local).astype(np.float64)
+
+
+def c3a_source_values(cfg: Config) -> Array:
+    """The value each NC cell holds its C3a nodes at (N,), leaders first: ``c3a.source_value``
+    times the kind's ``c3a.*_source_factor``; 0 = the cell holds no node (docs/model.md 2.19)."""
+    c = cfg.c3a
+    leader = np.arange(cfg.n_cells) < cfg.leaders.count
+    factor = np.where(leader, c.leader_source_factor, c.follower_source_factor)
+    return (c.source_value * factor).astype(np.float64)
 
 
 def sdf1_field(cfg: Config) -> Array:
@@ -145,6 +157,16 @@ class World:
         self.diameters = np.full(m, cfg.cells.diameter)
         self.diameters[nc:] = cfg.placodes.diameter
         self.w_local = cell_weights(cfg)
+        # Per cell: the force law (True = proportional) and the agent-based cue mix (True =
+        # raw gradients), each from its kind's keys (docs/model.md 2.19).
+        leader = np.arange(nc) < cfg.leaders.count
+        laws = [
+            t.force_law if t.force_law != "physics" else cfg.physics.force_law
+            for t in (cfg.leaders, cfg.followers)
+        ]
+        self.proportional = np.where(leader, laws[0], laws[1]) == "proportional"
+        self.raw_mix = np.where(leader, cfg.leaders.cue_mix, cfg.followers.cue_mix) == "raw"
+        self.c3a_values = c3a_source_values(cfg)
         self.placode_positions = placodes
         self.sdf1 = sdf1_field(cfg)
         self._c3a_r = cfg.c3a.diffusivity * cfg.c3a.dt / cfg.grid.spacing**2
@@ -164,6 +186,8 @@ class World:
         self.states = np.full((b, m), MOVING, dtype=np.int8)
         self.states[:, nc:] = ARRIVED  # placodes are fixed targets
         self.arrival_step = np.full((b, nc), -1, dtype=np.int64)
+        # Height (y) of each cell's centre when it was counted arrived; NaN before.
+        self.arrival_y = np.full((b, nc), np.nan)
         self.step_count = np.zeros(b, dtype=np.int64)
         self.ended = np.ones(b, dtype=bool)  # no episode until reset
         self._accel_contact = np.zeros((b, m, 2))
@@ -254,6 +278,7 @@ class World:
         self.velocities[idx] = 0.0
         self.states[idx, :nc] = MOVING
         self.arrival_step[idx] = -1
+        self.arrival_y[idx] = np.nan
         self.step_count[idx] = 0
         self.ended[idx] = False
         self._accel_contact[idx] = self._contact(idx)
@@ -389,7 +414,8 @@ class World:
         return out
 
     def self_force_magnitude(self, sensing: Sensing) -> Array:
-        """A in eq. 1 for every NC cell (B, N): constant, or proportional to |grad C|.
+        """A in eq. 1 for every NC cell (B, N): constant, or proportional to |grad C|, by the
+        law of the cell's kind (``*.force_law``, default ``physics.force_law``).
 
         The proportional law uses the gradient a cell's guidance weighs:
         A = gain ((1 - w) |grad Sdf1| + w |grad C3a|). Under the constant law a cell for which
@@ -398,13 +424,11 @@ class World:
         p = self.config.physics
         w = self.w_local
         cue = (1 - w) * sensing.sdf1_norm + w * sensing.c3a_norm
-        if p.force_law == "proportional":
-            return p.force_gain * cue
         mag = np.full((self.n_worlds, self.n_cells), p.force_gain)
         if p.rest_without_cue:
             # The threshold of the sensing's unit vectors: no cue, no direction.
             mag[cue <= UNIT_EPS] = 0.0
-        return mag
+        return np.where(self.proportional, p.force_gain * cue, mag)
 
     def step(self, directions: Array, sensing: Sensing | None = None) -> StepResult:
         """Advance every running world one particle step.
@@ -422,7 +446,7 @@ class World:
         running = ~self.ended
         mobile = (self.states == MOVING) & running[:, None]
         mobile[:, nc:] = False
-        if ph.force_law == "proportional" or ph.rest_without_cue:
+        if self.proportional.any() or ph.rest_without_cue:
             mag = self.self_force_magnitude(sensing if sensing is not None else self.sense())
         else:
             mag = np.full((nb, nc), ph.force_gain)
@@ -497,10 +521,18 @@ class World:
         dist = np.sqrt((diff**2).sum(-1))  # (B, N, T)
         reach = (self.diameters[:nc, None] + self.diameters[None, cols]) / 2
         touch = (dist <= reach) & target[:, None, :]
+        limit = cfg.arrival.chain_max_distance
+        if cfg.arrival.rule == "chain" and limit > 0:
+            # Touching an arrived cell counts only within `limit` of the nearest placode.
+            placode = self.kinds[cols] == PLACODE
+            gap = p[:, :nc, None, :] - self.placode_positions[None, None, :, :]
+            near = np.sqrt((gap**2).sum(-1)).min(axis=2) <= limit  # (B, N)
+            touch &= placode[None, None, :] | near[:, :, None]
         hit = moving & touch.any(axis=2)
         if hit.any():
             b, i = np.nonzero(hit)
             self.arrival_step[b, i] = self.step_count[b]
+            self.arrival_y[b, i] = p[b, i, 1]
             self.states[b, i] = REMOVED if cfg.arrival.rule == "remove" else ARRIVED
             self.velocities[b, i] = 0.0
             if cfg.arrival.rule == "remove":
@@ -510,8 +542,8 @@ class World:
 
     def advance_c3a(self, idx: NDArray[np.int64]) -> None:
         """One particle step of C3a in worlds ``idx``, every non-removed cell held as a source
-        at its current position (called by :meth:`step`; a replay of recorded positions calls
-        it directly)."""
+        at its current position at its kind's value (:func:`c3a_source_values`; called by
+        :meth:`step`; a replay of recorded positions calls it directly)."""
         if self.c3a_scheme != "paper":
             self._advance_cheap_c3a(idx)
             return
@@ -524,7 +556,7 @@ class World:
         # One table per stepped world: the nodes each secreting cell holds (Grid.source_table).
         tables = fk.source_tables(
             np.ascontiguousarray(self.positions[idx, :nc]),
-            self.states[idx, :nc] != REMOVED,
+            (self.states[idx, :nc] != REMOVED) & (self.c3a_values > 0),
             radius,
             self.grid.n,
             float(self.grid.spacing),
@@ -551,7 +583,7 @@ class World:
             empty[None] if self.c3a_others is None else self.c3a_others,
             tables,
             np.concatenate(jobs),
-            cfg.source_value,
+            self.c3a_values,
             self._c3a_r,
             cfg.decay * cfg.dt,
             cfg.boundary == "absorbing",
@@ -585,14 +617,14 @@ class World:
         nc = self.n_cells
         run = np.zeros(self.n_worlds, dtype=bool)
         run[idx] = True
-        secreting = self.states[:, :nc] != REMOVED
+        secreting = (self.states[:, :nc] != REMOVED) & (self.c3a_values > 0)
         positions = np.ascontiguousarray(self.positions[:, :nc])
         hc = float(self.coarse_grid.spacing)
         dt_c = self.config.physics.dt / cfg.coarse_substeps
         dt_w = self.config.physics.dt / cfg.window_substeps
         common: dict[str, Any] = {
             "radius": self.config.cells.diameter / 2,
-            "value": cfg.source_value,
+            "value": self.c3a_values,
             "absorbing": cfg.boundary == "absorbing",
         }
         nk.advance_coarse(
@@ -655,6 +687,7 @@ class World:
             c3a_norm=zeros[..., 0],
             kinds=np.full((1, m), LEADER, dtype=np.int8),
             moving=np.ones((1, m), dtype=bool),
+            raw_mix=np.full((1, m), self.config.leaders.cue_mix == "raw"),
         )
 
     def sense(self) -> Sensing:
@@ -720,6 +753,7 @@ class World:
             c3a_norm=np.hypot(g_c3[..., 0], g_c3[..., 1]),
             kinds=np.broadcast_to(self.kinds[:nc], (nb, nc)),
             moving=self.states[:, :nc] == MOVING,
+            raw_mix=np.broadcast_to(self.raw_mix, (nb, nc)),
         )
 
     # ------------------------------------------------------------------ views
