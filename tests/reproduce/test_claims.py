@@ -388,3 +388,12 @@ def test_across_seeds_refuses_no_verdicts_and_mixed_claims():
     other = cl.Verdict("3.2-cluster", True, {}, "t", "s")
     with pytest.raises(ValueError, match="several claims"):
         cl.across_seeds([*seed_verdicts(True), other])
+
+
+def test_group_early_thresholds_are_parameters():
+    rows = grouped([3.5] * N, [2.5] * N)
+    assert cl.group_early(rows, 1.1).holds is True  # today's 4 and 3
+    assert cl.group_early(rows, 1.1, max_at_100=3.0).holds is False
+    assert cl.group_early(rows, 1.1, max_at_500=2.0).holds is False
+    v = cl.group_early(rows, 1.1, max_at_100=2.0, max_at_500=2.0)
+    assert v.holds is False and "at most 2 at step 100" in v.test

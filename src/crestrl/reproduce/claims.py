@@ -373,12 +373,19 @@ def leaders_guide(with_leaders: Sequence[Row], without_leaders: Sequence[Row]) -
     )
 
 
-def group_early(rows: Sequence[Row], contact_factor: float) -> Verdict:
+def group_early(
+    rows: Sequence[Row],
+    contact_factor: float,
+    *,
+    max_at_100: float = 4.0,
+    max_at_500: float = 3.0,
+) -> Verdict:
     """3.3: clusters of all NC cells (``nc_clusters_at_100`` / ``_500``), mean over episodes,
-    at most 4 at step 100 and at most 3 at step 500."""
+    at most ``max_at_100`` at step 100 and at most ``max_at_500`` at step 500 (Fig. 6B: one
+    leader and one follower group, and a straggler of each early; docs/model.md 2.19)."""
     test = (
-        f"clusters of all NC cells (contact within {contact_factor} diameters) at most 4 at "
-        "step 100 and at most 3 at step 500, mean over episodes"
+        f"clusters of all NC cells (contact within {contact_factor} diameters) at most "
+        f"{max_at_100:g} at step 100 and at most {max_at_500:g} at step 500, mean over episodes"
     )
     c100 = finite(column(rows, "nc_clusters_at_100"))
     c500 = finite(column(rows, "nc_clusters_at_500"))
@@ -388,7 +395,7 @@ def group_early(rows: Sequence[Row], contact_factor: float) -> Verdict:
     m100, m500 = float(c100.mean()), float(c500.mean())
     return Verdict(
         "3.3-group",
-        bool(m100 <= 4 and m500 <= 3),
+        bool(m100 <= max_at_100 and m500 <= max_at_500),
         {
             "nc_clusters_at_100": m100,
             "nc_clusters_at_500": m500,
