@@ -138,7 +138,7 @@ def test_too_many_episodes_are_refused_by_their_memory(tmp_path, capsys, no_work
 def test_train_refuses_what_cannot_fit_before_writing(
     tmp_path, capsys, no_work, monkeypatch, override, part
 ):
-    # Sizes within the limits (tests/cli/test_limits.py) that a 256 MiB machine cannot hold.
+    # Sizes within the limits (tests/cli/test_cli_limits.py) that a 256 MiB machine cannot hold.
     monkeypatch.setattr(crestrl.config, "available_memory", lambda: GIB // 4)
     out = tmp_path / "run"
     args = ["train", "single_leader", "--set", override, "--out", str(out), "--quiet"]
