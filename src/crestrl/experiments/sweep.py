@@ -24,7 +24,6 @@ import itertools
 import json
 import math
 import os
-import shutil
 import time
 import tomllib
 from collections.abc import Callable, Sequence
@@ -34,9 +33,18 @@ from typing import Any
 
 import numpy as np
 
-from crestrl.config import Config, apply_overrides, check_memory, resolve_config
-from crestrl.errors import ConfigError, CrestrlError, OutputExistsError
+from crestrl.config import Config, check_memory, resolve_config
+from crestrl.errors import ConfigError
 from crestrl.experiments.executors import Executor, Job, JobResult, current_job, limit_threads
+from crestrl.experiments.study import (
+    csv_cell,
+    flat,
+    prepare_study_out,
+    resolve_with,
+    run_study,
+    split_values,
+    value_at,
+)
 from crestrl.io import atomic
 
 __all__ = [
@@ -89,26 +97,6 @@ class GridAxis:
         return f"--grid {self.key}={','.join(self.values)}"
 
 
-def _split_values(text: str) -> list[str]:
-    """``V1,V2,...`` split at the commas outside brackets and quotes (values may be lists)."""
-    parts, depth, quote, start = [], 0, "", 0
-    for i, ch in enumerate(text):
-        if quote:
-            if ch == quote:
-                quote = ""
-        elif ch in "\"'":
-            quote = ch
-        elif ch in "[{":
-            depth += 1
-        elif ch in "]}":
-            depth -= 1
-        elif ch == "," and depth == 0:
-            parts.append(text[start:i])
-            start = i + 1
-    parts.append(text[start:])
-    return [p.strip() for p in parts]
-
-
 def parse_grid(items: Sequence[str]) -> tuple[GridAxis, ...]:
     """``KEY=V1,V2,...`` strings as grid axes; refuses malformed, empty and repeated ones.
 
@@ -121,7 +109,7 @@ def parse_grid(items: Sequence[str]) -> tuple[GridAxis, ...]:
         key = key.strip()
         if not sep or not key:
             raise ConfigError(f"--grid {item!r}: expected SECTION.KEY=V1,V2,...")
-        values = [v for v in _split_values(rest) if v]
+        values = [v for v in split_values(rest) if v]
         if not values:
             raise ConfigError(f"--grid {item!r} lists no values; give KEY=V1,V2,...")
         if key == "seed":
@@ -209,8 +197,8 @@ class SweepSpec:
                 out.append(f"{name} {getattr(self, name)} there, {getattr(other, name)} now")
         if self.base_toml != other.base_toml:
             mine, theirs = (
-                _flat(tomllib.loads(self.base_toml)),
-                _flat(tomllib.loads(other.base_toml)),
+                flat(tomllib.loads(self.base_toml)),
+                flat(tomllib.loads(other.base_toml)),
             )
             keys = [k for k in sorted(mine.keys() | theirs.keys()) if mine.get(k) != theirs.get(k)]
             out.append(
@@ -218,16 +206,6 @@ class SweepSpec:
                 + ", ".join(f"{k} = {mine.get(k)} there, {theirs.get(k)} now" for k in keys[:3])
             )
         return out
-
-
-def _flat(table: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in table.items():
-        if isinstance(v, dict):
-            out.update(_flat(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = v
-    return out
 
 
 @dataclass(frozen=True)
@@ -245,17 +223,6 @@ class Trial:
     eval_seed: int
 
 
-def _value_at(config: Config, key: str) -> Any:
-    obj: Any = config
-    for part in key.split("."):
-        obj = getattr(obj, part)
-    return list(obj) if isinstance(obj, tuple) else obj
-
-
-def _resolve(base: dict[str, Any], sets: list[str], label: str) -> Config:
-    return resolve_config(apply_overrides(base, sets), label=label)
-
-
 def plan_sweep(spec: SweepSpec) -> list[Trial]:
     """Every run of the sweep, each config built and validated by the config loader.
 
@@ -270,14 +237,14 @@ def plan_sweep(spec: SweepSpec) -> list[Trial]:
     for c, texts in enumerate(combos):
         sets = [f"{a.key}={t}" for a, t in zip(spec.grid, texts, strict=True)]
         try:
-            cfg = _resolve(base, sets, label)
+            cfg = resolve_with(base, sets, label)
         except ConfigError as exc:
             what = (
                 f"--grid {sets[0]}" if len(sets) == 1 else f"--grid combination {', '.join(sets)}"
             )
             raise ConfigError(f"{what}: {exc}") from None
         check_memory(cfg, "a sweep run", worlds=cfg.train.n_worlds, training=True)
-        values = tuple((a.key, _value_at(cfg, a.key)) for a in spec.grid)
+        values = tuple((a.key, value_at(cfg, a.key)) for a in spec.grid)
         for k, seed in enumerate(seeds):
             run_cfg = cfg.replace(seed=seed)
             trials.append(
@@ -390,14 +357,6 @@ def trial_row(trial: Trial, run: Path) -> dict[str, Any]:
 # ----------------------------------------------------------------------------- outputs
 
 
-def _csv_cell(value: Any) -> Any:
-    if isinstance(value, list | tuple):
-        return json.dumps(list(value))
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
 def _stats(values: list[Any]) -> tuple[float, float, int] | None:
     xs = [float(v) for v in values if isinstance(v, int | float) and math.isfinite(v)]
     if not xs:
@@ -412,7 +371,7 @@ def write_outputs(out: Path, spec: SweepSpec, rows: list[dict[str, Any]]) -> lis
     header = ["run", "combo", "seed_index", "seed", *keys, *METRICS]
     header += ["node", "executor", "train_seconds", "eval_seconds"]
     atomic.write_csv(
-        out / "sweep.csv", header, [[_csv_cell(r.get(h)) for h in header] for r in rows]
+        out / "sweep.csv", header, [[csv_cell(r.get(h)) for h in header] for r in rows]
     )
     shown = [m for m in SHOWN if any(r.get(m) is not None for r in rows)]
     atomic.write_text(out / "sweep.md", _markdown(spec, rows, keys, shown))
@@ -529,34 +488,16 @@ def prepare_out(out: Path, spec: SweepSpec | None, *, force: bool, resume: bool)
     (which also starts a sweep in DIR over). ``spec`` None (``--resume`` without CONFIG):
     the sweep in DIR.
     """
-    from crestrl.io.rundir import check_can_write, check_writable
-
-    check_writable(out)
-    stored_path = out / SPEC_FILE
-    stored: SweepSpec | None = None
-    if stored_path.is_file() and not force:
-        try:
-            stored = SweepSpec.from_json(json.loads(stored_path.read_text("utf-8")))
-        except (OSError, ValueError, KeyError, TypeError) as exc:
-            raise CrestrlError(f"{stored_path} is not a readable sweep file ({exc})") from None
-    if spec is None:
-        if stored is None:
-            raise CrestrlError(
-                f"--resume: {out} holds no sweep ({SPEC_FILE}); give CONFIG and --grid"
-            )
-        return stored
-    if stored is not None:
-        diff = stored.differences(spec)
-        if diff:
-            raise OutputExistsError(
-                f"{out} holds another sweep ({'; '.join(diff)}); rerun that one, choose another "
-                "--out or pass --force to start over"
-            )
-        return spec
-    if resume:
-        raise CrestrlError(f"--resume: {out} holds no sweep ({SPEC_FILE}) to continue")
-    check_can_write(out, force)
-    return spec
+    return prepare_study_out(
+        out,
+        spec,
+        force=force,
+        resume=resume,
+        spec_file=SPEC_FILE,
+        read=SweepSpec.from_json,
+        what="sweep",
+        hint="CONFIG and --grid",
+    )
 
 
 def run_sweep(
@@ -573,32 +514,36 @@ def run_sweep(
     ``on_start(total, finished_before)`` is called before the work starts and ``on_done`` as
     each run finishes. Holds DIR's lock for the whole sweep.
     """
-    from crestrl.io.lock import locked
+    trials = {t.name: t for t in plan_sweep(spec)}
+    runs = {name: out / RUNS_DIR / name for name in trials}
+    jobs = [
+        Job(t.name, run_trial, (t, os.path.abspath(runs[t.name])), cpus=t.cpus)
+        for t in trials.values()
+    ]
 
-    trials = plan_sweep(spec)
-    with locked(out, note="crestrl sweep"):
-        if force and os.path.lexists(out):  # start over: nothing of DIR is kept
-            shutil.rmtree(out) if out.is_dir() and not out.is_symlink() else out.unlink()
-        (out / RUNS_DIR).mkdir(parents=True, exist_ok=True)
-        atomic.write_json(out / SPEC_FILE, spec.to_json())
-        runs = {t.name: out / RUNS_DIR / t.name for t in trials}
-        todo = [t for t in trials if not trial_finished(runs[t.name])]
-        skipped = len(trials) - len(todo)
-        if on_start is not None:
-            on_start(len(trials), skipped)
-        started = time.perf_counter()
-        jobs = [
-            Job(t.name, run_trial, (t, os.path.abspath(runs[t.name])), cpus=t.cpus) for t in todo
-        ]
-        executor.run(jobs, on_done, storage=out / "ray")
-        seconds = time.perf_counter() - started
-        rows = [trial_row(t, runs[t.name]) for t in trials]
-        written = write_outputs(out, spec, rows)
+    def tables() -> tuple[list[dict[str, Any]], list[Path]]:
+        rows = [trial_row(t, runs[t.name]) for t in trials.values()]
+        return rows, write_outputs(out, spec, rows)
+
+    done, (rows, written) = run_study(
+        out,
+        spec,
+        spec_file=SPEC_FILE,
+        jobs=jobs,
+        finished=lambda job: trial_finished(runs[job.key]),
+        executor=executor,
+        note="crestrl sweep",
+        force=force,
+        on_done=on_done,
+        on_start=on_start,
+        before=lambda: (out / RUNS_DIR).mkdir(exist_ok=True),
+        after=tables,
+    )
     return SweepOutcome(
-        runs=len(trials),
-        skipped=skipped,
-        ran=len(todo),
-        seconds=seconds,
+        runs=done.total,
+        skipped=done.skipped,
+        ran=done.ran,
+        seconds=done.seconds,
         nodes=tuple(sorted({str(r["node"]) for r in rows})),
         written=tuple(written),
     )
