@@ -86,12 +86,17 @@ class CaseSpec:
 
 
 def run_cases(
-    config: Config, specs: Sequence[CaseSpec], desc: str, *, c3a_every: int = 0
+    config: Config,
+    specs: Sequence[CaseSpec],
+    desc: str,
+    *,
+    c3a_every: int = 0,
+    progress: bool = True,
 ) -> list[SimulationResult]:
     """The cases of one config together, as worlds of one batched world, with one progress
-    bar; case by case the same episodes as :func:`run_episodes` gives each alone
-    (:func:`crestrl.experiments.simulate.simulate_cases`)."""
-    bar = tqdm(total=sum(s.episodes for s in specs), desc=desc, unit="ep")
+    bar (none without ``progress``); case by case the same episodes as :func:`run_episodes`
+    gives each alone (:func:`crestrl.experiments.simulate.simulate_cases`)."""
+    bar = tqdm(total=sum(s.episodes for s in specs), desc=desc, unit="ep", disable=not progress)
     cases = [
         Case(
             s.factory,

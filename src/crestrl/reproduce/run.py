@@ -76,6 +76,8 @@ __all__ = [
     "reproduce",
     "rows_32",
     "rows_33",
+    "verdicts_32",
+    "verdicts_33",
 ]
 
 
@@ -204,13 +206,21 @@ def claims_32(rows: list[dict[str, Any]], budget: Budget) -> list[Claim]:
             if not cil:
                 continue
             who = pol if pol == "rule" else f"{pol}, {label}"
-            for v in (
-                cl.slower_with_coa(cil, coa, budget.max_steps_32),
-                cl.cluster_with_coa(cil, coa),
-                cl.arrive_32(cil, coa),
-            ):
+            for v in verdicts_32(cil, coa, budget.max_steps_32):
                 claims.append(claim(v, who, train=train))
     return claims
+
+
+def verdicts_32(
+    cil: Sequence[dict[str, Any]], coa: Sequence[dict[str, Any]], max_steps: int
+) -> list[cl.Verdict]:
+    """Every claim of 3.2 on the rows of one no-CoA case and the CoA case, episodes of at most
+    ``max_steps`` steps."""
+    return [
+        cl.slower_with_coa(cil, coa, max_steps),
+        cl.cluster_with_coa(cil, coa),
+        cl.arrive_32(cil, coa),
+    ]
 
 
 def fig5(
@@ -290,14 +300,24 @@ def claims_33(
                 else "followers sense leader C3a (option)"
             )
             who = f"{pol}, {label}"
-            for v in (
-                cl.leaders_guide(sel, without),
-                cl.group_early(sel, CONTACT_FACTOR),
-                cl.leaders_arrive(sel, budget.max_steps_33),
-                cl.all_arrive(sel, budget.max_steps_33),
-            ):
+            for v in verdicts_33(sel, without, budget.max_steps_33):
                 claims.append(claim(v, who, train=train))
     return claims
+
+
+def verdicts_33(
+    with_leaders: Sequence[dict[str, Any]],
+    without_leaders: Sequence[dict[str, Any]],
+    max_steps: int,
+) -> list[cl.Verdict]:
+    """Every claim of 3.3 on the rows of the starts with their leaders and of the same starts
+    with the leaders removed, episodes of at most ``max_steps`` steps."""
+    return [
+        cl.leaders_guide(with_leaders, without_leaders),
+        cl.group_early(with_leaders, CONTACT_FACTOR),
+        cl.leaders_arrive(with_leaders, max_steps),
+        cl.all_arrive(with_leaders, max_steps),
+    ]
 
 
 def fig6(
