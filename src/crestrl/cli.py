@@ -319,6 +319,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_ray_args(sw, listen=True)
 
+    from crestrl.commands.map import add_parser as add_map_parser
+
+    add_map_parser(
+        sub,
+        _shared(
+            force="start over: delete what DIR holds (finished points included)",
+            seed=(None, "root seed of the starts and the design (default: the config's)"),
+        ),
+    )
+
     demo = sub.add_parser(
         "demo",
         parents=[
@@ -657,6 +667,12 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return sweep_command(spec, args.out, executor, force=args.force, progress=not args.quiet)
 
 
+def _cmd_map(args: argparse.Namespace) -> int:
+    from crestrl.commands.map import map_command
+
+    return map_command(args)
+
+
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from crestrl.commands.runs import evaluate_command
     from crestrl.config import check_memory, load_config
@@ -851,6 +867,7 @@ COMMANDS: dict[str, Any] = {
     "train": _cmd_train,
     "evaluate": _cmd_evaluate,
     "sweep": _cmd_sweep,
+    "map": _cmd_map,
     "demo": _cmd_demo,
     "render": _cmd_render,
     "reproduce": _cmd_reproduce,

@@ -1,0 +1,224 @@
+"""``crestrl map``: the agent-based claims of 3.2 and 3.3 over a space-filling design.
+
+:func:`add_parser` builds the subcommand's options, :func:`map_command` checks them (one line,
+exit 2, before any work) and runs :func:`crestrl.reproduce.mapping.run_map`.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from crestrl.errors import CrestrlError
+
+__all__ = ["add_parser", "map_command"]
+
+
+def _count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} must be at least 1")
+    return value
+
+
+def _indices(text: str) -> list[int]:
+    try:
+        out = [int(t) for t in text.split(",") if t.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected point numbers I,J,...") from None
+    if not out:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected point numbers I,J,...")
+    return out
+
+
+def add_parser(sub: Any, shared: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Add ``map`` to the subparsers ``sub``; ``shared``: the parent with --seed, --force and
+    --quiet."""
+    from crestrl.reproduce.mapping import DESIGNS, MAX_POINTS
+
+    p: argparse.ArgumentParser = sub.add_parser(
+        "map",
+        parents=[shared],
+        help="decide the agent-based claims of 3.2 and 3.3 over a space-filling design of "
+        "config values, with global sensitivity",
+        description="Run the agent-based model at every point of a space-filling design of "
+        "the --param values (K shared starts per point) and decide there every claim of 3.2 "
+        "(a config with leaders only and C3a on, against its no-CoA pair) or 3.3 (a config with "
+        "followers, with and without its leaders). Writes DIR/map.csv (one row per point), "
+        "DIR/sensitivity.csv (SALib), DIR/figures/<claim>.png (verdicts over the two most "
+        "influential values) and DIR/map.md. Running the same command again (or --resume) "
+        "continues a killed map. See docs/guide/map.md.",
+    )
+    p.add_argument(
+        "config",
+        metavar="CONFIG",
+        nargs="?",
+        help="a scenario TOML file or a bundled scenario name; omit with --resume",
+    )
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        help="override one config value of every point (TOML syntax, bare words allowed); "
+        "repeatable, e.g. --set c3a.scheme=window",
+    )
+    p.add_argument(
+        "--param",
+        action="append",
+        default=[],
+        metavar="KEY=LO:HI[:log]|KEY=A,B",
+        help="one mapped key: a range (log-scaled with :log; integer keys rounded) or "
+        "choices; repeatable, e.g. --param leaders.w_local=0:1 --param c3a.decay=0.01:1:log",
+    )
+    p.add_argument(
+        "--points",
+        type=_count,
+        default=64,
+        metavar="N",
+        help=f"points of the design (64; saltelli: N (D + 2) points; at most {MAX_POINTS})",
+    )
+    p.add_argument(
+        "--starts", type=_count, default=8, metavar="K", help="starts per point, shared (8)"
+    )
+    p.add_argument(
+        "--design",
+        choices=DESIGNS,
+        default="sobol",
+        help="sobol: scrambled Sobol points (default; N a power of two); lhs: a Latin "
+        "hypercube; saltelli: SALib's scheme for Sobol total-order indices",
+    )
+    p.add_argument(
+        "--control-steps",
+        type=_count,
+        default=None,
+        metavar="T",
+        help="3.3: compare the followers with and without leaders at step T (default: the "
+        "config's episode.max_steps)",
+    )
+    p.add_argument(
+        "--confirm",
+        type=_indices,
+        action="append",
+        default=[],
+        metavar="I,J,...",
+        help="also rerun these points on the paper's C3a fields into DIR/confirm/ "
+        "(DIR/confirm.csv; map.md compares the verdicts)",
+    )
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="map directory")
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the map in DIR (CONFIG and --param may then be left out)",
+    )
+    p.add_argument(
+        "--executor",
+        choices=("local", "ray"),
+        default="local",
+        help="local: a pool of --jobs processes (default); ray: Ray Tune trials on an embedded "
+        "Ray or on the cluster at --address (needs the 'ray' extra)",
+    )
+    p.add_argument(
+        "--jobs",
+        type=_count,
+        default=None,
+        metavar="N",
+        help="points at once with --executor local (default: the CPUs / the CPUs a point uses)",
+    )
+    p.add_argument(
+        "--address",
+        default=None,
+        metavar="HOST:PORT",
+        help="run on the Ray cluster started with `ray start --head` there",
+    )
+    p.add_argument(
+        "--listen",
+        default=None,
+        metavar="ADDR",
+        help="start the embedded Ray with this machine's address ADDR so other machines can "
+        "join it (unauthenticated)",
+    )
+    return p
+
+
+def map_command(args: argparse.Namespace) -> int:
+    """``crestrl map``: check everything, then run the map's missing points into DIR."""
+    from tqdm import tqdm
+
+    from crestrl.config import load_config
+    from crestrl.experiments.executors import available_cpus, make_executor
+    from crestrl.reproduce.mapping import (
+        check_confirm,
+        make_map_spec,
+        plan_map,
+        prepare_map_out,
+        require_salib,
+        run_map,
+    )
+
+    require_salib()
+    confirm = [i for group in args.confirm for i in group]
+    spec = None
+    if args.config is None:
+        if not args.resume:
+            raise CrestrlError("map needs CONFIG and --param KEY=LO:HI (or --resume)")
+        if args.param or args.overrides or args.seed is not None:
+            raise CrestrlError("--resume without CONFIG takes no --param, --set or --seed")
+    else:
+        overrides = list(args.overrides)
+        if args.seed is not None:
+            overrides.append(f"seed={args.seed}")
+        spec = make_map_spec(
+            load_config(args.config, overrides),
+            args.param,
+            points=args.points,
+            starts=args.starts,
+            design=args.design,
+            control_steps=args.control_steps,
+            source=str(args.config),
+        )
+        plan_map(spec)  # every point validated before DIR is looked at
+        check_confirm(spec, confirm)
+    jobs = args.jobs
+    if args.executor == "ray" or jobs is not None:
+        make_executor(args.executor, jobs=jobs, address=args.address, listen=args.listen)
+    spec = prepare_map_out(args.out, spec, force=args.force, resume=args.resume)
+    check_confirm(spec, confirm)
+    if args.executor == "local" and jobs is None:
+        jobs = max(1, available_cpus() // max(p.cpus for p in plan_map(spec)))
+    executor = make_executor(args.executor, jobs=jobs, address=args.address, listen=args.listen)
+    bar: list[Any] = []
+
+    def start(total: int, skipped: int) -> None:
+        where = executor.name + (f", {jobs} jobs" if executor.name == "local" else "")
+        extra = f" + {len(set(confirm))} on the paper's fields" if confirm else ""
+        print(
+            f"map: {spec.total} points{extra} ({spec.design}, {len(spec.axes)} axes, "
+            f"{spec.starts} starts each); {skipped} finished before (skipped), "
+            f"{total - skipped} to run ({where})"
+        )
+        bar.append(tqdm(total=total - skipped, desc="map", unit="pt", disable=args.quiet))
+
+    try:
+        outcome = run_map(
+            spec,
+            args.out,
+            executor,
+            force=args.force,
+            confirm=confirm,
+            on_done=lambda result: bar[0].update(1),
+            on_start=start,
+        )
+    finally:
+        for b in bar:
+            b.close()
+    print(
+        f"{outcome.ran} points done in {outcome.seconds:.1f} s, {outcome.skipped} finished "
+        f"before -> {args.out / 'map.md'}"
+    )
+    return 0
