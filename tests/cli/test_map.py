@@ -12,8 +12,9 @@ from crestrl.reproduce.mapping import CLAIMS, MEASURES
 
 TINY_33 = ["leaders.count=2", "followers.count=3", "episode.max_steps=60", "c3a.scheme=coarse"]
 PARAMS_33 = ["--param", "followers.w_local=0:1", "--param", "c3a.decay=0.01:1:log"]
-# leaders that arrive within the cap, so that the measures are not all zero
-TINY_32 = ["leaders.count=3", "episode.max_steps=250", "c3a.scheme=coarse"]
+# leaders that arrive within the cap, so that the measures are not all zero; the paper's
+# fields, which simulate runs
+TINY_32 = ["leaders.count=3", "episode.max_steps=250"]
 PARAMS_32 = ["--param", "leaders.w_local=0.1:0.6", "--param", "leaders.count=2,3"]
 
 
@@ -48,14 +49,14 @@ def read_csv(path):
 @pytest.fixture(scope="module")
 def map33(tmp_path_factory):
     out = tmp_path_factory.mktemp("map") / "m33"
-    assert main(map_args(out)) == 0
+    assert main(map_args(out, "--confirm", "1")) == 0
     return out
 
 
 @pytest.fixture(scope="module")
 def map32(tmp_path_factory):
     out = tmp_path_factory.mktemp("map") / "m32"
-    args = map_args(out, "--confirm", "1", scenario="leaders_coa", sets=TINY_32, params=PARAMS_32)
+    args = map_args(out, scenario="leaders_coa", sets=TINY_32, params=PARAMS_32)
     assert main(args) == 0
     return out
 
@@ -121,14 +122,24 @@ def test_a_row_equals_a_direct_simulate_of_its_values(map32, tmp_path):
     assert json.loads((out2 / "summary.json").read_text()) == summary
 
 
-def test_a_3_2_map_decides_against_the_no_coa_pair_and_confirms(map32):
+def test_a_3_2_map_decides_against_the_no_coa_pair(map32):
     rows = read_csv(map32 / "map.csv")
     assert {r["3.2-slower"] for r in rows} == {"undecided"}
     assert all(r["steps_to_90pct_cil"] for r in rows)
-    assert {r["fields"] for r in rows} == {"coarse"}
-    confirmed = read_csv(map32 / "confirm.csv")
-    assert [(r["point"], r["fields"]) for r in confirmed] == [("1", "paper")]
-    assert "## Confirmed on the paper's fields" in (map32 / "map.md").read_text()
+    assert {r["fields"] for r in rows} == {"paper"}
+
+
+def test_confirm_reruns_points_on_the_paper_fields(map33, tmp_path):
+    assert {r["fields"] for r in read_csv(map33 / "map.csv")} == {"coarse"}
+    (row,) = read_csv(map33 / "confirm.csv")
+    assert (row["point"], row["fields"]) == ("1", "paper")
+    assert "## Confirmed on the paper's fields" in (map33 / "map.md").read_text()
+    sets = [f"{k}={row[k]}" for k in ("followers.w_local", "c3a.decay")]
+    out = tmp_path / "sim"
+    args = ["simulate", str(map33 / "config.toml"), *_sets(sets), "--episodes", "2"]
+    assert main([*args, "--quiet", "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert float(row["arrived_fraction"]) == summary["arrived_fraction"]
 
 
 @pytest.mark.parametrize(
@@ -174,8 +185,9 @@ def test_ray_gives_the_same_rows_and_resumes(map33, tmp_path, ray_procs, capsys)
     shutil.copytree(map33, out)
     (out / "points" / "p0001" / "point.json").unlink()
     args = [a for a in map_args(out, "--executor", "ray") if a not in ("--jobs", "1")]
+    args += ["--confirm", "1"]
     assert main(args) == 0
-    assert "3 finished before (skipped), 1 to run" in capsys.readouterr().out
+    assert "4 finished before (skipped), 1 to run" in capsys.readouterr().out
     drop = ("seconds", "node")
     ours = [{k: v for k, v in r.items() if k not in drop} for r in read_csv(out / "map.csv")]
     theirs = [{k: v for k, v in r.items() if k not in drop} for r in read_csv(map33 / "map.csv")]

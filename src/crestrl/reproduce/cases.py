@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from tqdm import tqdm
@@ -92,10 +92,12 @@ def run_cases(
     *,
     c3a_every: int = 0,
     progress: bool = True,
+    c3a_fields: Literal["paper", "declared"] = "paper",
 ) -> list[SimulationResult]:
     """The cases of one config together, as worlds of one batched world, with one progress
     bar (none without ``progress``); case by case the same episodes as :func:`run_episodes`
-    gives each alone (:func:`crestrl.experiments.simulate.simulate_cases`)."""
+    gives each alone (:func:`crestrl.experiments.simulate.simulate_cases`, which also says
+    what ``c3a_fields`` chooses)."""
     bar = tqdm(total=sum(s.episodes for s in specs), desc=desc, unit="ep", disable=not progress)
     cases = [
         Case(
@@ -110,7 +112,7 @@ def run_cases(
         for s in specs
     ]
     with bar:
-        return simulate_cases(config, cases, c3a_every=c3a_every)
+        return simulate_cases(config, cases, c3a_every=c3a_every, c3a_fields=c3a_fields)
 
 
 def run_episodes(

@@ -22,6 +22,8 @@ with the leaders removed (:func:`crestrl.reproduce.cases.remove_leaders`). One w
 only and C3a on runs 3.2: the point (CoA) and its no-CoA pair, ``c3a.enabled = false`` and
 ``leaders.w_local = 0`` (the config loader refuses a local cue without C3a). The claims are
 decided by :func:`crestrl.reproduce.run.verdicts_32` / ``verdicts_33``, as in the report.
+A point runs the C3a scheme its config declares (cheap ones for speed); ``--confirm`` reruns
+chosen points on the paper's fields into ``confirm/``.
 """
 
 from __future__ import annotations
@@ -532,11 +534,13 @@ def evaluate_point(config: Config, starts: int, control_steps: int | None = None
         horizon = cap if control_steps is None else min(control_steps, cap)
         control = CaseSpec(rule_factory, starts, seed, edit_start=remove_leaders)
         if horizon == cap:
-            res, res_wo = run_cases(config, [spec, control], desc, progress=False)
+            res, res_wo = run_cases(
+                config, [spec, control], desc, progress=False, c3a_fields="declared"
+            )
         else:
-            (res,) = run_cases(config, [spec], desc, progress=False)
+            (res,) = run_cases(config, [spec], desc, progress=False, c3a_fields="declared")
             short = config.replace(episode=dataclasses.replace(config.episode, max_steps=horizon))
-            (res_wo,) = run_cases(short, [control], desc, progress=False)
+            (res_wo,) = run_cases(short, [control], desc, progress=False, c3a_fields="declared")
         rows["with_leaders"] = episode_rows(
             res, config, horizon, case="with_leaders", kind="config"
         )
@@ -553,13 +557,15 @@ def evaluate_point(config: Config, starts: int, control_steps: int | None = None
             _mean(own, "all_arrived"),
         )
     else:
-        (res,) = run_cases(config, [spec], desc, progress=False)
+        (res,) = run_cases(config, [spec], desc, progress=False, c3a_fields="declared")
         rows["coa" if run32 else "config"] = own = episode_rows(
             res, config, case="coa" if run32 else "config", kind="config"
         )
         if run32:
             cil_cfg = cil_pair(config)
-            (res_cil,) = run_cases(cil_cfg, [spec], desc + " no CoA", progress=False)
+            (res_cil,) = run_cases(
+                cil_cfg, [spec], desc + " no CoA", progress=False, c3a_fields="declared"
+            )
             rows["cil"] = cil = episode_rows(res_cil, cil_cfg, case="cil", kind="config")
             verdicts += verdicts_32(cil, own, cap)
             m["steps_to_90pct_cil"] = _mean(cil, "steps_to_90pct", cap + 1.0)
@@ -773,7 +779,9 @@ def _figure(
             ticks(range(len(a.choices)), list(a.choices))
     if len(pair) == 1:
         ax.set_yticks([])
-    ax.set_title(f"{claim}: {cl.STATEMENTS[claim][1]}"[:90], fontsize=8)
+    import textwrap
+
+    ax.set_title(textwrap.fill(f"{claim}: {cl.STATEMENTS[claim][1]}", 70), fontsize=8)
     ax.legend(fontsize=7, loc="best")
     fig.tight_layout()
     return save_png(fig, path)
@@ -811,10 +819,11 @@ def _markdown(
         f"0..{spec.starts - 1} of seed {spec.root_seed}, the same at every point); agent-based "
         f"model; C3a fields: {', '.join(fields)}.",
         "",
-        f"Rerun any row from this directory: `crestrl simulate config.toml --episodes "
-        f"{spec.starts} {sets} --out rerun` with the row's values (config.toml is the base "
-        "config, every --set and the seed applied; the row's measures of the point as given, "
-        "mean_arrival_steps and arrived_fraction, are simulate's).",
+        f"Rerun a row on the paper's fields from this directory: `crestrl simulate config.toml "
+        f"--episodes {spec.starts} {sets} --out rerun` with the row's values (config.toml is "
+        "the base config, every --set and the seed applied): its mean_arrival_steps and "
+        "arrived_fraction are simulate's, which always runs the paper's fields (rows on cheap "
+        "fields: their twins in confirm.csv).",
         "",
         "## Verdicts",
         "",
@@ -943,6 +952,10 @@ def check_confirm(spec: MapSpec, confirm: Sequence[int]) -> list[int]:
     return sorted(set(confirm))
 
 
+def _confirmed(out: Path, point: Point) -> bool:
+    return point_finished(out / CONFIRM_DIR / point.name)
+
+
 def run_map(
     spec: MapSpec,
     out: Path,
@@ -954,19 +967,24 @@ def run_map(
     on_start: Callable[[int, int], None] | None = None,
 ) -> MapOutcome:
     """Run the map's missing points (then those of ``confirm`` on the paper's fields) on
-    ``executor`` and write its tables, figures and summary. ``on_start(total, finished)``
+    ``executor`` and write its tables, figures and summary (with every point confirmed so
+    far). ``on_start(total, finished)``
     is called before the work, ``on_done`` as each point finishes. Holds DIR's lock."""
     from crestrl.experiments.metadata import write_run_metadata
 
     points = plan_map(spec)
     chosen = check_confirm(spec, confirm)
-    paper = [p for p in plan_map(spec, paper_fields=True) if p.index in chosen] if chosen else []
+    # points confirmed by an earlier run stay in the tables
+    before_now = set() if force else {p.index for p in points if _confirmed(out, p)}
+    shown = set(chosen) | before_now
+    paper = [p for p in plan_map(spec, paper_fields=True) if p.index in shown] if shown else []
     dirs = {p.name: out / POINTS_DIR / p.name for p in points}
     dirs.update({f"confirm/{p.name}": out / CONFIRM_DIR / p.name for p in paper})
     jobs = [Job(p.name, run_point, (p, os.path.abspath(dirs[p.name])), cpus=p.cpus) for p in points]
     more = [
         Job(k, run_point, (p, os.path.abspath(dirs[k])), cpus=p.cpus)
         for p in paper
+        if p.index in chosen
         for k in [f"confirm/{p.name}"]
     ]
 
