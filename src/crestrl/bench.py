@@ -125,7 +125,7 @@ SCALING_OVERRIDES = [
     "box.size=25",
     "placodes.positions=[[1.0, 1.0]]",
     "arrival.rule=stay",
-    "episode.max_steps=100000000",
+    "episode.max_steps=10000000",  # the maximum (MAX_EPISODE_STEPS)
 ]
 
 C3A_SUBSTEPS = 100  # one particle step of dt = 0.1 in substeps of 0.001
