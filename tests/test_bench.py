@@ -6,7 +6,9 @@ import sys
 
 import pytest
 
-from crestrl import bench
+from crestrl.bench import collective, envs, train, video
+from crestrl.bench.registry import REGISTRY, SECTIONS
+from crestrl.bench.settings import LEVELS
 from crestrl.cli import main
 
 REQUIRED_KEYS = (
@@ -33,22 +35,24 @@ def test_smoke_bench_writes_every_key_and_the_table(tmp_path):
     result = json.loads((out / "bench.json").read_text())
     for key in REQUIRED_KEYS:
         assert key in result, key
-    for keys in bench.SUMMARY_KEYS.values():
-        for key in keys:
-            assert key in result, key
+    declared = [key for section in REGISTRY.values() for key in section.summary_keys]
+    assert len(declared) == len(set(declared))
+    # One registry: every top-level key besides these is a declared summary key.
+    frame = {"format", "level", "created", "seconds", "environment", "settings", "sections"}
+    assert set(result) - frame - {"command"} == set(declared)
     # Every section ran its real code path.
-    assert [result["sections"][s]["status"] for s in bench.SECTIONS] == ["ok"] * len(bench.SECTIONS)
+    assert [result["sections"][s]["status"] for s in SECTIONS] == ["ok"] * len(SECTIONS)
     for key in REQUIRED_KEYS[:5]:
         assert isinstance(result[key], float) and result[key] > 0, key
     assert isinstance(result["scaling_exponent_cells"], float)  # no bound: smoke samples are few
     sps = result["env_steps_per_second"]
-    assert set(sps) == set(bench.ENV_SCENARIOS)
+    assert set(sps) == set(envs.ENV_SCENARIOS)
     assert all(len(v) == 2 and min(v.values()) > 0 for v in sps.values())
     # SB3 is optional: a number with it, null (and a skipped row saying why) without it.
-    train = result["sections"]["train"]
+    train_sec = result["sections"]["train"]
     if result["environment"]["stable_baselines3"] is None:
         assert result["train_speedup_vs_sb3"] is None
-        assert train["rows"][-1]["status"] == "skipped"  # after the two crestrl backends
+        assert train_sec["rows"][-1]["status"] == "skipped"  # after the two crestrl backends
     else:
         assert result["train_speedup_vs_sb3"] > 0
     scaling = result["sections"]["scaling"]
@@ -60,30 +64,32 @@ def test_smoke_bench_writes_every_key_and_the_table(tmp_path):
     env = result["environment"]
     assert env["cpu_count"] >= 1 and env["numpy"] and env["numba"]
     assert result["settings"]["level"] == "smoke"
-    assert result["settings"]["train_settings"] == bench.TRAIN_SETTINGS
-    video = result["sections"]["video"]
-    assert [r["unit"] for r in video["rows"]] == ["frames/s"] * 5
+    assert result["settings"]["train_settings"] == train.TRAIN_SETTINGS
+    video_sec = result["sections"]["video"]
+    assert [r["unit"] for r in video_sec["rows"]] == ["frames/s"] * 5
     assert result["video_frames_per_second"] > 0 and result["video_speedup_vs_matplotlib"] > 0
-    collective = result["sections"]["collective"]
-    setups = {(r["scenario"], r["setup"]) for r in collective["rows"]}
-    assert setups == {(sc, k) for sc in bench.COLLECTIVE_SCENARIOS for k in bench.C3A_SETUPS}
+    coll = result["sections"]["collective"]
+    setups = {(r["scenario"], r["setup"]) for r in coll["rows"]}
+    assert setups == {
+        (sc, k) for sc in collective.COLLECTIVE_SCENARIOS for k in collective.C3A_SETUPS
+    }
     assert result["collective_train_speedup"] > 0 and result["c3a_direction_error_deg"] >= 0
     assert set(result["c3a_direction_errors_deg"]) == {
         f"{sc}/{k}"
-        for sc in bench.COLLECTIVE_SCENARIOS
-        for k in bench.C3A_SETUPS
+        for sc in collective.COLLECTIVE_SCENARIOS
+        for k in collective.C3A_SETUPS
         if k != "paper fields"
     }
     md = (out / "bench.md").read_text()
     assert md.startswith("# crestrl bench (smoke)")
-    for title in bench.TITLES.values():
-        assert f"## {title}" in md
+    for section in REGISTRY.values():
+        assert f"## {section.title}" in md
     assert "| `train_speedup_vs_sb3` |" in md
 
 
 def test_train_section_without_sb3_is_recorded_as_skipped(monkeypatch):
-    monkeypatch.setattr(bench, "_sb3_missing", lambda: "stable-baselines3 is not installed")
-    section = bench.bench_train(bench.LEVELS["smoke"], lambda message: None)
+    monkeypatch.setattr(train, "_sb3_missing", lambda: "stable-baselines3 is not installed")
+    section = train.run(LEVELS["smoke"], lambda message: None)
     assert section["summary"] == {
         "train_speedup_vs_sb3": None,
         "train_speedup_vs_sb3_numba": None,
@@ -100,8 +106,8 @@ def test_train_section_without_sb3_is_recorded_as_skipped(monkeypatch):
 
 
 def test_video_section_without_the_video_extra_is_recorded_as_skipped(monkeypatch):
-    monkeypatch.setattr(bench, "_video_missing", lambda: "the video extra is not installed")
-    section = bench.bench_video(bench.LEVELS["smoke"], lambda message: None)
+    monkeypatch.setattr(video, "_video_missing", lambda: "the video extra is not installed")
+    section = video.run(LEVELS["smoke"], lambda message: None)
     assert section == {"status": "skipped", "reason": "the video extra is not installed"}
 
 
