@@ -1,6 +1,6 @@
 """One action rule: the env's action_to_direction and the learners' twins give one direction.
 
-crestrl.envs.task holds the readable rule (psi = pi (a + 1) for "angle", u / |u| for
+crestrl.actions holds the readable rule (psi = pi (a + 1) for "angle", u / |u| for
 "direction" with no force for a vector no longer than UNIT_EPS); the torch actor and the numba
 backend carry float32 copies of it, tested equal here, the zero vector included.
 """
@@ -8,12 +8,11 @@ backend carry float32 copies of it, tested equal here, the zero vector included.
 import numpy as np
 import pytest
 
+from crestrl.actions import UNIT_EPS, action_to_direction, angle_to_psi
 from crestrl.agents import compiled
 from crestrl.agents.ddpg import DDPG
 from crestrl.config import DDPGConfig
 from crestrl.envs import SingleLeaderEnv
-from crestrl.envs.task import action_to_direction, angle_to_psi
-from crestrl.fields.gradient import UNIT_EPS
 
 BACKENDS = ("torch", "numba")
 

@@ -34,10 +34,9 @@ import torch
 from numba import njit
 from numpy.typing import NDArray
 
+from crestrl.actions import UNIT_EPS, angle_to_psi
 from crestrl.agents.backend import LOG_KEYS, Batch, LearnerState, Logs
 from crestrl.config import DDPGConfig
-from crestrl.envs.task import angle_to_psi
-from crestrl.fields.gradient import UNIT_EPS
 
 __all__ = [
     "Hyper",
@@ -55,7 +54,7 @@ __all__ = [
 F32 = NDArray[np.float32]
 I64 = NDArray[np.int64]
 
-# Outputs no longer than this have no direction, as in the env (crestrl.envs.task).
+# Outputs no longer than this have no direction, as in the env (crestrl.actions).
 _ZERO_NORM = np.float32(UNIT_EPS)
 # error_model "numpy": x / 0 gives inf / nan as in torch, and the element loops vectorise.
 _jit = njit(cache=True, error_model="numpy")
@@ -658,7 +657,7 @@ class NumbaBackend:
 @_jit
 def _unit(raw: F32) -> F32:
     """u / |u| per row of raw (B, 2) in float32, (0, 0) where |u| <= UNIT_EPS: the numba twin of
-    :func:`crestrl.envs.task.action_to_direction` ("direction") and Actor.to_direction."""
+    :func:`crestrl.actions.action_to_direction` ("direction") and Actor.to_direction."""
     out = np.empty_like(raw)
     for i in range(raw.shape[0]):
         x, y = raw[i, 0], raw[i, 1]

@@ -19,8 +19,7 @@ from typing import Literal
 import torch
 from torch import nn
 
-from crestrl.envs.task import angle_to_psi
-from crestrl.fields.gradient import UNIT_EPS
+from crestrl.actions import UNIT_EPS, angle_to_psi
 
 __all__ = ["ActionKind", "Actor", "Critic", "mlp"]
 
@@ -107,7 +106,7 @@ class Actor(nn.Module):
     def to_direction(self, raw: torch.Tensor) -> torch.Tensor:
         """Unit force directions (B, 2) from raw actions.
 
-        The torch twin of :func:`crestrl.envs.task.action_to_direction`: angle gives
+        The torch twin of :func:`crestrl.actions.action_to_direction`: angle gives
         (cos psi, sin psi) with psi = pi (a + 1) (``angle_to_psi``, paper section 2.3); direction
         gives u / |u|, and (0, 0), no force, where |u| <= UNIT_EPS, as the env reads such a vector.
         """

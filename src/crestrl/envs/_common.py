@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from crestrl.actions import action_dim, action_to_direction
 from crestrl.config import Config, apply_overrides, load_config, resolve_config
 from crestrl.envs import task
 from crestrl.seeding import episode_generators
@@ -152,10 +153,10 @@ def advance(world: World, sensing: Sensing, actions: NDArray[np.floating]) -> Tr
     cfg = world.config
     nb, nc = world.n_worlds, world.n_cells
     a = np.asarray(actions, dtype=np.float64)
-    dim = task.action_dim(cfg.env.action)
+    dim = action_dim(cfg.env.action)
     if a.shape != (nb, nc, dim):
         raise ValueError(f"actions must have shape ({nb}, {nc}, {dim}), got {np.shape(actions)}")
-    directions = task.action_to_direction(a, cfg.env.action)
+    directions = action_to_direction(a, cfg.env.action)
     acted_first = sensing.moving & ~world.ended[:, None]
     total = np.zeros((nb, nc))
     arrived = np.zeros((nb, nc), dtype=bool)

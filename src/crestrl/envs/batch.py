@@ -15,6 +15,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 from numpy.typing import NDArray
 
+from crestrl.actions import action_dim
 from crestrl.config import Config
 from crestrl.envs import task
 from crestrl.envs._common import EpisodeSeeds, advance, make_config
@@ -109,7 +110,7 @@ class BatchEnv:
         self.n_worlds = n_worlds
         self.world = World(cfg, n_worlds)
         self.groups = task.feature_groups(cfg)
-        self.action_dim = task.action_dim(cfg.env.action)
+        self.action_dim = action_dim(cfg.env.action)
         self.seeds = EpisodeSeeds(cfg.seed if seed is None else seed)
         self.episode_index = np.full(n_worlds, -1, dtype=np.int64)
         self.episodes_finished = 0

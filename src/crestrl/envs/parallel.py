@@ -12,6 +12,7 @@ from gymnasium.utils import seeding
 from numpy.typing import NDArray
 from pettingzoo import ParallelEnv
 
+from crestrl.actions import action_dim
 from crestrl.config import Config
 from crestrl.drawing.render import EnvView
 from crestrl.envs import task
@@ -104,7 +105,7 @@ class CellsParallelEnv(ParallelEnv[str, ObsType, ActType]):
         self.keep_arrived = bool(keep_arrived)
         self.world = World(cfg, 1)
         self.groups = task.feature_groups(cfg)
-        dim = task.action_dim(cfg.env.action)
+        dim = action_dim(cfg.env.action)
         self.possible_agents = [f"{g.name}_{i}" for g in self.groups for i in range(g.count)]
         self.agents: list[str] = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}

@@ -11,6 +11,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
+from crestrl.actions import action_dim
 from crestrl.config import Config
 from crestrl.drawing.render import EnvView
 from crestrl.envs import task
@@ -138,7 +139,7 @@ class SingleLeaderEnv(gymnasium.Env[ObsType, ActType]):
         (self.group,) = task.feature_groups(cfg)
         low, high = task.feature_bounds(self.group.features)
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
-        self._action_dim = dim = task.action_dim(cfg.env.action)
+        self._action_dim = dim = action_dim(cfg.env.action)
         self.action_space = spaces.Box(-1.0, 1.0, (dim,), dtype=np.float32)
         self.seeds = EpisodeSeeds()
         self.episode = -1

@@ -2,8 +2,9 @@
 
 Everything here is a small pure function over a :class:`~crestrl.world.Sensing` and arrays, so
 the Gymnasium env, the vector env, the PettingZoo env and the batched trainer view all share one
-definition of what a cell observes, how an action becomes a force direction and what it is
-paid. Shapes: B worlds, N NC cells, D observation features, A action dimensions.
+definition of what a cell observes, how an action becomes a force direction (the rules of
+:mod:`crestrl.actions`, re-exported here) and what it is paid. Shapes: B worlds, N NC cells, D
+observation features, A action dimensions.
 
 Paper references (Zhang et al. 2020): the state (x, y, c_x, c_y) with the position rescaled to
 (-0.5, 0.5) (section 2.3, docs/model.md 2.6), the action psi = pi (a + 1) (docs/model.md 2.9), the
@@ -13,16 +14,21 @@ R = w_l R_local + (1 - w_l) R_step (sections 2.3 and 3.2).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
+# The action rules live below the world, shared with the learners and policies.
+from crestrl.actions import (
+    action_dim,
+    action_to_direction,
+    angle_to_psi,
+    direction_to_action,
+)
 from crestrl.config import Config, EnvConfig
-from crestrl.fields.gradient import unit
 from crestrl.world import Sensing
 
 __all__ = [
@@ -46,7 +52,6 @@ __all__ = [
 F64 = NDArray[np.float64]
 F32 = NDArray[np.float32]
 Feature = Literal["position", "sdf1", "c3a"]
-ActionMode = Literal["angle", "direction"]
 
 FEATURE_DIMS: dict[str, int] = {"position": 2, "sdf1": 2, "c3a": 2}
 """Width of every observable feature."""
@@ -164,67 +169,6 @@ def observe_groups(
 ) -> dict[str, F32]:
     """``{group.name: (B, group.count, group.dim) float32}`` for every group."""
     return {g.name: observe(sensing, g.features, box_size, g.cells) for g in groups}
-
-
-# ----------------------------------------------------------------------------- action
-
-
-def action_dim(mode: ActionMode | str) -> int:
-    """A: 1 for ``'angle'``, 2 for ``'direction'``."""
-    if mode == "angle":
-        return 1
-    if mode == "direction":
-        return 2
-    raise ValueError(f"unknown action mode {mode!r}; choose angle or direction")
-
-
-def angle_to_psi(a: Any) -> Any:
-    """Force angle psi = pi (a + 1) of an angle action a in [-1, 1] (paper section 2.3).
-
-    Plain arithmetic, so one rule serves NumPy arrays (the env), torch tensors (the torch
-    learner) and float32 arrays (the numba learner), each in its own precision.
-    """
-    return math.pi * (a + 1.0)
-
-
-def action_to_direction(actions: NDArray[np.floating], mode: ActionMode | str) -> F64:
-    """Force directions (..., 2) from actions (..., A) (docs/model.md 2.9).
-
-    ``'angle'``: a is clipped to [-1, 1] and psi = :func:`angle_to_psi` (a), direction
-    (cos psi, sin psi). ``'direction'``: a / |a| (:func:`crestrl.fields.gradient.unit`), not
-    clipped (the length carries no meaning, so clipping would only bend the direction).
-
-    A vector no longer than ``UNIT_EPS`` (an exact zero included) gives (0, 0): no self-driven
-    force. That is what a rule policy without a cue sends to make its cell rest, and the
-    learners read their own outputs the same way, so nothing invents a direction (such as +x)
-    that the vector does not have.
-    """
-    a = np.asarray(actions, dtype=np.float64)
-    if a.ndim == 0 or a.shape[-1] != action_dim(mode):
-        raise ValueError(
-            f"{mode!r} actions must have shape (..., {action_dim(mode)}), got {np.shape(actions)}"
-        )
-    if not np.isfinite(a).all():
-        raise ValueError("actions contain NaN or inf")
-    if mode == "angle":
-        psi = angle_to_psi(np.clip(a[..., 0], -1.0, 1.0))
-        return np.stack([np.cos(psi), np.sin(psi)], axis=-1)
-    return unit(a)
-
-
-def direction_to_action(directions: NDArray[np.floating], mode: ActionMode | str) -> F64:
-    """The action (..., A) whose :func:`action_to_direction` is ``directions`` (..., 2).
-
-    ``'angle'``: a = psi / pi - 1 with psi = atan2(y, x) taken in [0, 2 pi), so a in [-1, 1);
-    a zero direction maps to a = -1 (psi = 0): the angle action cannot say "no force".
-    ``'direction'``: the direction itself. Used to drive rule policies through the envs.
-    """
-    d = np.asarray(directions, dtype=np.float64)
-    if mode == "angle":
-        psi = np.mod(np.arctan2(d[..., 1], d[..., 0]), 2.0 * np.pi)
-        return (psi / np.pi - 1.0)[..., None]
-    action_dim(mode)
-    return d.copy()
 
 
 # ----------------------------------------------------------------------------- reward

@@ -18,6 +18,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
+from crestrl.actions import UNIT_EPS, unit  # the zero-vector rule, re-exported
 from crestrl.errors import ConfigError
 from crestrl.fields.diffusion import check_boundary
 
@@ -160,26 +161,6 @@ def gradient_at_each(
     out = np.empty((stack.shape[0], 2), dtype=np.float64)
     for f in range(stack.shape[0]):
         out[f] = gradient_at(stack[f], pts[f : f + 1], spacing, boundary)[0]
-    return out
-
-
-#: Vectors no longer than this have no direction (``unit`` returns (0, 0) for them).
-UNIT_EPS = 1e-12
-
-
-def unit(vectors: npt.ArrayLike, eps: float = UNIT_EPS) -> F64:
-    """Unit vectors along the last axis: ``(M, 2)`` in, ``(M, 2)`` out (any ``(..., 2)`` works).
-
-    Rows with norm <= eps become exactly ``(0, 0)`` so that a cell in a flat field gets no
-    direction rather than a noise-amplified one, and nothing is divided by (almost) zero.
-    """
-    v = np.asarray(vectors, dtype=np.float64)
-    if v.ndim == 0 or v.shape[-1] != 2:
-        raise ConfigError(f"unit: need vectors of shape (..., 2), got {v.shape}")
-    norm = np.hypot(v[..., 0], v[..., 1])
-    out = np.zeros_like(v)
-    ok = norm > eps
-    out[ok] = v[ok] / norm[ok][:, None]
     return out
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from crestrl.fields.gradient import unit
+from crestrl.actions import unit
 from crestrl.world import Sensing
 
 __all__ = ["GradientPolicy", "RandomPolicy", "gradient_directions"]
