@@ -464,8 +464,9 @@ class DDPGConfig:
         "torch",
         "Implementation of the update and of acting. 'torch': the reference (autograd and "
         "torch's fused Adam). 'numba': the same arithmetic compiled into one call per update on "
-        "float32 buffers (crestrl.agents.compiled), equal to torch up to float32 rounding and "
-        "several times faster at small batches; checkpoints of either load into the other.",
+        "float32 buffers (crestrl.agents.backends.numba_backend), equal to torch up to float32 "
+        "rounding and several times faster at small batches; checkpoints of either load into "
+        "the other.",
     )
 
     def __post_init__(self) -> None:

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from crestrl.actions import UNIT_EPS, action_to_direction, angle_to_psi
-from crestrl.agents import compiled
+from crestrl.agents.backends import numba_backend
 from crestrl.agents.ddpg import DDPG
 from crestrl.config import DDPGConfig
 from crestrl.envs import SingleLeaderEnv
@@ -70,7 +70,7 @@ def test_numba_unit_vectors_equal_the_reference():
         np.float32
     )
     want = action_to_direction(u.astype(np.float64), "direction")
-    got = compiled.critic_input(u, angle=False)
+    got = numba_backend.critic_input(u, angle=False)
     np.testing.assert_allclose(got, want, atol=1e-6)
     short = np.hypot(u[:, 0].astype(np.float64), u[:, 1]) <= UNIT_EPS
     assert short.any() and np.all(got[short] == 0.0)

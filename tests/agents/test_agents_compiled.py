@@ -1,4 +1,4 @@
-"""The numba backend (crestrl.agents.compiled) against the torch reference.
+"""The numba backend (crestrl.agents.backends.numba_backend) against the torch reference.
 
 Both backends build identical networks from the same seed; from there every update of the numba
 backend must give the torch backend's actor, critic, targets and Adam moments to float32

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 import torch
 
-from crestrl.agents.ddpg import DDPG, discount_for, soft_update, td_target
+from crestrl.agents.backends.torch_backend import soft_update, td_target
+from crestrl.agents.ddpg import DDPG, discount_for
 from crestrl.agents.replay import ReplaySample
 from crestrl.config import DDPGConfig
 

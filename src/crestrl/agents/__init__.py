@@ -5,16 +5,16 @@ is first used.
 
 - :class:`DDPGConfig` -- hyper-parameters (defined with the rest of the schema in
   :mod:`crestrl.config`, no torch);
-- :class:`DDPG`, :func:`td_target`, :func:`soft_update`, :func:`discount_for` --
-  ``crestrl.agents.ddpg``;
+- :class:`DDPG`, :func:`discount_for` -- ``crestrl.agents.ddpg``;
 - :class:`Actor`, :class:`Critic`, :func:`mlp` -- ``crestrl.agents.networks``;
 - :class:`OUNoise`, :class:`GaussianAngleNoise`, :class:`LinearSchedule` --
   ``crestrl.agents.noise`` (NumPy only);
 - :class:`ReplayBuffer`, :class:`ReplaySample` -- ``crestrl.agents.replay``;
-- :class:`LearnerState`, :class:`Backend`, :class:`Batch` -- ``crestrl.agents.backend``: the
+- :class:`LearnerState`, :class:`Backend`, :class:`Batch` -- ``crestrl.agents.backends``: the
   learner's networks, targets and optimisers as one value, and the interface of the backends
-  that compute on it: ``TorchBackend`` (``crestrl.agents.ddpg``, the reference) and
-  ``NumbaBackend`` (``crestrl.agents.compiled``), chosen by ``DDPGConfig.backend``.
+  that compute on it, side by side there: :class:`TorchBackend` (the reference, with
+  :func:`td_target` and :func:`soft_update`) and :class:`NumbaBackend`, chosen by
+  ``DDPGConfig.backend``.
 """
 
 from __future__ import annotations
@@ -23,22 +23,24 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from crestrl.agents.backend import Backend, Batch, LearnerState
-    from crestrl.agents.ddpg import DDPG, TorchBackend, discount_for, soft_update, td_target
+    from crestrl.agents.backends import Backend, Batch, LearnerState, NumbaBackend, TorchBackend
+    from crestrl.agents.backends.torch_backend import soft_update, td_target
+    from crestrl.agents.ddpg import DDPG, discount_for
     from crestrl.agents.networks import Actor, Critic, mlp
     from crestrl.agents.noise import GaussianAngleNoise, LinearSchedule, OUNoise
     from crestrl.agents.replay import ReplayBuffer, ReplaySample
     from crestrl.config import DDPGConfig
 
 _WHERE = {
-    "Backend": "backend",
-    "Batch": "backend",
-    "LearnerState": "backend",
+    "Backend": "backends",
+    "Batch": "backends",
+    "LearnerState": "backends",
+    "NumbaBackend": "backends",
+    "TorchBackend": "backends",
+    "soft_update": "backends.torch_backend",
+    "td_target": "backends.torch_backend",
     "DDPG": "ddpg",
-    "TorchBackend": "ddpg",
     "discount_for": "ddpg",
-    "soft_update": "ddpg",
-    "td_target": "ddpg",
     "Actor": "networks",
     "Critic": "networks",
     "mlp": "networks",
@@ -59,6 +61,7 @@ __all__ = [
     "GaussianAngleNoise",
     "LearnerState",
     "LinearSchedule",
+    "NumbaBackend",
     "OUNoise",
     "ReplayBuffer",
     "ReplaySample",

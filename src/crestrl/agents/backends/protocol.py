@@ -3,9 +3,10 @@
 :class:`LearnerState` is the learner's whole trainable state as one explicit value: the actor mu,
 the critic Q, their target copies mu' and Q' and the two Adam optimisers. A :class:`Backend`
 does the work on such a value -- acting, one update, state in and out -- and
-:class:`crestrl.agents.ddpg.DDPG` makes one backend call per operation. Two backends exist:
-``TorchBackend`` in :mod:`crestrl.agents.ddpg` (the readable reference) and ``NumbaBackend`` in
-:mod:`crestrl.agents.compiled` (the same arithmetic compiled); ``DDPGConfig.backend`` picks one.
+:class:`crestrl.agents.ddpg.DDPG` makes one backend call per operation. Two backends exist, side
+by side in this package: ``TorchBackend`` (:mod:`crestrl.agents.backends.torch_backend`, the
+readable reference) and ``NumbaBackend`` (:mod:`crestrl.agents.backends.numba_backend`, the same
+arithmetic compiled); ``DDPGConfig.backend`` picks one.
 """
 
 from __future__ import annotations

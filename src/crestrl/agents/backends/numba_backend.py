@@ -1,20 +1,21 @@
 """Compiled DDPG learner: the backend ``DDPGConfig.backend = "numba"``.
 
-:class:`NumbaBackend` implements :class:`crestrl.agents.backend.Backend` with the arithmetic of
-the torch reference (``TorchBackend`` in :mod:`crestrl.agents.ddpg`): one whole update (critic
-step, actor step, both Adam steps, soft target updates) in one numba call, :func:`ddpg_update`,
-and the actor's forward pass for acting, on float32 buffers. A torch update at these sizes is
-mostly per-op overhead, not arithmetic; here that overhead is gone (docs/model.md, "Learner
-backends", has the measurements).
+:class:`NumbaBackend` implements :class:`crestrl.agents.backends.protocol.Backend` with the
+arithmetic of the torch reference (``TorchBackend`` in
+:mod:`crestrl.agents.backends.torch_backend`): one whole update (critic step, actor step, both
+Adam steps, soft target updates) in one numba call, :func:`ddpg_update`, and the actor's forward
+pass for acting, on float32 buffers. A torch update at these sizes is mostly per-op overhead,
+not arithmetic; here that overhead is gone (docs/model.md, "Learner backends", has the
+measurements).
 
 Layout. A network is an MLP ``sizes[0] -> sizes[1] -> ... -> sizes[L]`` (ReLU between layers,
 none after the last). All its parameters live in one flat float32 vector ``theta`` in torch's
 parameter order: W_0 (sizes[1], sizes[0]) row-major as nn.Linear stores it, b_0 (sizes[1]),
 W_1, b_1, ...; ``woff[l]`` is where W_l starts and b_l follows it (:class:`Net`). The backend
-makes the torch parameters of its :class:`~crestrl.agents.backend.LearnerState` *views* of these
-vectors, and the Adam moments and step counters of its optimisers views of its own buffers. The
-torch modules, ``state_dict``, checkpoints and learning-rate changes therefore see the compiled
-state with no copy, and a checkpoint of either backend loads into the other.
+makes the torch parameters of its :class:`~crestrl.agents.backends.protocol.LearnerState`
+*views* of these vectors, and the Adam moments and step counters of its optimisers views of its
+own buffers. The torch modules, ``state_dict``, checkpoints and learning-rate changes therefore
+see the compiled state with no copy, and a checkpoint of either backend loads into the other.
 
 Matrix products go through ``np.dot(a, b, out)`` on contiguous 2-D arrays, which numba lowers
 to BLAS sgemm; the rest are plain loops. Results agree with torch to float32 rounding (sums are
@@ -35,7 +36,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from crestrl.actions import UNIT_EPS, angle_to_psi
-from crestrl.agents.backend import LOG_KEYS, Batch, LearnerState, Logs
+from crestrl.agents.backends.protocol import LOG_KEYS, Batch, LearnerState, Logs
 from crestrl.config import DDPGConfig
 
 __all__ = [
@@ -540,7 +541,7 @@ def _net(module: torch.nn.Module, target: torch.nn.Module, sizes: list[int]) -> 
 
 
 class NumbaBackend:
-    """The compiled backend on a :class:`~crestrl.agents.backend.LearnerState`.
+    """The compiled backend on a :class:`~crestrl.agents.backends.protocol.LearnerState`.
 
     At construction the torch parameters of the state become views of this backend's flat
     vectors, and the Adam moments and steps of its optimisers views of its buffers (again after
