@@ -38,8 +38,8 @@ demo: $(VENV)/.installed-train
 	$(BIN)/crestrl demo --out runs/demo --force
 
 lint: $(VENV)/.installed-dev
-	$(BIN)/ruff check src tests benchmarks docs
-	$(BIN)/ruff format --check src tests benchmarks docs
+	$(BIN)/ruff check src tests benchmarks tools docs
+	$(BIN)/ruff format --check src tests benchmarks tools docs
 
 typecheck: $(VENV)/.installed-dev
 	$(BIN)/mypy

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-SCRIPT = Path(__file__).parents[2] / "benchmarks" / "fault_injection.py"
+SCRIPT = Path(__file__).parents[2] / "tools" / "fault_injection.py"
 
 
 def _script():

@@ -14,8 +14,8 @@ machine).
 
 Usage::
 
-    python benchmarks/fault_injection.py --cycles 20
-    python benchmarks/fault_injection.py --cycles 2 --kills-per-cycle 5 --seed 1
+    python tools/fault_injection.py --cycles 20
+    python tools/fault_injection.py --cycles 2 --kills-per-cycle 5 --seed 1
 
 Exit status 0 when every cycle matched the twin, 1 otherwise.
 """

@@ -1,7 +1,7 @@
 """Mutation check of the claims module: reverse each comparison, one at a time, and run the
 claim tests; every mutant must make at least one test fail.
 
-    python benchmarks/mutate_claims.py        # one line per mutant, exit 1 if one survives
+    python tools/mutate_claims.py        # one line per mutant, exit 1 if one survives
 
 Reversed: ``<`` <-> ``>``, ``<=`` <-> ``>=``, ``==`` <-> ``!=``, ``is`` <-> ``is not``. The
 module is rewritten in place for each mutant and restored afterwards.

@@ -19,9 +19,9 @@ and prints a JSON object mapping ``<run>/<file>`` to the sha256 of:
 Two runs of the same code give the same JSON; a change that moves a number of any of these runs
 changes it. Usage::
 
-    python benchmarks/fingerprint.py > before.json
+    python tools/fingerprint.py > before.json
     # ... change the code ...
-    python benchmarks/fingerprint.py > after.json && cmp before.json after.json
+    python tools/fingerprint.py > after.json && cmp before.json after.json
 """
 
 from __future__ import annotations
