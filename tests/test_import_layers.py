@@ -1,0 +1,87 @@
+"""Imports go one way (docs/guide/layout.md): every ``crestrl`` import of a module, lazy ones
+included, names a layer at or below its own; and the learner does not know the environment."""
+
+import ast
+from pathlib import Path
+
+import pytest
+
+SRC = Path(__file__).resolve().parents[1] / "src" / "crestrl"
+
+# Lowest first, as layout.md lists them; the bottom modules first of all.
+LAYERS = [
+    ("errors", "kinds", "seeding", "threads", "actions", "_numba_setup"),
+    ("physics",),
+    ("fields",),
+    ("config",),
+    ("io",),
+    ("metrics",),
+    ("world",),
+    ("drawing",),
+    ("envs",),
+    ("agents",),
+    ("policies",),
+    ("training",),
+    ("experiments",),
+    ("reproduce",),
+    ("bench",),
+    ("commands",),
+    ("cli",),
+    ("__main__", "__init__"),
+]
+RANK = {name: rank for rank, names in enumerate(LAYERS) for name in names}
+
+
+def _entry(module: str) -> str:
+    """``crestrl.fields.grid`` -> ``fields``; the package itself -> ``__init__``."""
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 else "__init__"
+
+
+def _is_entry(name: str) -> bool:
+    """Whether ``from crestrl import name`` imports a module or package of crestrl."""
+    return (SRC / name).is_dir() or (SRC / f"{name}.py").is_file()
+
+
+def _imports() -> list[tuple[str, int, str]]:
+    """(importing module, line, imported crestrl entry) of every import in src/crestrl."""
+    out = []
+    for path in sorted(SRC.rglob("*.py")):
+        parts = path.relative_to(SRC.parent).with_suffix("").parts
+        module = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                if node.module == "crestrl":  # submodules; __version__ is no layer
+                    out += [(module, node.lineno, a.name) for a in node.names if _is_entry(a.name)]
+                elif node.module.startswith("crestrl."):
+                    out.append((module, node.lineno, _entry(node.module)))
+            elif isinstance(node, ast.Import):
+                for a in node.names:
+                    if a.name.startswith("crestrl."):
+                        out.append((module, node.lineno, _entry(a.name)))
+    return out
+
+
+def test_every_entry_has_a_layer():
+    entries = {p.stem for p in SRC.glob("*.py")} | {p.parent.name for p in SRC.glob("*/*.py")}
+    assert entries <= set(RANK), sorted(entries - set(RANK))
+
+
+def test_imports_go_one_way():
+    upward = [
+        f"{module}:{line} imports crestrl.{target}"
+        for module, line, target in _imports()
+        if RANK[target] > RANK[_entry(module)]
+    ]
+    assert upward == []
+
+
+@pytest.mark.parametrize("package", ["agents"])
+def test_the_learner_does_not_know_the_environment(package):
+    known = {"actions", "agents", "config", "errors", "io"}
+    found = [
+        f"{module}:{line} imports crestrl.{target}"
+        for module, line, target in _imports()
+        if _entry(module) == package and target not in known
+    ]
+    assert found == []
