@@ -1,6 +1,6 @@
 """One action rule: the env's action_to_direction and the learners' twins give one direction.
 
-crestrl.envs.task holds the readable rule (psi = pi (a + 1) for "angle", u / |u| for
+crestrl.actions holds the readable rule (psi = pi (a + 1) for "angle", u / |u| for
 "direction" with no force for a vector no longer than UNIT_EPS); the torch actor and the numba
 backend carry float32 copies of it, tested equal here, the zero vector included.
 """
@@ -8,12 +8,11 @@ backend carry float32 copies of it, tested equal here, the zero vector included.
 import numpy as np
 import pytest
 
-from crestrl.agents import compiled
+from crestrl.actions import UNIT_EPS, action_to_direction, angle_to_psi
+from crestrl.agents.backends import numba_backend
 from crestrl.agents.ddpg import DDPG
 from crestrl.config import DDPGConfig
 from crestrl.envs import SingleLeaderEnv
-from crestrl.envs.task import action_to_direction, angle_to_psi
-from crestrl.fields.gradient import UNIT_EPS
 
 BACKENDS = ("torch", "numba")
 
@@ -71,7 +70,7 @@ def test_numba_unit_vectors_equal_the_reference():
         np.float32
     )
     want = action_to_direction(u.astype(np.float64), "direction")
-    got = compiled.critic_input(u, angle=False)
+    got = numba_backend.critic_input(u, angle=False)
     np.testing.assert_allclose(got, want, atol=1e-6)
     short = np.hypot(u[:, 0].astype(np.float64), u[:, 1]) <= UNIT_EPS
     assert short.any() and np.all(got[short] == 0.0)

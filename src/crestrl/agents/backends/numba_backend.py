@@ -1,20 +1,21 @@
 """Compiled DDPG learner: the backend ``DDPGConfig.backend = "numba"``.
 
-:class:`NumbaBackend` implements :class:`crestrl.agents.backend.Backend` with the arithmetic of
-the torch reference (``TorchBackend`` in :mod:`crestrl.agents.ddpg`): one whole update (critic
-step, actor step, both Adam steps, soft target updates) in one numba call, :func:`ddpg_update`,
-and the actor's forward pass for acting, on float32 buffers. A torch update at these sizes is
-mostly per-op overhead, not arithmetic; here that overhead is gone (docs/model.md, "Learner
-backends", has the measurements).
+:class:`NumbaBackend` implements :class:`crestrl.agents.backends.protocol.Backend` with the
+arithmetic of the torch reference (``TorchBackend`` in
+:mod:`crestrl.agents.backends.torch_backend`): one whole update (critic step, actor step, both
+Adam steps, soft target updates) in one numba call, :func:`ddpg_update`, and the actor's forward
+pass for acting, on float32 buffers. A torch update at these sizes is mostly per-op overhead,
+not arithmetic; here that overhead is gone (docs/model.md, "Learner backends", has the
+measurements).
 
 Layout. A network is an MLP ``sizes[0] -> sizes[1] -> ... -> sizes[L]`` (ReLU between layers,
 none after the last). All its parameters live in one flat float32 vector ``theta`` in torch's
 parameter order: W_0 (sizes[1], sizes[0]) row-major as nn.Linear stores it, b_0 (sizes[1]),
 W_1, b_1, ...; ``woff[l]`` is where W_l starts and b_l follows it (:class:`Net`). The backend
-makes the torch parameters of its :class:`~crestrl.agents.backend.LearnerState` *views* of these
-vectors, and the Adam moments and step counters of its optimisers views of its own buffers. The
-torch modules, ``state_dict``, checkpoints and learning-rate changes therefore see the compiled
-state with no copy, and a checkpoint of either backend loads into the other.
+makes the torch parameters of its :class:`~crestrl.agents.backends.protocol.LearnerState`
+*views* of these vectors, and the Adam moments and step counters of its optimisers views of its
+own buffers. The torch modules, ``state_dict``, checkpoints and learning-rate changes therefore
+see the compiled state with no copy, and a checkpoint of either backend loads into the other.
 
 Matrix products go through ``np.dot(a, b, out)`` on contiguous 2-D arrays, which numba lowers
 to BLAS sgemm; the rest are plain loops. Results agree with torch to float32 rounding (sums are
@@ -34,10 +35,9 @@ import torch
 from numba import njit
 from numpy.typing import NDArray
 
-from crestrl.agents.backend import LOG_KEYS, Batch, LearnerState, Logs
+from crestrl.actions import UNIT_EPS, angle_to_psi
+from crestrl.agents.backends.protocol import LOG_KEYS, Batch, LearnerState, Logs
 from crestrl.config import DDPGConfig
-from crestrl.envs.task import angle_to_psi
-from crestrl.fields.gradient import UNIT_EPS
 
 __all__ = [
     "Hyper",
@@ -55,7 +55,7 @@ __all__ = [
 F32 = NDArray[np.float32]
 I64 = NDArray[np.int64]
 
-# Outputs no longer than this have no direction, as in the env (crestrl.envs.task).
+# Outputs no longer than this have no direction, as in the env (crestrl.actions).
 _ZERO_NORM = np.float32(UNIT_EPS)
 # error_model "numpy": x / 0 gives inf / nan as in torch, and the element loops vectorise.
 _jit = njit(cache=True, error_model="numpy")
@@ -541,7 +541,7 @@ def _net(module: torch.nn.Module, target: torch.nn.Module, sizes: list[int]) -> 
 
 
 class NumbaBackend:
-    """The compiled backend on a :class:`~crestrl.agents.backend.LearnerState`.
+    """The compiled backend on a :class:`~crestrl.agents.backends.protocol.LearnerState`.
 
     At construction the torch parameters of the state become views of this backend's flat
     vectors, and the Adam moments and steps of its optimisers views of its buffers (again after
@@ -658,7 +658,7 @@ class NumbaBackend:
 @_jit
 def _unit(raw: F32) -> F32:
     """u / |u| per row of raw (B, 2) in float32, (0, 0) where |u| <= UNIT_EPS: the numba twin of
-    :func:`crestrl.envs.task.action_to_direction` ("direction") and Actor.to_direction."""
+    :func:`crestrl.actions.action_to_direction` ("direction") and Actor.to_direction."""
     out = np.empty_like(raw)
     for i in range(raw.shape[0]):
         x, y = raw[i, 0], raw[i, 1]
