@@ -125,7 +125,7 @@ def test_a_sweep_of_too_many_runs_is_refused_before_planning(capsys, tmp_path, m
     def planned(*args, **kwargs):
         raise AssertionError("a combination was planned")
 
-    monkeypatch.setattr(sweep, "_resolve", planned)
+    monkeypatch.setattr(sweep, "resolve_with", planned)
     values = ",".join(str(i) for i in range(100))
     start = time.perf_counter()
     line = _one_line(
@@ -298,6 +298,7 @@ CONFIG_COMMANDS = {
     "simulate": ["simulate", "single_leader", "--episodes", "2"],
     "train": ["train", "single_leader"],
     "sweep": ["sweep", "single_leader", "--grid", "leaders.w_local=0,1"],
+    "map": ["map", "leaders_coa", "--param", "c3a.decay=0.01:1"],
 }
 #: A valid command line around each option (the option's own value is appended).
 OPTION_BASES = {
@@ -310,7 +311,12 @@ OPTION_BASES = {
     "reproduce": ["reproduce", "fig5"],
     "export-pretrained": ["export-pretrained", "DIR"],
     "bench": ["bench"],
+    "map": ["map", "leaders_coa", "--param", "c3a.decay=0.01:1"],
 }
+
+
+def test_every_command_with_a_bounded_option_has_a_base_line():
+    assert {command for command, *_ in OPTIONS} <= set(OPTION_BASES)
 
 
 def _oversized_int(high: int) -> st.SearchStrategy[int]:

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from crestrl.io.lock import RunDirBusyError, hold_lock, lock_path, locked
-from crestrl.io.rundir import claim_run_dir, mark_output, staged_run_dir
+from crestrl.io.rundir import check_can_write, claim_run_dir, mark_output, staged_run_dir
 
 HOLD = """
 import sys, time
@@ -206,3 +206,31 @@ def test_every_writer_is_refused_before_its_work(tmp_path, command):
     lines = res.stderr.strip().splitlines()
     assert res.returncode == 2 and len(lines) == 1 and "being written by another" in lines[0]
     assert not out.exists()
+
+
+def test_a_full_directory_another_process_writes_is_named_busy(tmp_path):
+    # The early check of a command sees the directory the other writer already filled: it
+    # names that writer rather than a full directory.
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "progress.csv").write_text("x")
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import sys, time; from crestrl.io.lock import hold_lock; hold_lock(sys.argv[1]); "
+            "print('held', flush=True); time.sleep(60)",
+            str(out),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert holder.stdout is not None and holder.stdout.readline().strip() == "held"
+        with pytest.raises(RunDirBusyError, match="being written by another"):
+            check_can_write(out)
+    finally:
+        holder.kill()
+        holder.wait()
+    with pytest.raises(FileExistsError, match="--force"):
+        check_can_write(out)

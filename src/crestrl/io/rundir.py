@@ -179,7 +179,22 @@ def check_can_write(out: StrPath, force: bool = False, *, hold: bool = False) ->
         return
     reason = _refusal(Path(out))
     if reason is not None:
+        _refuse_if_busy(out)
         raise OutputExistsError(f"{reason}; pass --force to overwrite it or choose another --out")
+
+
+def _refuse_if_busy(out: StrPath) -> None:
+    """Raise :class:`~crestrl.io.lock.RunDirBusyError` if another process holds the lock of
+    ``out``: a run still being written is named as such rather than as a full directory."""
+    from crestrl.io.lock import RunDirBusyError
+
+    try:
+        with locked(out):
+            pass
+    except RunDirBusyError:
+        raise
+    except CrestrlError:
+        pass  # no lock can be taken here (e.g. a read-only parent): the refusal says enough
 
 
 def check_writable(out: StrPath) -> None:
