@@ -185,7 +185,7 @@ def evaluation(s: BenchSettings, progress: Progress) -> dict[str, Any]:
 
 
 def run(s: BenchSettings, progress: Progress) -> dict[str, Any]:
-    """Both cores: :func:`threads` and :func:`evaluation`."""
+    """Both cores: ``threads`` and ``evaluation`` of this module."""
     parts = [threads(s, progress), evaluation(s, progress)]
     summary: dict[str, Any] = {}
     for part in parts:
