@@ -258,14 +258,14 @@ def test_small_fields_with_wall_sources_equal_reference(
 def test_kernel_ignores_what_the_scratch_held_before(dtype: type[np.floating]) -> None:
     # The kernel clears only the scratch cells its sweep reads and nothing writes (padding,
     # ghost rows); whatever the scratch held before, NaN included, must not reach the field.
-    from crestrl.fields import kernels
+    from crestrl.fields import ftcs, kernels
 
     ny, nx = 7, 11
     rng = np.random.default_rng(9)
     held = np.array([0, 12, 40, -1], dtype=np.int64)
-    p, lo, _, need = kernels._layout(ny, nx, np.dtype(dtype).itemsize)
+    p, lo, _, need = ftcs.layout(ny, nx, np.dtype(dtype).itemsize)
     nodes = np.empty(held.shape[0], dtype=np.uint64)
-    count = kernels._held_nodes(held, ny, nx, p, lo, nodes)
+    count = ftcs.held_nodes(held, ny, nx, p, lo, nodes)
     for absorbing in (False, True):
         for substeps in (1, 4, 7):
             C = rng.random((ny, nx)).astype(dtype)

@@ -31,19 +31,36 @@ stores and loads of the loop apart modulo 4 KiB, which otherwise stalls loads on
 dependencies. Indices inside loops are a loop variable plus a small constant (views, unsigned
 held indices), so numba emits no negative-index wraparound code there.
 
+The building blocks (layout, ghosts, stencil, holds) live in :mod:`crestrl.fields.ftcs`.
+
 The kernels trust their arguments (no shape checks beyond what is needed for memory safety);
 use :func:`crestrl.fields.diffusion.check_stability` to obtain a valid ``r``.
 """
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numba
 import numpy as np
 import numpy.typing as npt
 from numba import njit, prange
+
+from crestrl.fields.ftcs import (
+    ALIGN,
+    FASTMATH,
+    absorb,
+    buffers,
+    disk_row,
+    disk_width,
+    fill_ghosts,
+    held_nodes,
+    hold,
+    layout,
+    load,
+    stencil,
+    store,
+)
 
 __all__ = [
     "diffuse",
@@ -56,202 +73,6 @@ __all__ = [
 ]
 
 Array = npt.NDArray[Any]
-
-# FMA contraction only: every other fastmath flag could change results beyond rounding or
-# break NaN handling.
-_FASTMATH = {"contract"}
-# Scratch rows are aligned to this many bytes (one AVX2 register).
-_ALIGN = 32
-# Matches the tolerance of :meth:`crestrl.fields.grid.Grid.disk_nodes`.
-_TOL = 1e-9
-
-
-@njit(cache=True)
-def _layout(ny: int, nx: int, itemsize: int) -> tuple[int, int, int, int]:
-    """Padded scratch layout of an ``(ny, nx)`` field: ``(p, lo, span, need)``.
-
-    ``p`` is the padded row length (a multiple of 32 bytes, at least ``nx + 2``); node
-    ``(iy, ix)`` lives at ``lo + iy * p + ix`` of a buffer (so ghost columns at ``ix = -1`` and
-    ``nx``, ghost rows at ``iy = -1`` and ``ny``); ``span`` is the length of one buffer and the
-    distance from the first buffer to the second; ``need`` is the scratch length for both,
-    including the slack used to align the first one.
-    """
-    lane = _ALIGN // itemsize
-    p = ((nx + 2 + lane - 1) // lane) * lane
-    # A margin of one lane, the ghost row, the ny rows, the ghost row, a margin.
-    size = (ny + 2) * p + 2 * lane
-    lo = lane + p + 1
-    # Choose the distance between the buffers so that the loop's store address and each of
-    # its five load addresses differ by at least 256 bytes modulo 4 KiB (or as much as any
-    # distance allows): loads that match an earlier store in the low 12 address bits wait
-    # for it ("4K aliasing").
-    span = size
-    best = -1
-    for k in range(4096 // _ALIGN):
-        dist = size + k * lane
-        worst = 4096
-        for d in (-p, -1, 0, 1, p):
-            x = ((dist + d) * itemsize) % 4096
-            worst = min(worst, x, 4096 - x)
-        if worst > best:
-            best = worst
-            span = dist
-        if worst >= 256:
-            break
-    return p, lo, span, span + size + lane
-
-
-@njit(cache=True)
-def _buffers(scratch: Array, span: int, size: int) -> tuple[Array, Array]:
-    """The two aligned buffers ``A`` and ``B`` of length ``size`` inside ``scratch``."""
-    off = ((-scratch.ctypes.data) % _ALIGN) // scratch.itemsize  # < one lane
-    return scratch[off : off + size], scratch[off + span : off + span + size]
-
-
-@njit(cache=True)
-def _held_nodes(held: Array, ny: int, nx: int, p: int, lo: int, out: Array) -> int:
-    """Write the valid entries of ``held`` as scratch indices into ``out``; return the count.
-
-    Entries outside ``[0, ny * nx)`` (the ``-1`` padding) are dropped. ``out`` is uint64 so
-    that stores through it need no negative-index check.
-    """
-    size = ny * nx
-    m = 0
-    for j in range(held.shape[0]):
-        h = held[j]
-        if 0 <= h < size:
-            out[m] = lo + (h // nx) * p + h % nx
-            m += 1
-    return m
-
-
-@njit(cache=True, inline="always")
-def _hold(buf: Array, nodes: Array, values: Array, count: int) -> None:
-    """Hold ``nodes[j]`` at ``values[j]``; a node listed twice keeps its last value."""
-    for j in range(count):
-        buf[nodes[j]] = values[j]
-
-
-@njit(cache=True, inline="always")
-def _fill_ghosts(s: Array, ny: int, nx: int, p: int, lo: int) -> None:
-    """Mirror ghosts of buffer ``s``: ``C_{-1} = C_1`` and ``C_n = C_{n-2}`` on every side.
-
-    The ghost columns are written from the top row down, so that the rows the next sweep
-    reads first (it starts at the bottom) hold the oldest stores: a vector load that overlaps
-    a scalar store still in the store buffer waits for it. Unsigned indices spare the
-    negative-index checks.
-    """
-    west = np.uint64(lo - 1)  # west ghost of row 0; its node ix = 1 is two further on
-    east = np.uint64(lo + nx)  # east ghost of row 0; its node ix = nx - 2 is two back
-    two = np.uint64(2)
-    for j in range(ny):
-        q = np.uint64(ny - 1 - j) * np.uint64(p)
-        s[west + q] = s[west + q + two]
-        s[east + q] = s[east + q - two]
-    # Ghost rows, ghost columns included (corners are mirrored both ways).
-    below = s[lo - p - 1 :]  # ghost row -1; row 1 is 2 p further on
-    for c in range(nx + 2):
-        below[c] = below[2 * p + c]
-    above = s[lo + (ny - 2) * p - 1 :]  # row ny - 2; the ghost row ny is 2 p further on
-    for c in range(nx + 2):
-        above[2 * p + c] = above[c]
-
-
-@njit(cache=True, fastmath=_FASTMATH, inline="always")
-def _stencil(src: Array, dst: Array, ny: int, p: int, lo: int, r: Any, a: Any) -> None:
-    """Eq. 9 for rows ``0 .. ny-1`` of ``src`` into ``dst``, as one flat loop.
-
-    The loop starts at the (aligned) west ghost of row 0 and runs over whole padded rows; the
-    ghost and padding columns receive meaningless values that no node reads before the next
-    ghost refill.
-    """
-    m = ny * p
-    south = src[lo - 1 - p :]
-    mid = src[lo - 2 :]
-    north = src[lo - 1 + p :]
-    out = dst[lo - 1 :]
-    for j in range(m):
-        out[j] = a * mid[j + 1] + r * ((mid[j] + mid[j + 2]) + (south[j] + north[j]))
-
-
-@njit(cache=True, inline="always")
-def _absorb(d: Array, ny: int, nx: int, p: int, lo: int, zero: Any) -> None:
-    """Absorbing walls: zero the wall nodes of buffer ``d``."""
-    rows = d[lo:]
-    for ix in range(nx):
-        rows[ix] = zero
-        rows[(ny - 1) * p + ix] = zero
-    east = d[lo + nx - 1 :]
-    for q in range(0, ny * p, p):
-        rows[q] = zero
-        east[q] = zero
-
-
-@njit(cache=True, inline="always")
-def _load(C: Array, A: Array, B: Array, p: int, lo: int, zero: Any) -> None:
-    """Copy field ``C`` into buffer ``A`` of the padded layout and clear what the sweep reads.
-
-    Values that no node depends on still go through the loop: keep them finite and normal.
-    The sweep writes whole padded rows 0 .. ny-1 of its output, so only what it reads and
-    nothing writes is cleared: both ghost rows with their padding (the ghost refill writes
-    only their columns -1 .. nx) and A's padding columns; the margins are never read.
-    """
-    ny, nx = C.shape
-    g = lo - 1 - p  # ghost row -1, from its (aligned) ghost column
-    top = g + (ny + 1) * p  # ghost row ny
-    for c in range(p):
-        A[g + c] = zero
-        B[g + c] = zero
-        A[top + c] = zero
-        B[top + c] = zero
-    flat = C.reshape(ny * nx)
-    for iy in range(ny):
-        row = flat[iy * nx : iy * nx + nx]
-        dst = A[lo + iy * p : lo + iy * p + p - 1]  # the row's nodes and its padding
-        for ix in range(nx):
-            dst[ix] = row[ix]
-        for ix in range(nx, p - 1):
-            dst[ix] = zero
-
-
-@njit(cache=True, inline="always")
-def _store(C: Array, newest: Array, p: int, lo: int) -> None:
-    """Copy the nodes of buffer ``newest`` (padded layout) back into field ``C``."""
-    ny, nx = C.shape
-    flat = C.reshape(ny * nx)
-    src_all = newest[lo:]
-    for iy in range(ny):
-        row = flat[iy * nx : iy * nx + nx]
-        src = src_all[iy * p : iy * p + nx]
-        for ix in range(nx):
-            row[ix] = src[ix]
-
-
-@njit(cache=True)
-def _disk_row(cx: float, cy: float, radius: float, n: int, h: float, out: Array) -> int:
-    """Flat indices of the nodes within ``radius`` of ``(cx, cy)``, as ``Grid.disk_nodes``."""
-    reach = radius + _TOL
-    ix0 = max(0, math.ceil((cx - reach) / h - _TOL))
-    ix1 = min(n - 1, math.floor((cx + reach) / h + _TOL))
-    iy0 = max(0, math.ceil((cy - reach) / h - _TOL))
-    iy1 = min(n - 1, math.floor((cy + reach) / h + _TOL))
-    m = 0
-    for iy in range(iy0, iy1 + 1):
-        dy = iy * h - cy
-        for ix in range(ix0, ix1 + 1):
-            dx = ix * h - cx
-            if dy * dy + dx * dx <= reach * reach and m < out.shape[0]:
-                out[m] = iy * n + ix
-                m += 1
-    for j in range(m, out.shape[0]):
-        out[j] = -1
-    return m
-
-
-@njit(cache=True)
-def _disk_width(radius: float, h: float) -> int:
-    """At most how many nodes of a grid of spacing ``h`` a disk of ``radius`` holds."""
-    return (int(2.0 * radius / h) + 3) ** 2
 
 
 @njit(cache=True)
@@ -269,20 +90,20 @@ def source_tables(positions: Array, secreting: Array, radius: float, n: int, h: 
         n, h: nodes per side and spacing of the grid.
 
     Returns:
-        ``(B, N, K)`` int64, ``K`` the most nodes a disk can hold (``_disk_width``).
+        ``(B, N, K)`` int64, ``K`` the most nodes a disk can hold (``disk_width``).
     """
     B, N = secreting.shape
-    out = np.full((B, N, _disk_width(radius, h)), -1, dtype=np.int64)
+    out = np.full((B, N, disk_width(radius, h)), -1, dtype=np.int64)
     for b in range(B):
         for j in range(N):
             if secreting[b, j]:
-                _disk_row(positions[b, j, 0], positions[b, j, 1], radius, n, h, out[b, j])
+                disk_row(positions[b, j, 0], positions[b, j, 1], radius, n, h, out[b, j])
     return out
 
 
-# ``fastmath`` here, not only on ``_stencil``: a function inlined with ``inline="always"`` is
+# ``fastmath`` here, not only on ``stencil``: a function inlined with ``inline="always"`` is
 # compiled with its caller's flags, so without it the stencil would get no FMA.
-@njit(cache=True, fastmath=_FASTMATH)
+@njit(cache=True, fastmath=FASTMATH)
 def _run(
     C: Array,
     nodes: Array,
@@ -296,9 +117,9 @@ def _run(
 ) -> None:
     """``substeps`` substeps on ``C`` through the padded scratch (see the module docstring).
 
-    ``nodes[:count]`` are held nodes as scratch indices (from :func:`_held_nodes`), held at
+    ``nodes[:count]`` are held nodes as scratch indices (from :func:`held_nodes`), held at
     ``values[:count]`` (``C``'s dtype); ``scratch`` is a 1-D array of ``C``'s dtype with at
-    least ``_layout(...)[3]`` entries.
+    least ``layout(...)[3]`` entries.
     """
     ny, nx = C.shape
     # Scalars in the field's dtype: a float64 r would silently promote float32 arithmetic.
@@ -307,26 +128,26 @@ def _run(
     coef[1] = 1.0 - 4.0 * r - decay_dt
     rr, aa = coef[0], coef[1]
     zero = aa - aa
-    p, lo, span, _ = _layout(ny, nx, C.itemsize)
-    size = (ny + 2) * p + 2 * (_ALIGN // C.itemsize)
-    A, B = _buffers(scratch, span, size)
-    _load(C, A, B, p, lo, zero)
-    _hold(A, nodes, values, count)
+    p, lo, span, _ = layout(ny, nx, C.itemsize)
+    size = (ny + 2) * p + 2 * (ALIGN // C.itemsize)
+    A, B = buffers(scratch, span, size)
+    load(C, A, B, p, lo, zero)
+    hold(A, nodes, values, count)
     for it in range(substeps):
         # Double buffering: even substeps go A -> B, odd ones B -> A.
         if it % 2 == 0:
-            _fill_ghosts(A, ny, nx, p, lo)
-            _stencil(A, B, ny, p, lo, rr, aa)
+            fill_ghosts(A, ny, nx, p, lo)
+            stencil(A, B, ny, p, lo, rr, aa)
             if absorbing:
-                _absorb(B, ny, nx, p, lo, zero)
-            _hold(B, nodes, values, count)
+                absorb(B, ny, nx, p, lo, zero)
+            hold(B, nodes, values, count)
         else:
-            _fill_ghosts(B, ny, nx, p, lo)
-            _stencil(B, A, ny, p, lo, rr, aa)
+            fill_ghosts(B, ny, nx, p, lo)
+            stencil(B, A, ny, p, lo, rr, aa)
             if absorbing:
-                _absorb(A, ny, nx, p, lo, zero)
-            _hold(A, nodes, values, count)
-    _store(C, B if substeps % 2 == 1 else A, p, lo)
+                absorb(A, ny, nx, p, lo, zero)
+            hold(A, nodes, values, count)
+    store(C, B if substeps % 2 == 1 else A, p, lo)
 
 
 @njit(cache=True)
@@ -372,9 +193,9 @@ def diffuse(
     """
     _check_one(C)
     ny, nx = C.shape
-    p, lo, _, need = _layout(ny, nx, C.itemsize)
+    p, lo, _, need = layout(ny, nx, C.itemsize)
     nodes = np.empty(held.shape[0], dtype=np.uint64)
-    count = _held_nodes(held, ny, nx, p, lo, nodes)
+    count = held_nodes(held, ny, nx, p, lo, nodes)
     values = np.full(count, value, dtype=C.dtype)
     _run(C, nodes, values, count, r, decay_dt, absorbing, substeps, np.empty(need, C.dtype))
 
@@ -398,7 +219,7 @@ def _diffuse_others_nb(
     # Checked here because an exception raised inside prange does not propagate cleanly.
     _check_stack(fields)
     ny, nx = fields.shape[1], fields.shape[2]
-    p, lo, _, need = _layout(ny, nx, fields.itemsize)
+    p, lo, _, need = layout(ny, nx, fields.itemsize)
     # One scratch per chunk of fields, allocated here rather than per field in the loop.
     chunks = max(1, min(chunks, F))
     scratch = np.empty((chunks, need), dtype=fields.dtype)
@@ -413,7 +234,7 @@ def _diffuse_others_nb(
                     for j in range(K):
                         held[c, m] = table[s, j]
                         m += 1
-            count = _held_nodes(held[c, :m], ny, nx, p, lo, nodes[c])
+            count = held_nodes(held[c, :m], ny, nx, p, lo, nodes[c])
             _run(fields[f], nodes[c], values, count, r, decay_dt, absorbing, substeps, scratch[c])
 
 
@@ -471,14 +292,14 @@ def _diffuse_batch_nb(
         raise ValueError("diffuse_batch: held_per_field must have one row per field")
     _check_stack(fields)  # here, not inside prange, where exceptions do not propagate
     ny, nx = fields.shape[1], fields.shape[2]
-    p, lo, _, need = _layout(ny, nx, fields.itemsize)
+    p, lo, _, need = layout(ny, nx, fields.itemsize)
     chunks = max(1, min(chunks, F))
     scratch = np.empty((chunks, need), dtype=fields.dtype)
     nodes = np.empty((chunks, held_per_field.shape[1]), dtype=np.uint64)
     values = np.full(held_per_field.shape[1], value, dtype=fields.dtype)
     for c in prange(chunks):
         for f in range(c, F, chunks):
-            count = _held_nodes(held_per_field[f], ny, nx, p, lo, nodes[c])
+            count = held_nodes(held_per_field[f], ny, nx, p, lo, nodes[c])
             _run(fields[f], nodes[c], values, count, r, decay_dt, absorbing, substeps, scratch[c])
 
 
@@ -559,7 +380,7 @@ def _diffuse_sources_nb(
         ok = ok and b >= 0 and 0 <= t < tables.shape[0] and 0 <= jobs[j, JOB_STOP] <= S
         if not ok:
             raise ValueError("diffuse_sources: a job names a field or table that does not exist")
-    p, lo, _, need = _layout(ny, nx, shared.itemsize)
+    p, lo, _, need = layout(ny, nx, shared.itemsize)
     chunks = max(1, min(chunks, J))
     scratch = np.empty((chunks, need), dtype=shared.dtype)
     nodes = np.empty((chunks, S * K), dtype=np.uint64)
@@ -675,7 +496,8 @@ def _node_gradient(C: Array, iy: int, ix: int, h: float, absorbing: bool) -> tup
 
 
 @njit(cache=True, fastmath=False)
-def _gradient_point(C: Array, x: float, y: float, h: float, absorbing: bool) -> tuple[float, float]:
+def gradient_point(C: Array, x: float, y: float, h: float, absorbing: bool) -> tuple[float, float]:
+    """``(dC/dx, dC/dy)`` at point ``(x, y)``, bilinear in the nodal gradients."""
     ny, nx = C.shape
     if not (x == x and y == y):
         raise ValueError("points contain NaN")
@@ -716,7 +538,7 @@ def gradient_at_nb(C: Array, points: Array, spacing: float, absorbing: bool) -> 
     M = points.shape[0]
     out = np.empty((M, 2), dtype=np.float64)
     for m in range(M):
-        out[m, 0], out[m, 1] = _gradient_point(C, points[m, 0], points[m, 1], spacing, absorbing)
+        out[m, 0], out[m, 1] = gradient_point(C, points[m, 0], points[m, 1], spacing, absorbing)
     return out
 
 
@@ -737,7 +559,7 @@ def gradient_at_each_nb(fields: Array, points: Array, spacing: float, absorbing:
         raise ValueError("gradient_at_each_nb: need one point per field")
     out = np.empty((F, 2), dtype=np.float64)
     for f in range(F):
-        out[f, 0], out[f, 1] = _gradient_point(
+        out[f, 0], out[f, 1] = gradient_point(
             fields[f], points[f, 0], points[f, 1], spacing, absorbing
         )
     return out

@@ -8,7 +8,7 @@ shared field of the cheap schemes); :func:`nested_gradient` samples what each ce
 agree with the NumPy reference to rounding (tests ask for 1e-12 in float64).
 
 The FTCS sweeps reuse the padded layout, ghost refill, stencil and absorbing walls of
-:mod:`crestrl.fields.kernels`; only the holds differ: partial holds ``C + w (C0 - C)`` on the
+:mod:`crestrl.fields.ftcs`; only the holds differ: partial holds ``C + w (C0 - C)`` on the
 coarse grid, and the window's edge ring held at values that change every substep.
 """
 
@@ -22,21 +22,21 @@ import numpy as np
 import numpy.typing as npt
 from numba import njit, prange
 
-from crestrl.fields.kernels import (
-    _ALIGN,
-    _FASTMATH,
-    _absorb,
-    _buffers,
-    _disk_row,
-    _disk_width,
-    _fill_ghosts,
-    _gradient_point,
-    _hold,
-    _layout,
-    _load,
-    _stencil,
-    _store,
+from crestrl.fields.ftcs import (
+    ALIGN,
+    FASTMATH,
+    absorb,
+    buffers,
+    disk_row,
+    disk_width,
+    fill_ghosts,
+    hold,
+    layout,
+    load,
+    stencil,
+    store,
 )
+from crestrl.fields.kernels import gradient_point
 from crestrl.fields.nested import COVER_SAMPLES
 
 __all__ = ["advance_coarse", "advance_nested", "nested_gradient"]
@@ -87,7 +87,7 @@ def _hold_edges(buf: Array, edges: Array, e0: Array, e1: Array, count: int, s: f
         buf[edges[j]] = e0[j] + s * (e1[j] - e0[j])
 
 
-@njit(cache=True, fastmath=_FASTMATH)
+@njit(cache=True, fastmath=FASTMATH)
 def _run_partial(
     C: Array,
     nodes: Array,
@@ -108,30 +108,30 @@ def _run_partial(
     coef[1] = 1.0 - 4.0 * r - decay_dt
     rr, aa = coef[0], coef[1]
     zero = aa - aa
-    p, lo, span, _ = _layout(ny, nx, C.itemsize)
-    size = (ny + 2) * p + 2 * (_ALIGN // C.itemsize)
-    A, B = _buffers(scratch, span, size)
-    _load(C, A, B, p, lo, zero)
+    p, lo, span, _ = layout(ny, nx, C.itemsize)
+    size = (ny + 2) * p + 2 * (ALIGN // C.itemsize)
+    A, B = buffers(scratch, span, size)
+    load(C, A, B, p, lo, zero)
     _hold_partial(A, nodes, w, v, count)
     for it in range(substeps):
         # Two spelled-out branches, as in kernels._run: swapping the buffers through a tuple
         # keeps LLVM from vectorising the sweep.
         if it % 2 == 0:
-            _fill_ghosts(A, ny, nx, p, lo)
-            _stencil(A, B, ny, p, lo, rr, aa)
+            fill_ghosts(A, ny, nx, p, lo)
+            stencil(A, B, ny, p, lo, rr, aa)
             if absorbing:
-                _absorb(B, ny, nx, p, lo, zero)
+                absorb(B, ny, nx, p, lo, zero)
             _hold_partial(B, nodes, w, v, count)
         else:
-            _fill_ghosts(B, ny, nx, p, lo)
-            _stencil(B, A, ny, p, lo, rr, aa)
+            fill_ghosts(B, ny, nx, p, lo)
+            stencil(B, A, ny, p, lo, rr, aa)
             if absorbing:
-                _absorb(A, ny, nx, p, lo, zero)
+                absorb(A, ny, nx, p, lo, zero)
             _hold_partial(A, nodes, w, v, count)
-    _store(C, B if substeps % 2 == 1 else A, p, lo)
+    store(C, B if substeps % 2 == 1 else A, p, lo)
 
 
-@njit(cache=True, fastmath=_FASTMATH)
+@njit(cache=True, fastmath=FASTMATH)
 def _run_window(
     C: Array,
     nodes: Array,
@@ -162,32 +162,32 @@ def _run_window(
     coef[1] = 1.0 - 4.0 * r - decay_dt
     rr, aa = coef[0], coef[1]
     zero = aa - aa
-    p, lo, span, _ = _layout(ny, nx, C.itemsize)
-    size = (ny + 2) * p + 2 * (_ALIGN // C.itemsize)
-    A, B = _buffers(scratch, span, size)
-    _load(C, A, B, p, lo, zero)
+    p, lo, span, _ = layout(ny, nx, C.itemsize)
+    size = (ny + 2) * p + 2 * (ALIGN // C.itemsize)
+    A, B = buffers(scratch, span, size)
+    load(C, A, B, p, lo, zero)
     for j in range(n_edges):
         A[edges[j]] = e0[j]
-    _hold(A, nodes, values, count)
+    hold(A, nodes, values, count)
     for it in range(substeps):
         s = (it + 1) / substeps
         if it % 2 == 0:
             if walls:
-                _fill_ghosts(A, ny, nx, p, lo)
-            _stencil(A, B, ny, p, lo, rr, aa)
+                fill_ghosts(A, ny, nx, p, lo)
+            stencil(A, B, ny, p, lo, rr, aa)
             if absorbing:
-                _absorb(B, ny, nx, p, lo, zero)
+                absorb(B, ny, nx, p, lo, zero)
             _hold_edges(B, edges, e0, e1, n_edges, s)
-            _hold(B, nodes, values, count)
+            hold(B, nodes, values, count)
         else:
             if walls:
-                _fill_ghosts(B, ny, nx, p, lo)
-            _stencil(B, A, ny, p, lo, rr, aa)
+                fill_ghosts(B, ny, nx, p, lo)
+            stencil(B, A, ny, p, lo, rr, aa)
             if absorbing:
-                _absorb(A, ny, nx, p, lo, zero)
+                absorb(A, ny, nx, p, lo, zero)
             _hold_edges(A, edges, e0, e1, n_edges, s)
-            _hold(A, nodes, values, count)
-    _store(C, B if substeps % 2 == 1 else A, p, lo)
+            hold(A, nodes, values, count)
+    store(C, B if substeps % 2 == 1 else A, p, lo)
 
 
 @njit(cache=True, fastmath=False)
@@ -277,8 +277,8 @@ def _advance_nested_nb(
     size = window.shape[2]
     half = (size - 1) // 2
     # Source tables once per world: coarse nodes and weights, window-grid disk nodes.
-    kc = _disk_width(radius, hc)
-    kf = _disk_width(radius, h)
+    kc = disk_width(radius, hc)
+    kf = disk_width(radius, h)
     c_nodes = np.full((B, N, kc), -1, dtype=np.int64)
     c_w = np.zeros((B, N, kc), dtype=coarse.dtype)
     f_nodes = np.full((B, N, kf), -1, dtype=np.int64)
@@ -293,14 +293,14 @@ def _advance_nested_nb(
                     positions[b, j, 0], positions[b, j, 1], radius, nC, hc, c_nodes[b, j], c_w[b, j]
                 )
                 if size:
-                    m = _disk_row(
+                    m = disk_row(
                         positions[b, j, 0], positions[b, j, 1], radius, n, h, f_nodes[b, j]
                     )
                     f_count[b, j] = m
                     for k in range(m):
                         f_iy[b, j, k] = f_nodes[b, j, k] // n
                         f_ix[b, j, k] = f_nodes[b, j, k] % n
-    pc, loc, _, need_c = _layout(nC, nC, coarse.itemsize)
+    pc, loc, _, need_c = layout(nC, nC, coarse.itemsize)
     chunks = max(1, min(chunks, B * F))
     sc = np.empty((chunks, need_c), dtype=coarse.dtype)
     best = np.zeros((chunks, nC * nC), dtype=coarse.dtype)  # w v of the chosen source
@@ -316,7 +316,7 @@ def _advance_nested_nb(
         cval[j] = values[j]
         wval[j] = values[j]
     ws = max(size, 2)
-    pw, low, _, need_w = _layout(ws, ws, window.itemsize)
+    pw, low, _, need_w = layout(ws, ws, window.itemsize)
     sw = np.zeros((chunks, need_w), dtype=window.dtype)
     tmp = np.empty((chunks, ws * ws), dtype=window.dtype)
     mark = np.zeros((chunks, ws * ws), dtype=np.bool_)
@@ -578,11 +578,11 @@ def nested_gradient(
         for f in range(F):
             x, y = points[b, f, 0], points[b, f, 1]
             if size and origin[b, f, 0] >= 0:
-                gx, gy = _gradient_point(
+                gx, gy = gradient_point(
                     window[b, f], x - origin[b, f, 1] * h, y - origin[b, f, 0] * h, h, absorbing
                 )
             else:
-                gx, gy = _gradient_point(coarse[b, f], x, y, hc, absorbing)
+                gx, gy = gradient_point(coarse[b, f], x, y, hc, absorbing)
             out[b, f, 0] = gx
             out[b, f, 1] = gy
     return out
