@@ -23,6 +23,13 @@ def episode_generators(seed: int, episode: int) -> tuple[np.random.Generator, np
     return generator(seed, START, episode), generator(seed, POLICY, episode)
 
 
+def derived_seed(seed: int, *key: int) -> int:
+    """The integer seed of a training component ``(TRAIN, *key)`` of root ``seed``, e.g. a
+    learner's (one key per cell type) or a rollout worker's."""
+    seq = np.random.SeedSequence(seed, spawn_key=(TRAIN, *key))
+    return int(seq.generate_state(1, np.uint64)[0] % (2**62))
+
+
 def training_seeds(seed: int, count: int) -> list[int]:
     """``count`` independent training seeds from one root seed (``crestrl reproduce
     --train-seeds``): seed i is drawn from ``SeedSequence(seed, spawn_key=(TRAIN_SEEDS, i))``,

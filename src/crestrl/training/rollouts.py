@@ -34,8 +34,9 @@ from typing import Any
 import numpy as np
 
 from crestrl.config import Config, resolve_config
+from crestrl.seeding import derived_seed
 from crestrl.threads import limit_threads
-from crestrl.training.trainer import EPISODE_KEYS, Trainer, _derived_seed
+from crestrl.training.trainer import EPISODE_KEYS, Trainer
 
 __all__ = ["DistributedTrainer", "RolloutWorker", "worker_cpus"]
 
@@ -73,7 +74,7 @@ class RolloutWorker:
     def __init__(self, config_toml: str, index: int) -> None:
         config = resolve_config(tomllib.loads(config_toml), label="rollout worker")
         limit_threads(worker_cpus(config))
-        seed = _derived_seed(config.seed, 1000 + index)
+        seed = derived_seed(config.seed, 1000 + index)
         self.collector = _Collector(config.replace(seed=seed), Path(tempfile.gettempdir()))
         self.index = index
 

@@ -59,7 +59,7 @@ from crestrl.io import atomic
 from crestrl.io.manifest import ManifestError, verify_manifest, write_manifest
 from crestrl.io.paths import refuse_links, write_path
 from crestrl.policies.rules import rule_directions
-from crestrl.seeding import TRAIN
+from crestrl.seeding import derived_seed
 from crestrl.training.actors import READ_ERRORS as _READ_ERRORS
 from crestrl.training.actors import load_agents
 from crestrl.training.actors import short_error as _short
@@ -114,11 +114,6 @@ EPISODE_KEYS = ("episode", "env_steps", "steps", "terminated", "return", "mean_a
 def agent_config(config: Config, group: str) -> DDPGConfig:
     """The learner settings of a cell type: ``[leader_agent]`` or ``[follower_agent]``."""
     return config.leader_agent if group == "leader" else config.follower_agent
-
-
-def _derived_seed(seed: int, *key: int) -> int:
-    seq = np.random.SeedSequence(seed, spawn_key=(TRAIN, *key))
-    return int(seq.generate_state(1, np.uint64)[0] % (2**62))
 
 
 def train_config_for_env(config: Config) -> Config:
@@ -194,7 +189,7 @@ class Trainer:
         self.env = BatchEnv(
             train_config_for_env(config),
             tc.n_worlds,
-            seed=_derived_seed(config.seed, 99),
+            seed=derived_seed(config.seed, 99),
             keep_finished=False,
             autoreset_mode=AutoresetMode.SAME_STEP,
         )
@@ -202,7 +197,7 @@ class Trainer:
         self.agents: dict[str, DDPG] = {}
         for gi, g in enumerate(self.groups):
             self.agents[g.name] = DDPG(
-                g.dim, agent_config(config, g.name), seed=_derived_seed(config.seed, gi)
+                g.dim, agent_config(config, g.name), seed=derived_seed(config.seed, gi)
             )
         self.initialised: set[str] = set()
         if tc.init_from:
