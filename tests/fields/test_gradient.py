@@ -11,8 +11,8 @@ from crestrl.fields import (
     Grid,
     gradient_at,
     gradient_at_each,
-    gradient_at_each_nb,
-    gradient_at_nb,
+    gradient_at_each_reference,
+    gradient_at_reference,
     interpolate,
     ring_gradient,
     unit,
@@ -33,19 +33,19 @@ def _raise_on_fp_errors() -> Iterator[None]:
 @pytest.mark.parametrize("boundary", ["zero_flux", "absorbing"])
 def test_gradient_of_linear_field_is_exact_in_the_interior(boundary: str) -> None:
     points = np.random.default_rng(0).uniform(0.1, 9.9, size=(200, 2))
-    g = gradient_at(LINEAR, points, 0.1, boundary)
+    g = gradient_at_reference(LINEAR, points, 0.1, boundary)
     assert np.abs(g - [0.3, -0.7]).max() < 1e-12
 
 
 def test_absorbing_one_sided_differences_are_exact_on_the_walls() -> None:
     points = np.array([[0.0, 0.0], [10.0, 3.33], [4.2, 10.0], [0.05, 9.97]])
-    g = gradient_at(LINEAR, points, 0.1, "absorbing")
+    g = gradient_at_reference(LINEAR, points, 0.1, "absorbing")
     assert np.abs(g - [0.3, -0.7]).max() < 1e-12
 
 
 def test_zero_flux_wall_has_no_normal_gradient() -> None:
     points = np.array([[0.0, 2.34], [10.0, 7.5], [-1.0, 5.0], [3.3, 12.0]])  # last two clipped
-    g = gradient_at(LINEAR, points, 0.1, "zero_flux")
+    g = gradient_at_reference(LINEAR, points, 0.1, "zero_flux")
     assert np.abs(g[:3, 0]).max() == 0.0  # x walls: no d/dx
     assert g[3, 1] == 0.0  # top wall: no d/dy
     assert g[0, 1] == pytest.approx(-0.7, abs=1e-12)  # the tangential part is kept
@@ -66,19 +66,22 @@ def test_numba_gradients_equal_numpy(boundary: str, dtype: type) -> None:
     points = rng.uniform(-0.5, 10.5, size=(300, 2))
     points[:5] = [[0.0, 0.0], [10.0, 10.0], [10.0, 0.0], [0.0, 10.0], [5.0, 10.0]]
     absorbing = boundary == "absorbing"
-    compiled = gradient_at_nb(C, points, 0.1, absorbing)
-    assert np.abs(compiled - gradient_at(C, points, 0.1, boundary)).max() <= 1e-12
+    compiled = gradient_at(C, points, 0.1, absorbing)
+    assert np.abs(compiled - gradient_at_reference(C, points, 0.1, boundary)).max() <= 1e-12
     fields = rng.random((7, *GRID.shape)).astype(dtype)
-    each = gradient_at_each(fields, points[:7], 0.1, boundary)
-    assert np.abs(gradient_at_each_nb(fields, points[:7], 0.1, absorbing) - each).max() <= 1e-12
-    assert np.abs(each[3] - gradient_at(fields[3], points[3:4], 0.1, boundary)[0]).max() == 0.0
+    each = gradient_at_each_reference(fields, points[:7], 0.1, boundary)
+    assert np.abs(gradient_at_each(fields, points[:7], 0.1, absorbing) - each).max() <= 1e-12
+    assert (
+        np.abs(each[3] - gradient_at_reference(fields[3], points[3:4], 0.1, boundary)[0]).max()
+        == 0.0
+    )
 
 
 def test_nan_points_are_refused() -> None:
     with pytest.raises(ValueError, match="NaN"):
-        gradient_at(LINEAR, [[np.nan, 1.0]])
+        gradient_at_reference(LINEAR, [[np.nan, 1.0]])
     with pytest.raises(ValueError, match="NaN"):
-        gradient_at_nb(LINEAR, np.array([[1.0, np.nan]]), 0.1, False)
+        gradient_at(LINEAR, np.array([[1.0, np.nan]]), 0.1, False)
 
 
 def test_unit_vectors_and_the_zero_guard() -> None:

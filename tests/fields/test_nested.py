@@ -192,9 +192,9 @@ def _sensed_error(pos, mask, ref, hc, sc, half, sw, steps) -> float:
             pos, np.ones((1, 8), bool), mask, coarse, window, origin, hc, _kw(hc, sc, sw), False
         )
     got = nk.nested_gradient(coarse, window, origin, pos, GRID.spacing, hc, False)[0]
-    from crestrl.fields import gradient_at_each
+    from crestrl.fields import gradient_at_each_reference
 
-    want = gradient_at_each(ref, pos[0], GRID.spacing)
+    want = gradient_at_each_reference(ref, pos[0], GRID.spacing)
     cos = (got * want).sum(1) / np.hypot(*got.T) / np.hypot(*want.T)
     return float(np.degrees(np.arccos(np.clip(cos, -1, 1))).mean())
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from crestrl.physics import (
-    contact_acceleration_cell_list,
+    contact_acceleration,
     contact_acceleration_reference,
     final_kick,
     half_kick_drift,
@@ -55,7 +55,7 @@ def test_cell_list_equals_dense(n):
     active = rng.random(n) > 0.1
     ref = contact_acceleration_reference(pos, d, active, SIZE, B, E, MC)
     out = np.empty_like(pos)
-    contact_acceleration_cell_list(pos, d, active, SIZE, B, E, MC, out)
+    contact_acceleration(pos, d, active, SIZE, B, E, MC, out)
     scale = max(1.0, np.abs(ref).max())
     np.testing.assert_allclose(out, ref, rtol=0, atol=1e-12 * scale)
     assert np.all(out[~active] == 0.0)

@@ -65,7 +65,7 @@ def test_followers_sensing_leader_c3a_read_one_leader_made_field():
     # leaders still sense every other cell
     np.testing.assert_array_equal(w.c3a_others[0, 0], _field_of(w, [1, 2, 3], 15))
     s = w.sense()
-    g = fk.gradient_at_nb(w.c3a_leaders[0], w.positions[0, 2:4].copy(), 0.1, False)
+    g = fk.gradient_at(w.c3a_leaders[0], w.positions[0, 2:4].copy(), 0.1, False)
     norm = np.hypot(g[:, 0], g[:, 1])
     np.testing.assert_allclose(s.c3a[0, 2:4], g / norm[:, None])
     assert np.all(s.c3a[0, 2:4, 0] < 0)  # the leaders are to the left

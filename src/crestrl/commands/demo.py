@@ -26,7 +26,7 @@ from crestrl.config import load_config
 from crestrl.drawing import figures
 from crestrl.experiments.metadata import write_run_metadata
 from crestrl.experiments.simulate import simulate
-from crestrl.fields.gradient import gradient_at, unit
+from crestrl.fields.gradient import gradient_at_reference, unit
 from crestrl.io import atomic
 from crestrl.io.rundir import staged_run_dir
 from crestrl.policies import GradientPolicy
@@ -68,7 +68,7 @@ def run_demo(
     world = World(single)
     g = np.linspace(0.25, single.box.size - 0.25, 20)
     pts = np.array([(x, y) for y in g for x in g])
-    dirs = unit(gradient_at(world.sdf1, pts, single.grid.spacing, single.sdf1.boundary))
+    dirs = unit(gradient_at_reference(world.sdf1, pts, single.grid.spacing, single.sdf1.boundary))
     fig, axes = figures.new_figure(4)
     figures.field_image(axes[0], np.asarray(world.sdf1), single.box.size, cmap="magma")
     figures.direction_map(axes[0], pts, dirs, "Sdf1 and its gradient directions (Fig. 4B)")

@@ -9,6 +9,7 @@ decay, and disk sources whose nodes are held at a value C0.
 * :mod:`~crestrl.fields.diffusion`: readable NumPy reference of eq. 9 and the stability check.
 * :mod:`~crestrl.fields.kernels`: numba kernels equal to the reference to rounding: one field,
   one field per cell held at all *other* cells' sources, and a batch of worlds.
+* :mod:`~crestrl.fields.ftcs`: the building blocks those kernels and the nested ones share.
 * :mod:`~crestrl.fields.gradient`: gradients at arbitrary points, unit vectors, ring estimate.
 """
 
@@ -21,8 +22,8 @@ from crestrl.fields.diffusion import (
     stability_number,
 )
 from crestrl.fields.gradient import (
-    gradient_at,
-    gradient_at_each,
+    gradient_at_each_reference,
+    gradient_at_reference,
     interpolate,
     nodal_gradient,
     ring_gradient,
@@ -34,8 +35,8 @@ from crestrl.fields.kernels import (
     diffuse_batch,
     diffuse_others,
     diffuse_sources,
-    gradient_at_each_nb,
-    gradient_at_nb,
+    gradient_at,
+    gradient_at_each,
 )
 
 __all__ = [
@@ -51,8 +52,8 @@ __all__ = [
     "ftcs_step_reference",
     "gradient_at",
     "gradient_at_each",
-    "gradient_at_each_nb",
-    "gradient_at_nb",
+    "gradient_at_each_reference",
+    "gradient_at_reference",
     "interpolate",
     "nodal_gradient",
     "ring_gradient",

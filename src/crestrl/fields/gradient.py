@@ -24,8 +24,8 @@ from crestrl.fields.diffusion import check_boundary
 
 __all__ = [
     "UNIT_EPS",
-    "gradient_at",
-    "gradient_at_each",
+    "gradient_at_each_reference",
+    "gradient_at_reference",
     "interpolate",
     "nodal_gradient",
     "ring_gradient",
@@ -112,7 +112,7 @@ def interpolate(C: npt.ArrayLike, points: npt.ArrayLike, spacing: float = 0.1) -
     return _bilinear(field, *_cells(pts, spacing, field.shape))
 
 
-def gradient_at(
+def gradient_at_reference(
     C: npt.ArrayLike,
     points: npt.ArrayLike,
     spacing: float = 0.1,
@@ -135,7 +135,7 @@ def gradient_at(
     return np.stack([_bilinear(grad[0], *cells), _bilinear(grad[1], *cells)], axis=1)
 
 
-def gradient_at_each(
+def gradient_at_each_reference(
     fields: npt.ArrayLike,
     points: npt.ArrayLike,
     spacing: float = 0.1,
@@ -146,7 +146,7 @@ def gradient_at_each(
     Args:
         fields: ``(F, n, n)`` fields.
         points: ``(F, 2)`` points, one per field.
-        spacing, boundary: as in :func:`gradient_at`.
+        spacing, boundary: as in :func:`gradient_at_reference`.
 
     Returns:
         ``(F, 2)`` float64 array.
@@ -155,12 +155,12 @@ def gradient_at_each(
     pts = _points(points)
     if stack.ndim != 3 or pts.shape[0] != stack.shape[0]:
         raise ConfigError(
-            f"gradient_at_each: need (F, n, n) fields and (F, 2) points, got {stack.shape} "
-            f"and {pts.shape}"
+            "gradient_at_each_reference: need (F, n, n) fields and (F, 2) points, got "
+            f"{stack.shape} and {pts.shape}"
         )
     out = np.empty((stack.shape[0], 2), dtype=np.float64)
     for f in range(stack.shape[0]):
-        out[f] = gradient_at(stack[f], pts[f : f + 1], spacing, boundary)[0]
+        out[f] = gradient_at_reference(stack[f], pts[f : f + 1], spacing, boundary)[0]
     return out
 
 
@@ -184,7 +184,7 @@ def ring_gradient(
         points: ``(M, 2)`` ring centres.
         radius: ring radius R > 0 (e.g. the cell radius).
         n_samples: number N >= 3 of equally spaced samples.
-        spacing, boundary: as in :func:`gradient_at`.
+        spacing, boundary: as in :func:`gradient_at_reference`.
 
     Returns:
         ``(M, 2)`` float64 array.

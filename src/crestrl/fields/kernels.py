@@ -4,9 +4,9 @@ Every kernel here has a readable NumPy reference it is tested against:
 :func:`diffuse`, :func:`diffuse_others` and :func:`diffuse_batch` reproduce
 :func:`crestrl.fields.diffusion.diffuse_reference` to rounding (the tests ask for 1e-12 in
 float64; the difference after hundreds of substeps is about 1e-15), and
-:func:`gradient_at_nb` / :func:`gradient_at_each_nb` reproduce
-:func:`crestrl.fields.gradient.gradient_at` / :func:`~crestrl.fields.gradient.gradient_at_each`
-to the last bit.
+:func:`gradient_at` / :func:`gradient_at_each` reproduce
+:func:`crestrl.fields.gradient.gradient_at_reference` /
+:func:`~crestrl.fields.gradient.gradient_at_each_reference` to the last bit.
 
 Conventions: fields are C-contiguous ``C[iy, ix]`` arrays of shape ``(n, n)`` (float32 or
 float64); held nodes are flat indices ``iy * n + ix`` where ``-1`` entries are padding; the
@@ -67,8 +67,8 @@ __all__ = [
     "diffuse_batch",
     "diffuse_others",
     "diffuse_sources",
-    "gradient_at_each_nb",
-    "gradient_at_nb",
+    "gradient_at",
+    "gradient_at_each",
     "source_tables",
 ]
 
@@ -523,8 +523,8 @@ def gradient_point(C: Array, x: float, y: float, h: float, absorbing: bool) -> t
 
 
 @njit(cache=True, fastmath=False)
-def gradient_at_nb(C: Array, points: Array, spacing: float, absorbing: bool) -> Array:
-    """Compiled :func:`crestrl.fields.gradient.gradient_at`.
+def gradient_at(C: Array, points: Array, spacing: float, absorbing: bool) -> Array:
+    """Compiled :func:`crestrl.fields.gradient.gradient_at_reference`.
 
     Args:
         C: field ``C[iy, ix]``, shape ``(n, n)``.
@@ -543,20 +543,20 @@ def gradient_at_nb(C: Array, points: Array, spacing: float, absorbing: bool) -> 
 
 
 @njit(cache=True, fastmath=False)
-def gradient_at_each_nb(fields: Array, points: Array, spacing: float, absorbing: bool) -> Array:
-    """Compiled :func:`crestrl.fields.gradient.gradient_at_each`: field ``f`` at point ``f``.
+def gradient_at_each(fields: Array, points: Array, spacing: float, absorbing: bool) -> Array:
+    """Compiled :func:`~crestrl.fields.gradient.gradient_at_each_reference`: field ``f`` at ``f``.
 
     Args:
         fields: ``(F, n, n)`` fields.
         points: ``(F, 2)`` float64 points.
-        spacing, absorbing: as in :func:`gradient_at_nb`.
+        spacing, absorbing: as in :func:`gradient_at`.
 
     Returns:
         ``(F, 2)`` float64 array.
     """
     F = fields.shape[0]
     if points.shape[0] != F:
-        raise ValueError("gradient_at_each_nb: need one point per field")
+        raise ValueError("gradient_at_each: need one point per field")
     out = np.empty((F, 2), dtype=np.float64)
     for f in range(F):
         out[f, 0], out[f, 1] = gradient_point(

@@ -37,7 +37,7 @@ import numpy as np
 import numpy.typing as npt
 
 from crestrl.fields.diffusion import check_boundary, ftcs_step_reference
-from crestrl.fields.gradient import gradient_at, interpolate
+from crestrl.fields.gradient import gradient_at_reference, interpolate
 from crestrl.fields.grid import Grid
 
 __all__ = [
@@ -307,7 +307,7 @@ def nested_gradient_reference(
     or, without a window (``window`` None or empty, ``origin`` negative), from the coarse field."""
     pt = np.asarray(point, dtype=np.float64).reshape(1, 2)
     if window is None or window.size == 0 or origin[0] < 0:
-        return gradient_at(coarse, pt, coarse_grid.spacing, boundary)[0]
+        return gradient_at_reference(coarse, pt, coarse_grid.spacing, boundary)[0]
     h = float(grid.spacing)
     local = pt - np.array([[origin[1] * h, origin[0] * h]])
-    return gradient_at(window, local, h, boundary)[0]
+    return gradient_at_reference(window, local, h, boundary)[0]

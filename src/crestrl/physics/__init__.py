@@ -1,7 +1,8 @@
 """Particle physics of the paper's section 2.1: forces, contact search and the integrator.
 
 Knows nothing of fields, worlds or RL. ``forces`` is the readable NumPy reference,
-``kernels`` the compiled cell-list version tested equal to it.
+``kernels`` the compiled cell-list version tested equal to it (the compiled kernel has the
+plain name, its reference the same name with ``_reference``).
 """
 
 from crestrl.physics.forces import (
@@ -13,10 +14,10 @@ from crestrl.physics.forces import (
     wall_repulsion,
 )
 from crestrl.physics.integrate import final_kick, half_kick_drift
-from crestrl.physics.kernels import contact_acceleration_cell_list
+from crestrl.physics.kernels import contact_acceleration
 
 __all__ = [
-    "contact_acceleration_cell_list",
+    "contact_acceleration",
     "contact_acceleration_reference",
     "damping",
     "final_kick",

@@ -20,7 +20,7 @@ def _magnitude(overlap: float, strength: float, length: float) -> float:
 
 
 @njit(cache=True)
-def contact_acceleration_cell_list(
+def contact_acceleration(
     positions: NDArray[np.float64],
     diameters: NDArray[np.float64],
     active: NDArray[np.bool_],
@@ -134,7 +134,7 @@ def leapfrog_batch(
                     vh = v + ((drive[b, i, k] + accel_contact[b, i, k]) - v / tau) * h
                     positions[b, i, k] = positions[b, i, k] + vh * dt
                     velocities[b, i, k] = vh
-        contact_acceleration_cell_list(
+        contact_acceleration(
             positions[b],
             diameters,
             active[b],

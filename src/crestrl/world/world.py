@@ -32,7 +32,7 @@ from crestrl.fields.grid import Grid
 from crestrl.kinds import ARRIVED, FOLLOWER, LEADER, MOVING, PLACODE, REMOVED
 from crestrl.physics.forces import contact_acceleration_reference
 from crestrl.physics.integrate import final_kick, half_kick_drift
-from crestrl.physics.kernels import contact_acceleration_cell_list, leapfrog_batch
+from crestrl.physics.kernels import contact_acceleration, leapfrog_batch
 
 __all__ = [
     "ARRIVED",
@@ -410,7 +410,7 @@ class World:
             if p.neighbors == "dense":
                 out[k] = contact_acceleration_reference(*args)
             else:
-                contact_acceleration_cell_list(*args, out[k])
+                contact_acceleration(*args, out[k])
         return out
 
     def self_force_magnitude(self, sensing: Sensing) -> Array:
@@ -668,7 +668,7 @@ class World:
         """Raw Sdf1 gradient at arbitrary points (M, 2) -> (M, 2) (bilinear, see fields)."""
         cfg = self.config
         pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
-        return fk.gradient_at_nb(self.sdf1, pts, cfg.grid.spacing, cfg.sdf1.boundary == "absorbing")
+        return fk.gradient_at(self.sdf1, pts, cfg.grid.spacing, cfg.sdf1.boundary == "absorbing")
 
     def probe(self, points: Array) -> Sensing:
         """What a lone cell would sense at each of ``points`` (M, 2): one world of M probes.
@@ -714,7 +714,7 @@ class World:
         elif self.c3a is not None and n_own:
             own_pos = np.ascontiguousarray(pos3[:, :n_own]).reshape(nb * n_own, 2)
             if self.c3a_others is not None:
-                g = fk.gradient_at_each_nb(
+                g = fk.gradient_at_each(
                     self.c3a_others.reshape(nb * n_own, *self.grid.shape),
                     own_pos,
                     cfg.grid.spacing,
@@ -738,7 +738,7 @@ class World:
         if self.c3a_leaders is not None:
             # A follower is not a source of the leader field, so it reads it directly.
             for b in range(nb):
-                g_c3[b, n_own:] = fk.gradient_at_nb(
+                g_c3[b, n_own:] = fk.gradient_at(
                     self.c3a_leaders[b],
                     np.ascontiguousarray(pos3[b, n_own:]),
                     cfg.grid.spacing,
