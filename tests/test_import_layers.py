@@ -85,3 +85,45 @@ def test_the_learner_does_not_know_the_environment(package):
         if _entry(module) == package and target not in known
     ]
     assert found == []
+
+
+def _private(name: str) -> bool:
+    return name.startswith("_") and not name.startswith("__")
+
+
+def _private_imports() -> list[str]:
+    """Private names one crestrl module takes from another: ``from crestrl.x import _name``,
+    and ``alias._name`` where ``alias`` is a crestrl module it imported. A private module
+    (``crestrl._numba_setup``) is no name of another module and may be imported."""
+    out = []
+    for path in sorted(SRC.rglob("*.py")):
+        where = path.relative_to(SRC.parent)
+        aliases = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                if node.module != "crestrl" and not node.module.startswith("crestrl."):
+                    continue
+                package = SRC.parent.joinpath(*node.module.split("."))
+                for a in node.names:
+                    is_module = (package / a.name).is_dir() or (package / f"{a.name}.py").is_file()
+                    if is_module:
+                        aliases.add(a.asname or a.name)
+                    elif _private(a.name):
+                        out.append(f"{where}:{node.lineno} imports {node.module}.{a.name}")
+            elif isinstance(node, ast.Import):
+                for a in node.names:
+                    if a.name.startswith("crestrl.") and a.asname:
+                        aliases.add(a.asname)
+        for node in ast.walk(ast.parse(path.read_text())):
+            if (
+                isinstance(node, ast.Attribute)
+                and isinstance(node.value, ast.Name)
+                and node.value.id in aliases
+                and _private(node.attr)
+            ):
+                out.append(f"{where}:{node.lineno} uses {node.value.id}.{node.attr}")
+    return out
+
+
+def test_no_module_imports_a_private_name_of_another():
+    assert _private_imports() == []
