@@ -25,8 +25,7 @@ LAYERS = [
     ("experiments",),
     ("reproduce",),
     ("bench",),
-    ("commands",),
-    ("cli",),
+    ("commands", "cli"),  # the commands use the shared options of cli
     ("__main__", "__init__"),
 ]
 RANK = {name: rank for rank, names in enumerate(LAYERS) for name in names}

@@ -1,5 +1,9 @@
-"""The bodies of the CLI commands, one function per command, called by :mod:`crestrl.cli`.
+"""The CLI commands, one module per command, called by :mod:`crestrl.cli`.
 
-- :mod:`crestrl.commands.runs`: ``simulate``, ``render``, ``train`` and ``evaluate``;
-- :mod:`crestrl.commands.demo`: ``make demo``'s job.
+Each command module (``simulate``, ``train``, ``evaluate``, ``sweep``, ``map``, ``demo``,
+``render``, ``reproduce``, ``export_pretrained``, ``bench``, ``scenarios``) owns its options
+(``add_parser(sub)``), its checks and its body (``run(args)``). Shared by several:
+
+- :mod:`crestrl.commands.runs`: run directories, simulation, training, evaluation, rendering;
+- :mod:`crestrl.commands.common`: the checks before any work (the output, the pretrained set).
 """

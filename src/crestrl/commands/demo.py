@@ -1,5 +1,5 @@
-"""The main job of ``make demo``: a baseline simulation of the agent-based model with a figure,
-then DDPG trained on ``single_leader`` and evaluated against it.
+"""``crestrl demo``, the main job of ``make demo``: a baseline simulation of the agent-based
+model with a figure, then DDPG trained on ``single_leader`` and evaluated against it.
 
 Layout of OUT (every folder with a ``config.toml`` is a run directory that ``crestrl render``
 and ``crestrl evaluate`` accept):
@@ -13,10 +13,14 @@ and ``crestrl evaluate`` accept):
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from crestrl.cli import MAX_TRAIN_STEPS, _episodes, _int_in, _shared
+from crestrl.commands.common import check_out
 from crestrl.commands.runs import (
     evaluate_command,
     save_run_trajectory,
@@ -122,3 +126,58 @@ def run_demo(
         f"videos: crestrl render {out} --out single_leader.mp4; crestrl render "
         f"{out / 'leaders_cil'} {out / 'leaders_coa'} --out cil_vs_coa.mp4"
     )
+
+
+def add_parser(sub: Any) -> None:
+    """Add ``demo`` to the subparsers ``sub``."""
+    demo = sub.add_parser(
+        "demo",
+        parents=[
+            _shared(
+                force="replace OUT if it exists",
+                quiet="no progress bars",
+                seed=(0, "root seed (default 0)"),
+            )
+        ],
+        help="the main job of `make demo`: baseline, DDPG training and evaluation",
+        description="Simulate the agent-based model (single_leader, and leaders_cil / "
+        "leaders_coa from one start) with a figure, then train DDPG on single_leader for "
+        "--train-steps env steps and evaluate it against the agent-based model (Fig. 4, S1).",
+    )
+    demo.add_argument("--out", type=Path, default=Path("runs/demo"), help="output directory")
+    demo.add_argument("--episodes", type=_episodes, default=200, help="episodes (default 200)")
+    demo.add_argument(
+        "--train-steps",
+        type=_int_in(1, MAX_TRAIN_STEPS),
+        default=3_000_000,
+        help="DDPG training budget in env steps (default 3,000,000: a few minutes)",
+    )
+    demo.add_argument(
+        "--eval-episodes", type=_episodes, default=2000, help="evaluation episodes (2000)"
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    """``crestrl demo``: check ``args`` (one line, exit 2, before any work), then run."""
+    from crestrl.config import check_memory
+    from crestrl.experiments.simulate import DEFAULT_BATCH
+
+    episodes = max(args.episodes, 2 * args.eval_episodes)
+    check_memory(
+        load_config("single_leader"),
+        "demo",
+        worlds=min(DEFAULT_BATCH, episodes),
+        episodes=episodes,
+        training=True,
+    )
+    check_out(args.out, args.force, hold=True)
+    run_demo(
+        args.out,
+        episodes=args.episodes,
+        seed=args.seed,
+        force=args.force,
+        train_steps=args.train_steps,
+        eval_episodes=args.eval_episodes,
+        progress=not args.quiet,
+    )
+    return 0

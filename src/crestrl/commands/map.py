@@ -1,6 +1,6 @@
 """``crestrl map``: the agent-based claims of 3.2 and 3.3 over a space-filling design.
 
-:func:`add_parser` builds the subcommand's options, :func:`map_command` checks them (one line,
+:func:`add_parser` builds the subcommand's options, :func:`run` checks them (one line,
 exit 2, before any work) and runs :func:`crestrl.reproduce.mapping.run_map`.
 """
 
@@ -12,7 +12,7 @@ from typing import Any
 
 from crestrl.errors import CrestrlError
 
-__all__ = ["add_parser", "map_command"]
+__all__ = ["add_parser", "run"]
 
 
 def _count(text: str) -> int:
@@ -35,11 +35,15 @@ def _indices(text: str) -> list[int]:
     return out
 
 
-def add_parser(sub: Any, shared: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    """Add ``map`` to the subparsers ``sub``; ``shared``: the parent with --seed, --force and
-    --quiet."""
+def add_parser(sub: Any) -> argparse.ArgumentParser:
+    """Add ``map`` to the subparsers ``sub``."""
+    from crestrl.cli import _shared
     from crestrl.reproduce.mapping import DESIGNS, MAX_POINTS
 
+    shared = _shared(
+        force="start over: delete what DIR holds (finished points included)",
+        seed=(None, "root seed of the starts and the design (default: the config's)"),
+    )
     p: argparse.ArgumentParser = sub.add_parser(
         "map",
         parents=[shared],
@@ -146,7 +150,7 @@ def add_parser(sub: Any, shared: argparse.ArgumentParser) -> argparse.ArgumentPa
     return p
 
 
-def map_command(args: argparse.Namespace) -> int:
+def run(args: argparse.Namespace) -> int:
     """``crestrl map``: check everything, then run the map's missing points into DIR."""
     from tqdm import tqdm
 

@@ -1,0 +1,35 @@
+"""Checks several commands share: the output may be written, the command line, the pretrained
+set. Light: nothing here imports the experiments."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+__all__ = ["check_out", "command_line", "pretrained_set"]
+
+
+def check_out(out: Path, force: bool, *, hold: bool = False) -> None:
+    """Before any work: ``out`` may be replaced (or ``force``), and can be created and written.
+
+    ``hold``: also lock ``out`` until the process exits (for commands that work before they stage).
+    """
+    from crestrl.io.rundir import check_can_write, check_writable
+
+    check_writable(out)  # first: its message names why out cannot be made, before any lock
+    check_can_write(out, force, hold=hold)
+
+
+def command_line() -> list[str]:
+    """The command as typed, for run.json."""
+    return ["crestrl", *sys.argv[1:]]
+
+
+def pretrained_set(args: argparse.Namespace) -> Any:
+    """The set of ``--pretrained-dir``, or the shipped one."""
+    from crestrl.reproduce.pretrained import PACKAGE_SET, load_set
+
+    path = args.pretrained_dir if args.pretrained_dir is not None else PACKAGE_SET
+    return load_set(path)
