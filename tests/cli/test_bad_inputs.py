@@ -110,6 +110,27 @@ def test_config_values_out_of_bounds(tmp_path, capsys, no_work, override, fragme
     _refused(capsys, tmp_path, args, *fragments)
 
 
+@pytest.mark.parametrize(
+    ("scenario", "override"),
+    [
+        ("single_leader", "c3a.scheme=window"),
+        ("leaders_coa", "c3a.scheme=coarse"),
+        ("leaders_coa", "c3a.window_half_width=3"),
+    ],
+)
+def test_simulate_refuses_fields_it_would_not_use(tmp_path, capsys, no_work, scenario, override):
+    """simulate always runs on the paper's fields: a cheap scheme is refused, never dropped."""
+    args = ["simulate", scenario, "--set", override, "--out", str(tmp_path / "out")]
+    _refused(capsys, tmp_path, args, f"--set {override}", "paper's C3a fields")
+
+
+def test_simulate_takes_the_paper_scheme(tmp_path, no_work):
+    """c3a.scheme=paper is what simulate runs anyway: accepted (it reaches the work)."""
+    args = ["simulate", "single_leader", "--set", "c3a.scheme=paper", "--out", str(tmp_path / "o")]
+    with pytest.raises(WorkStarted):
+        main(args)
+
+
 def test_a_box_too_big_for_memory_names_the_estimate(tmp_path, capsys, no_work, monkeypatch):
     monkeypatch.setattr(crestrl.config, "available_memory", lambda: 16 * GIB)
     args = ["simulate", "single_leader", "--set", "box.size=20000"]

@@ -121,6 +121,44 @@ def test_ray_options_need_the_ray_executor(tmp_path, capsys):
     assert "--executor ray" in capsys.readouterr().err
 
 
+def test_executor_options_are_checked_before_dir(tmp_path, capsys):
+    out = tmp_path / "s"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    assert main(sweep_args(out, "--address", "127.0.0.1:6379")) == 2
+    assert "--executor ray" in capsys.readouterr().err
+    assert os.listdir(out) == ["notes.txt"]
+
+
+@pytest.mark.parametrize("jobs", [None, 3])
+def test_the_executor_is_built_once(tmp_path, monkeypatch, jobs):
+    """One executor per sweep; without --jobs the local pool is sized from the CPUs a run uses."""
+    import crestrl.commands.runs as runs
+    import crestrl.experiments.executors as executors
+    from crestrl.experiments.sweep import plan_sweep
+
+    built, ran = [], []
+    real = executors.make_executor
+
+    def make(*args, **kwargs):
+        built.append(real(*args, **kwargs))
+        return built[-1]
+
+    def sweep_command(spec, out, executor, **kwargs):
+        ran.append((spec, executor))
+        return 0
+
+    monkeypatch.setattr(executors, "make_executor", make)
+    monkeypatch.setattr(executors, "available_cpus", lambda: 8)
+    monkeypatch.setattr(runs, "sweep_command", sweep_command)
+    extra = () if jobs is None else ("--jobs", str(jobs))
+    assert main(sweep_args(tmp_path / "s", *extra)) == 0
+    [(spec, executor)] = ran
+    assert built == [executor]
+    cpus = max(t.cpus for t in plan_sweep(spec))
+    assert executor.jobs == (max(1, 8 // cpus) if jobs is None else jobs)
+
+
 def test_executor_ray_without_ray_says_how_to_install(tmp_path, capsys, monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray now raises ImportError
     assert main(sweep_args(tmp_path / "s", "--executor", "ray")) == 2

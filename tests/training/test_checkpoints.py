@@ -20,6 +20,7 @@ from crestrl.training.trainer import (
     CHECKPOINT_DIR,
     PREVIOUS_DIR,
     STAGING_DIR,
+    CheckpointError,
     Trainer,
     _truncate_csv,
 )
@@ -149,6 +150,19 @@ def test_flipped_bytes_are_never_trained_on(finished, capsys, nbytes):
     assert code == 2 and len(lines) == 1, lines
     assert str(pt) in lines[0] and "damaged" in lines[0]
     assert {p: _sha(p) for p in finished.rglob("*") if p.is_file()} == before
+
+
+def test_refused_fallback_does_not_announce_resuming(finished, capsys, monkeypatch):
+    """Newest checkpoint damaged, the previous one unreadable: no "resuming from" line first."""
+    _flip(finished / CHECKPOINT_DIR / "leader.pt", 1)
+
+    def unreadable(self, ck):
+        raise CheckpointError(f"{ck / 'state.json'} is not readable (test)")
+
+    monkeypatch.setattr(Trainer, "_load_checkpoint", unreadable)
+    code, lines = _resume_cli(finished, capsys)
+    assert code == 2 and len(lines) == 1, lines
+    assert "resuming" not in lines[0] and PREVIOUS_DIR in lines[0]
 
 
 def _truncate(p):

@@ -155,7 +155,7 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from crestrl.config import load_config
-    from crestrl.experiments.executors import available_cpus, make_executor
+    from crestrl.experiments.executors import LocalExecutor, available_cpus, make_executor
     from crestrl.reproduce.mapping import (
         check_confirm,
         make_map_spec,
@@ -188,14 +188,15 @@ def run(args: argparse.Namespace) -> int:
         )
         plan_map(spec)  # every point validated before DIR is looked at
         check_confirm(spec, confirm)
-    jobs = args.jobs
-    if args.executor == "ray" or jobs is not None:
-        make_executor(args.executor, jobs=jobs, address=args.address, listen=args.listen)
+    # Built once, before DIR is looked at: its options are checked here.
+    executor = make_executor(
+        args.executor, jobs=args.jobs, address=args.address, listen=args.listen
+    )
     spec = prepare_map_out(args.out, spec, force=args.force, resume=args.resume)
     check_confirm(spec, confirm)
-    if args.executor == "local" and jobs is None:
-        jobs = max(1, available_cpus() // max(p.cpus for p in plan_map(spec)))
-    executor = make_executor(args.executor, jobs=jobs, address=args.address, listen=args.listen)
+    if isinstance(executor, LocalExecutor) and args.jobs is None:
+        executor.jobs = max(1, available_cpus() // max(p.cpus for p in plan_map(spec)))
+    jobs = getattr(executor, "jobs", None)
     bar: list[Any] = []
 
     def start(total: int, skipped: int) -> None:

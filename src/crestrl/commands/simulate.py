@@ -12,6 +12,18 @@ from crestrl.errors import CrestrlError
 
 __all__ = ["add_parser", "run"]
 
+#: What simulate never honours: it runs on the paper's C3a fields (docs/model.md 2.18), so the
+#: cheap schemes and their settings are refused rather than dropped.
+_CHEAP_FIELD_KEYS = frozenset(
+    {
+        "c3a.scheme",
+        "c3a.coarse_spacing",
+        "c3a.coarse_substeps",
+        "c3a.window_half_width",
+        "c3a.window_substeps",
+    }
+)
+
 
 def add_parser(sub: Any) -> None:
     """Add ``simulate`` to the subparsers ``sub``."""
@@ -68,6 +80,13 @@ def run(args: argparse.Namespace) -> int:
     if args.seed is not None:
         overrides.append(f"seed={args.seed}")
     config = load_config(args.config, overrides)
+    for text in args.overrides:
+        key = text.partition("=")[0].strip()
+        if key in _CHEAP_FIELD_KEYS and (key != "c3a.scheme" or config.c3a.scheme != "paper"):
+            raise CrestrlError(
+                f"--set {text}: simulate always runs on the paper's C3a fields; the cheap "
+                "schemes are for training (train.paper_fields_fraction)"
+            )
     if args.save_trajectories > args.episodes:
         raise CrestrlError(
             f"--save-trajectories {args.save_trajectories} exceeds --episodes {args.episodes}"

@@ -98,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
     """``crestrl sweep``: check ``args`` (one line, exit 2, before any work), then run."""
     from crestrl.commands.runs import sweep_command
     from crestrl.config import load_config
-    from crestrl.experiments.executors import available_cpus, make_executor
+    from crestrl.experiments.executors import LocalExecutor, available_cpus, make_executor
     from crestrl.experiments.sweep import make_spec, plan_sweep, prepare_out
 
     spec = None
@@ -120,24 +120,16 @@ def run(args: argparse.Namespace) -> int:
             source=str(args.config),
         )
         plan_sweep(spec)  # every combination validated before DIR is looked at
-    jobs = args.jobs
-    if args.executor == "ray" or args.jobs is not None:
-        executor = make_executor(
-            args.executor,
-            jobs=jobs,
-            address=args.address,
-            listen=args.listen,
-            all_interfaces=args.listen_all_interfaces,
-        )
-    spec = prepare_out(args.out, spec, force=args.force, resume=args.resume)
-    if args.executor == "local" and jobs is None:
-        # as many runs at once as the CPUs hold, each with the CPUs its config uses
-        jobs = max(1, available_cpus() // max(t.cpus for t in plan_sweep(spec)))
+    # Built once, before DIR is looked at: its options are checked here.
     executor = make_executor(
         args.executor,
-        jobs=jobs,
+        jobs=args.jobs,
         address=args.address,
         listen=args.listen,
         all_interfaces=args.listen_all_interfaces,
     )
+    spec = prepare_out(args.out, spec, force=args.force, resume=args.resume)
+    if isinstance(executor, LocalExecutor) and args.jobs is None:
+        # as many runs at once as the CPUs hold, each with the CPUs its config uses
+        executor.jobs = max(1, available_cpus() // max(t.cpus for t in plan_sweep(spec)))
     return sweep_command(spec, args.out, executor, force=args.force, progress=not args.quiet)

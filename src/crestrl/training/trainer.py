@@ -689,11 +689,6 @@ class Trainer:
             _truncate_csv(write_path(run, "progress.csv"), 0)
             _truncate_csv(write_path(run, "episodes.csv"), 0)
             return
-        if problems:
-            print(
-                f"crestrl: {problems[0]}; resuming from {ck} (env step {manifest['env_steps']})",
-                file=sys.stderr,
-            )
         self._checkpoint_sound = ck.name == CHECKPOINT_DIR
         try:
             self._load_checkpoint(ck)
@@ -701,6 +696,11 @@ class Trainer:
             raise
         except _READ_ERRORS as exc:
             raise CheckpointError(f"cannot resume from {ck}: {_short(exc)}") from None
+        if problems:  # only once the older checkpoint has loaded: a refused resume says no more
+            print(
+                f"crestrl: {problems[0]}; resuming from {ck} (env step {manifest['env_steps']})",
+                file=sys.stderr,
+            )
 
     def _load_checkpoint(self, ck: Path) -> None:
         for name, agent in self.agents.items():
