@@ -14,6 +14,11 @@ class ConfigError(CrestrlError, ValueError):
     """A configuration value is missing, unknown, of the wrong type or out of range."""
 
 
+class StartError(ConfigError):
+    """The cells cannot be placed as the config asks: too many for the start region to hold
+    without overlap within ``start.max_tries`` draws."""
+
+
 class OutputExistsError(CrestrlError, FileExistsError):
     """An output directory exists and would be overwritten."""
 

@@ -209,3 +209,26 @@ def test_ray_gives_the_same_rows_and_resumes(map33, tmp_path, ray_procs, capsys)
     ours = [{k: v for k, v in r.items() if k not in drop} for r in read_csv(out / "map.csv")]
     theirs = [{k: v for k, v in r.items() if k not in drop} for r in read_csv(map33 / "map.csv")]
     assert ours == theirs
+
+
+def test_a_point_that_cannot_place_its_cells_is_recorded_and_the_map_goes_on(tmp_path, capsys):
+    """Too many followers for the start region at one end of the range: that point is kept as
+    infeasible with its reason, no claim decided, and every other point still runs."""
+    out = tmp_path / "crowded"
+    sets = [*TINY_33, "start.region_height=2", "start.max_tries=2000"]
+    params = ["--param", "followers.per_leader=0.5:30"]
+    assert main(map_args(out, sets=sets, params=params)) == 0
+    rows = read_csv(out / "map.csv")
+    crowded = [r for r in rows if r["infeasible"]]
+    fine = [r for r in rows if not r["infeasible"]]
+    assert crowded and fine, rows
+    for r in crowded:
+        assert "could not place" in r["infeasible"]
+        assert all(r[c] == "" for c in CLAIMS) and all(r[m] == "" for m in MEASURES)
+    for r in fine:
+        assert r["3.3-lead"] == "undecided" and r["follower_arrived_fraction"] != ""
+    assert "could not be set up" in (out / "map.md").read_text()
+    info = json.loads(
+        (out / "points" / f"p{int(crowded[0]['point']):04d}" / "point.json").read_text()
+    )
+    assert "could not place" in info["infeasible"]

@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 
 from crestrl.config import Config, check_memory, resolve_config, with_paper_fields
-from crestrl.errors import ConfigError, CrestrlError
+from crestrl.errors import ConfigError, CrestrlError, StartError, escaped
 from crestrl.experiments.executors import Executor, Job, JobResult, current_job
 from crestrl.experiments.study import (
     csv_cell,
@@ -613,7 +613,14 @@ def run_point(point: Point, directory: str) -> dict[str, Any]:
     with locked(out, note=f"map point {point.name}"):
         write_run_metadata(out, config, kind="map point", point=point.name, sets=list(point.sets))
         started = time.perf_counter()
-        result = evaluate_point(config, point.starts, point.control_steps)
+        infeasible = ""
+        try:
+            result = evaluate_point(config, point.starts, point.control_steps)
+        except StartError as exc:
+            # A point the world cannot set up (too many cells for its start region) is part
+            # of the map: recorded with its reason, no claim decided, and the map goes on.
+            infeasible = escaped(str(exc))
+            result = {"measures": dict.fromkeys(MEASURES), "verdicts": {}, "rows": {}}
         seconds = time.perf_counter() - started
         write_rows(out / "episodes.csv", [r for rs in result["rows"].values() for r in rs])
         info = {
@@ -626,6 +633,7 @@ def run_point(point: Point, directory: str) -> dict[str, Any]:
                 c: {"holds": v.holds, "summary": v.summary, "test": v.test}
                 for c, v in result["verdicts"].items()
             },
+            **({"infeasible": infeasible} if infeasible else {}),
             "seconds": seconds,
             "executor": ctx.executor if ctx else "inline",
             "node": ctx.node if ctx else "",
@@ -645,6 +653,7 @@ def point_row(point: Point, info: dict[str, Any]) -> dict[str, Any]:
         v = info["verdicts"].get(c)
         row[c] = None if v is None else _VERDICT_TEXT[v["holds"]]
     row["fields"] = info.get("fields")
+    row["infeasible"] = info.get("infeasible", "")
     row["seconds"] = info.get("seconds")
     row["node"] = info.get("node")
     return row
@@ -845,6 +854,14 @@ def _markdown(
         missing = sum(not r.get(c) for r in rows)
         fig = f"[{c}](figures/{figures[c].name})" if c in figures else ""
         lines.append(f"| {c} | {' | '.join(map(str, counts))} | {missing} | {fig} |")
+    infeasible = [r for r in rows if r.get("infeasible")]
+    if infeasible:
+        lines += [
+            "",
+            f"{len(infeasible)} of {len(rows)} points could not be set up (no claim decided "
+            f"there, counted as not run), e.g. point {infeasible[0]['point']}: "
+            f"{infeasible[0]['infeasible']}",
+        ]
     lines += ["", f"## Sensitivity: {method}", "", "| measure | most influential |", "|---|---|"]
     for name in MEASURES:
         mine = [r for r in sens if r["measure"] == name]
@@ -883,7 +900,7 @@ def write_outputs(
     were confirmed) and ``map.md`` of the finished points."""
     keys = [a.key for a in spec.axes]
     rows = [point_row(p, infos[p.name]) for p in points]
-    header = ["point", *keys, *MEASURES, *CLAIMS, "fields", "seconds", "node"]
+    header = ["point", *keys, *MEASURES, *CLAIMS, "fields", "infeasible", "seconds", "node"]
     atomic.write_csv(out / "map.csv", header, [[csv_cell(r.get(h)) for h in header] for r in rows])
     written = [out / "map.csv"]
     unit = np.array([p.unit for p in points])

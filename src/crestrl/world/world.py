@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from crestrl.config import Config, with_paper_fields
-from crestrl.errors import ConfigError
+from crestrl.errors import ConfigError, StartError
 from crestrl.fields import kernels as fk
 from crestrl.fields import nested_kernels as nk
 from crestrl.fields.gradient import UNIT_EPS, interpolate, ring_gradient, unit
@@ -385,7 +385,7 @@ class World:
             count += 1
             if count == self.n_cells:
                 return placed
-        raise ConfigError(
+        raise StartError(
             f"could not place {self.n_cells} non-overlapping cells (start.layout = "
             f"{st.layout!r}, region {list(st.region)}) within start.max_tries = {st.max_tries}"
         )
