@@ -102,3 +102,25 @@ def test_the_kept_report_gives_the_training_runs_verdicts_again():
     assert check["compared"] == len(verdicts(trained)) > 100
     assert check["same_verdict"] == check["same_numbers"] == check["compared"]
     assert report["source_check"] == check
+
+
+def test_the_kept_3_3_rows_give_the_reports_agent_based_verdicts_again():
+    """The claim functions, thresholds included, decide the kept rows of fig6 as the report
+    says: the test, the verdict and the numbers of each agent-based 3.3 claim."""
+    from crestrl.reproduce.planning import BUDGETS
+    from crestrl.reproduce.report import read_rows
+    from crestrl.reproduce.run import claims_33
+
+    report = json.loads((RESULTS / "report.json").read_text())
+    rows = read_rows(RESULTS / "fig6" / "episodes.csv")
+    removed = read_rows(RESULTS / "fig6" / "leaders_removed.csv")
+    rule = [r for r in rows if r["policy"] == "rule"]
+    rule_removed = [r for r in removed if r["policy"] == "rule"]
+    for r in (*rule, *rule_removed):
+        r["train"] = ""  # an empty cell reads back as None
+    found = {(c.id, c.policy): c for c in claims_33(rule, rule_removed, BUDGETS["full"])}
+    kept = [c for c in report["claims"] if c["policy"].startswith("rule") and "3.3" in c["id"]]
+    assert len(kept) == len(found) == 8
+    for c in kept:
+        mine = found[(c["id"], c["policy"])]
+        assert (mine.test, mine.holds, mine.summary) == (c["test"], c["holds"], c["summary"])

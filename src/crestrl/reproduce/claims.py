@@ -34,7 +34,16 @@ from crestrl.reproduce.stats import (
 )
 
 __all__ = [
+    "ALL_ARRIVE_AT_LEAST",
+    "ALL_ARRIVE_SPREAD",
+    "ARRIVE_32_WITHIN",
+    "CLUSTER_DROP",
+    "EFFECT_ALPHA",
+    "GROUP_MAX_AT_100",
+    "GROUP_MAX_AT_500",
+    "LEADERS_ARRIVE_AT_LEAST",
     "MIN_SAMPLES",
+    "SLOWER_RATIO",
     "STATEMENTS",
     "Verdict",
     "across_seeds",
@@ -66,6 +75,22 @@ EQUIVALENCE_MARGIN = 0.01
 MEANS_WITHIN = 0.03
 #: ... and this fraction of the learned episodes to arrive.
 ARRIVED_AT_LEAST = 0.99
+#: 3.2: "more slowly" asks the median CoA / no-CoA ratio of steps to 90 % to be at least this.
+SLOWER_RATIO = 1.02
+#: 3.2: "cluster" asks the nearest-neighbour distance to be at least this much smaller.
+CLUSTER_DROP = 0.08
+#: 3.2: "both reach the placode": every episode reaches 90 % arrived within this many steps.
+ARRIVE_32_WITHIN = 1500
+#: 3.3: "group early" allows at most this many clusters of all NC cells at step 100 ...
+GROUP_MAX_AT_100 = 4.0
+#: ... and at most this many at step 500 (docs/model.md 2.19 derives both).
+GROUP_MAX_AT_500 = 3.0
+#: 3.3: "the leaders reach the placodes": every leader arrives in this fraction of episodes.
+LEADERS_ARRIVE_AT_LEAST = 0.95
+#: 3.3: "all NC cells reach the placodes": every cell arrives in this fraction of episodes ...
+ALL_ARRIVE_AT_LEAST = 0.9
+#: ... and the fraction of each kind of start lies within this of the others.
+ALL_ARRIVE_SPREAD = 0.1
 
 
 @dataclass(frozen=True)
@@ -241,13 +266,13 @@ def _censored(rows: Sequence[Row], cap: float) -> list[dict[str, Any]]:
 def slower_with_coa(cil: Sequence[Row], coa: Sequence[Row], max_steps: int) -> Verdict:
     """3.2: steps until 90 % arrived, paired by episode, an episode that never got there
     counting as ``max_steps + 1``; holds when CoA is slower by a one-sided paired Wilcoxon
-    p < 0.01 and the median CoA / CIL ratio is at least 1.02."""
+    p < 0.01 and the median CoA / CIL ratio is at least 1.02 (:data:`SLOWER_RATIO`)."""
     cap = float(max_steps + 1)
     t_coa, t_cil = paired(_censored(coa, cap), _censored(cil, cap), "t", ("episode",))
     n = int(t_coa.size)
     test = (
         f"{n} paired episodes: steps until 90 % arrived (never: cap + 1), one-sided paired "
-        f"Wilcoxon p < {EFFECT_ALPHA:g} and median CoA/CIL ratio >= 1.02"
+        f"Wilcoxon p < {EFFECT_ALPHA:g} and median CoA/CIL ratio >= {SLOWER_RATIO:g}"
     )
     if n < MIN_SAMPLES:
         return _too_few("3.2-slower", test, n, "paired episodes")
@@ -257,7 +282,7 @@ def slower_with_coa(cil: Sequence[Row], coa: Sequence[Row], max_steps: int) -> V
     never_coa = int(np.isnan(column(coa, "steps_to_90pct")).sum())
     return Verdict(
         "3.2-slower",
-        bool(p is not None and p < EFFECT_ALPHA and ratio >= 1.02),
+        bool(p is not None and p < EFFECT_ALPHA and ratio >= SLOWER_RATIO),
         {
             "median_steps_to_90pct_cil": float(np.median(t_cil)),
             "median_steps_to_90pct_coa": float(np.median(t_coa)),
@@ -278,11 +303,13 @@ def slower_with_coa(cil: Sequence[Row], coa: Sequence[Row], max_steps: int) -> V
 
 def cluster_with_coa(cil: Sequence[Row], coa: Sequence[Row]) -> Verdict:
     """3.2: mean nearest-neighbour distance over steps 50-150, paired by episode; holds when
-    it is at least 8 % smaller with CoA by a one-sided paired Wilcoxon p < 0.01."""
+    it is at least 8 % smaller with CoA (:data:`CLUSTER_DROP`) by a one-sided paired Wilcoxon
+    p < 0.01."""
     nn_coa, nn_cil = paired(coa, cil, "nearest_neighbour_distance", ("episode",))
     n = int(nn_coa.size)
     test = (
-        "mean nearest-neighbour distance over steps 50-150 at least 8 % smaller with CoA, "
+        f"mean nearest-neighbour distance over steps 50-150 at least {CLUSTER_DROP * 100:g} % "
+        "smaller with CoA, "
         f"one-sided paired Wilcoxon p < {EFFECT_ALPHA:g}"
     )
     if n < MIN_SAMPLES:
@@ -293,7 +320,7 @@ def cluster_with_coa(cil: Sequence[Row], coa: Sequence[Row]) -> Verdict:
     rg = (nanmean(column(cil, "radius_of_gyration")), nanmean(column(coa, "radius_of_gyration")))
     return Verdict(
         "3.2-cluster",
-        bool(p is not None and p < EFFECT_ALPHA and drop >= 0.08),
+        bool(p is not None and p < EFFECT_ALPHA and drop >= CLUSTER_DROP),
         {
             "nn_distance_cil": float(nn_cil.mean()),
             "nn_distance_coa": float(nn_coa.mean()),
@@ -309,7 +336,7 @@ def cluster_with_coa(cil: Sequence[Row], coa: Sequence[Row]) -> Verdict:
     )
 
 
-def arrive_32(cil: Sequence[Row], coa: Sequence[Row], within: int = 1500) -> Verdict:
+def arrive_32(cil: Sequence[Row], coa: Sequence[Row], within: int = ARRIVE_32_WITHIN) -> Verdict:
     """3.2: holds when every episode of both cases reached 90 % arrived within ``within``."""
     t = np.array(column([*cil, *coa], "steps_to_90pct"), dtype=float)
     test = f"every episode reaches 90 % arrived within {within:,} steps"
@@ -377,8 +404,8 @@ def group_early(
     rows: Sequence[Row],
     contact_factor: float,
     *,
-    max_at_100: float = 4.0,
-    max_at_500: float = 3.0,
+    max_at_100: float = GROUP_MAX_AT_100,
+    max_at_500: float = GROUP_MAX_AT_500,
 ) -> Verdict:
     """3.3: clusters of all NC cells (``nc_clusters_at_100`` / ``_500``), mean over episodes,
     at most ``max_at_100`` at step 100 and at most ``max_at_500`` at step 500 (Fig. 6B: one
@@ -414,8 +441,12 @@ def _fraction_text(frac: float, kinds: Mapping[str, float]) -> str:
 
 
 def leaders_arrive(rows: Sequence[Row], max_steps: int) -> Verdict:
-    """3.3: every leader arrives within ``max_steps`` in at least 95 % of the episodes."""
-    test = f"all leaders arrive within {max_steps} steps in >= 95 % of episodes"
+    """3.3: every leader arrives within ``max_steps`` in at least 95 % of the episodes
+    (:data:`LEADERS_ARRIVE_AT_LEAST`)."""
+    test = (
+        f"all leaders arrive within {max_steps} steps in >= {LEADERS_ARRIVE_AT_LEAST * 100:g} "
+        "% of episodes"
+    )
     v = finite(column(rows, "leaders_all_arrived"))
     if v.size < MIN_SAMPLES:
         return _too_few("3.3-leaders-arrive", test, int(v.size), "episodes")
@@ -423,7 +454,7 @@ def leaders_arrive(rows: Sequence[Row], max_steps: int) -> Verdict:
     kinds = _by_kind(rows, "leaders_all_arrived")
     return Verdict(
         "3.3-leaders-arrive",
-        bool(frac >= 0.95),
+        bool(frac >= LEADERS_ARRIVE_AT_LEAST),
         {"fraction": frac, "by_kind": kinds},
         test,
         _fraction_text(frac, kinds),
@@ -431,11 +462,13 @@ def leaders_arrive(rows: Sequence[Row], max_steps: int) -> Verdict:
 
 
 def all_arrive(rows: Sequence[Row], max_steps: int) -> Verdict:
-    """3.3: every NC cell arrives in at least 90 % of the episodes, and the fraction of each
-    kind of start lies within 0.1 of the others."""
+    """3.3: every NC cell arrives in at least 90 % of the episodes
+    (:data:`ALL_ARRIVE_AT_LEAST`), and the fraction of each kind of start lies within 0.1 of
+    the others (:data:`ALL_ARRIVE_SPREAD`)."""
     test = (
-        f"all NC cells arrive within {max_steps} steps in >= 90 % of episodes, the fraction "
-        "of each kind of start within 0.1 of the others"
+        f"all NC cells arrive within {max_steps} steps in >= {ALL_ARRIVE_AT_LEAST * 100:g} % "
+        f"of episodes, the fraction of each kind of start within {ALL_ARRIVE_SPREAD:g} of the "
+        "others"
     )
     v = finite(column(rows, "all_arrived"))
     if v.size < MIN_SAMPLES:
@@ -445,7 +478,7 @@ def all_arrive(rows: Sequence[Row], max_steps: int) -> Verdict:
     spread = float(np.ptp(list(kinds.values())))
     return Verdict(
         "3.3-all-arrive",
-        bool(frac >= 0.9 and spread <= 0.1),
+        bool(frac >= ALL_ARRIVE_AT_LEAST and spread <= ALL_ARRIVE_SPREAD),
         {"fraction": frac, "by_kind": kinds, "spread": spread},
         test,
         _fraction_text(frac, kinds),

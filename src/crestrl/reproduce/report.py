@@ -22,6 +22,7 @@ __all__ = [
     "claim",
     "compare_verdicts",
     "jsonable",
+    "read_rows",
     "report_md",
     "trend",
     "verdicts",
@@ -169,6 +170,28 @@ def write_rows(path: Path, rows: list[dict[str, Any]]) -> None:
             if k not in keys:
                 keys.append(k)
     atomic.write_csv(path, keys, [[_csv(r.get(k)) for k in keys] for r in rows])
+
+
+def _cell(text: str) -> Any:
+    if text == "":
+        return None
+    if text in ("True", "False"):
+        return text == "True"
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
+def read_rows(path: Path) -> list[dict[str, Any]]:
+    """Rows written by :func:`write_rows`, read back: an empty cell None, ``True`` / ``False``
+    booleans, numbers as numbers, anything else text."""
+    import csv
+
+    with Path(path).open(newline="", encoding="utf-8") as fh:
+        return [{k: _cell(v) for k, v in r.items()} for r in csv.DictReader(fh)]
 
 
 def _mark(holds: bool | None) -> str:
