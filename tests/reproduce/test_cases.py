@@ -7,7 +7,8 @@ import numpy as np
 
 from crestrl.config import load_config
 from crestrl.kinds import LEADER
-from crestrl.reproduce.cases import remove_leaders, rule_factory, run_episodes
+from crestrl.reproduce.cases import arrival_heights, remove_leaders, rule_factory, run_episodes
+from crestrl.reproduce.mapping import MEASURES
 from crestrl.reproduce.planning import BUDGETS, START_KINDS
 from crestrl.reproduce.run import claims_33, fig6, rows_33
 
@@ -41,6 +42,9 @@ def test_fig6_writes_the_leaderless_control_and_decides_every_claim(tmp_path):
         assert float(row["follower_arrived_fraction"]) >= 0.0
         assert row["follower_distance_closed"] != ""
     assert all(r["nc_clusters_at_100"] != "" for r in kept)
+    # the heights at which cells were counted arrived, under the names crestrl map reads
+    assert {"arrival_height", "lowest_arrival_height"} <= set(kept[0])
+    assert "arrival_height" in MEASURES
     ids = [c.id for c in claims]
     assert ids.count("3.3-lead") == 2 and ids.count("3.3-group") == 2
     lead = next(c for c in claims if c.id == "3.3-lead")
@@ -94,3 +98,11 @@ def test_follower_progress_counts_only_arrivals_by_its_frame():
     assert late["follower_arrived_fraction"] == end["follower_arrived_fraction"] == three
     assert (early["progress_step"], end["progress_step"]) == (4, 10)
     assert follower_progress(traj, arrival, cfg, at=99)["progress_step"] == 10
+
+
+def test_arrival_heights_are_the_mean_and_the_lowest_of_the_arrived_cells():
+    assert arrival_heights([9.5, None, 8.5, 9.0]) == {
+        "arrival_height": 9.0,
+        "lowest_arrival_height": 8.5,
+    }
+    assert arrival_heights([None, None]) == {"arrival_height": None, "lowest_arrival_height": None}

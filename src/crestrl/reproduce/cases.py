@@ -30,6 +30,7 @@ __all__ = [
     "CONTACT_FACTOR",
     "CaseSpec",
     "PolicyFactory",
+    "arrival_heights",
     "arrival_rows",
     "direction_rows",
     "episode_rows",
@@ -159,11 +160,22 @@ def follower_progress(
     }
 
 
+def arrival_heights(heights: Sequence[float | None]) -> dict[str, float | None]:
+    """``arrival_height``: the mean height (y of the centre) at which an episode's NC cells
+    were counted arrived, and ``lowest_arrival_height``: the lowest (None: none arrived).
+    The columns ``crestrl map`` maps (:data:`crestrl.reproduce.mapping.MEASURES`)."""
+    ys = [float(y) for y in heights if y is not None]
+    if not ys:
+        return {"arrival_height": None, "lowest_arrival_height": None}
+    return {"arrival_height": float(np.mean(ys)), "lowest_arrival_height": min(ys)}
+
+
 def episode_rows(
     res: SimulationResult, config: Config, horizon: int | None = None, **labels: Any
 ) -> list[dict[str, Any]]:
-    """One row per episode: ``labels``, ``episode``, ``steps`` and the collective metrics;
-    with followers, their progress by step ``horizon`` (None: the episode's end)."""
+    """One row per episode: ``labels``, ``episode``, ``steps``, the collective metrics and
+    the heights at which cells were counted arrived (:func:`arrival_heights`); with
+    followers, their progress by step ``horizon`` (None: the episode's end)."""
     rows = []
     for k, ep in enumerate(res.episodes):
         traj = ep.trajectory
@@ -176,6 +188,7 @@ def episode_rows(
         arr = np.array([-1 if s is None else s for s in ep.arrival_steps])
         row["leaders_all_arrived"] = bool(np.all(arr[kinds == LEADER] >= 0))
         row["all_arrived"] = bool(np.all(arr >= 0))
+        row.update(arrival_heights(ep.arrival_heights))
         if config.followers.count:
             clusters = metrics.cluster_count(traj, contact_factor=CONTACT_FACTOR, select=FOLLOWER)
             every = metrics.cluster_count(traj, contact_factor=CONTACT_FACTOR)
