@@ -193,3 +193,17 @@ def test_a_point_decides_the_claims_of_its_study(base):
     assert m["follower_distance_closed_no_leaders"] is not None
     assert m["steps_to_90pct_cil"] is None  # a 3.2 measure
     assert len(result["rows"]["with_leaders"]) == len(result["rows"]["no_leaders"]) == 2
+
+
+def test_a_point_maps_the_heights_at_which_its_cells_were_counted_arrived():
+    # a start just below the placode row (centres at y = 9.75): cells arrive within the cap
+    near = load_config("leaders_followers", [*TINY_33, "start.region=[2.5, 7.5, 8.2, 9.0]"])
+    result = evaluate_point(near, 2)
+    own = result["rows"]["with_leaders"]
+    heights = [r["arrival_height"] for r in own]
+    lowest = [r["lowest_arrival_height"] for r in own]
+    assert all(h is not None for h in heights)
+    assert all(8.0 < low <= h <= 9.75 for low, h in zip(lowest, heights, strict=True))
+    m = result["measures"]
+    assert m["arrival_height"] == pytest.approx(np.mean(heights))
+    assert m["lowest_arrival_height"] == pytest.approx(np.mean(lowest))

@@ -114,7 +114,29 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         help="also rerun these points on the paper's C3a fields into DIR/confirm/ "
         "(DIR/confirm.csv; map.md compares the verdicts)",
     )
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="map directory")
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="map directory (with --summarize --from MAP: where the summary goes)",
+    )
+    p.add_argument(
+        "--summarize",
+        action="store_true",
+        help="write map.csv, sensitivity.csv, the figures and map.md from the points finished "
+        "so far (of an unfinished map too; each says how many of how many) into --out DIR, "
+        "or, with --from MAP, of the map in MAP into DIR (MAP may be running); runs no point",
+    )
+    p.add_argument(
+        "--from",
+        dest="sources",
+        type=Path,
+        action="append",
+        default=[],
+        metavar="MAP",
+        help="with --summarize: the map directory to read",
+    )
     p.add_argument(
         "--resume",
         action="store_true",
@@ -150,8 +172,44 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     return p
 
 
+def _only(args: argparse.Namespace, mode: str) -> None:
+    """Refuse (one line) the options that run points beside --summarize."""
+    given = [
+        name
+        for name, on in (
+            ("CONFIG", args.config is not None),
+            ("--param", bool(args.param)),
+            ("--set", bool(args.overrides)),
+            ("--seed", args.seed is not None),
+            ("--resume", args.resume),
+            ("--confirm", bool(args.confirm)),
+        )
+        if on
+    ]
+    if given:
+        raise CrestrlError(f"{mode} runs no point; it takes no {', '.join(given)}")
+
+
+def _summarize(args: argparse.Namespace) -> int:
+    from crestrl.reproduce.mapping import require_salib, summarize_map
+
+    _only(args, "--summarize")
+    if len(args.sources) > 1:
+        raise CrestrlError("--summarize reads one map: give --from MAP once")
+    if args.out is None:
+        raise CrestrlError("--summarize needs --out DIR (the map, or with --from MAP the summary)")
+    require_salib()
+    source = args.sources[0] if args.sources else args.out
+    target = args.out if args.sources else None
+    done, total, written = summarize_map(source, target, force=args.force)
+    where = args.out / "map.md"
+    print(f"map: summary of {done} of {total} points ({len(written)} files) -> {where}")
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
-    """``crestrl map``: check everything, then run the map's missing points into DIR."""
+    """``crestrl map``: check everything, then run the map's missing points into DIR (or,
+    with ``--summarize``, write the outputs of the points finished before)."""
     from tqdm import tqdm
 
     from crestrl.config import load_config
@@ -165,6 +223,12 @@ def run(args: argparse.Namespace) -> int:
         run_map,
     )
 
+    if args.summarize:
+        return _summarize(args)
+    if args.sources:
+        raise CrestrlError("--from MAP goes with --summarize")
+    if args.out is None:
+        raise CrestrlError("map needs --out DIR")
     require_salib()
     confirm = [i for group in args.confirm for i in group]
     spec = None

@@ -10,7 +10,9 @@ with ``--points N`` and ``--starts K`` writes into DIR:
   per-episode rows (``episodes.csv``) and ``point.json`` (measures and verdicts, written last:
   it marks the point finished);
 - ``map.csv`` (one row per point: the values by config key, the measures, a verdict per
-  claim), ``sensitivity.csv``, ``figures/<claim>.png`` and ``map.md``.
+  claim), ``sensitivity.csv``, ``figures/<claim>.png`` and ``map.md``, when the last point
+  is done; :func:`summarize_map` (``crestrl map --summarize``) writes them from the finished
+  points of an unfinished map, each saying how many of how many points it rests on.
 
 Design: N points in the unit cube (scipy's scrambled Sobol sequence or Latin hypercube, or
 SALib's Saltelli scheme, N (D + 2) points), seeded from the root seed, each mapped to config
@@ -70,20 +72,31 @@ __all__ = [
     "DESIGNS",
     "MAX_POINTS",
     "MEASURES",
+    "SENSITIVITY_COLUMNS",
+    "SUMMARY_FILE",
     "Axis",
     "MapOutcome",
     "MapSpec",
     "Point",
     "cil_pair",
     "evaluate_point",
+    "finished_points",
+    "influence",
     "make_map_spec",
+    "map_sensitivity",
     "parse_param",
+    "partial_note",
+    "phase_diagram",
     "plan_map",
     "prepare_map_out",
+    "ranked_axes",
+    "read_map",
     "require_salib",
     "run_map",
     "run_point",
     "sensitivity",
+    "sensitivity_points",
+    "summarize_map",
     "unit_design",
 ]
 
@@ -135,7 +148,8 @@ MEASURES: dict[str, str] = {
     "follower_clusters_at_500": "3.3: clusters of followers at step 500",
     "leaders_all_arrived": "3.3: fraction of starts where every leader arrived",
     "all_arrived": "3.3: fraction of starts where every NC cell arrived",
-    "arrival_height": "height at which cells were counted arrived (when the rows give it)",
+    "arrival_height": "mean height (y) at which the NC cells were counted arrived",
+    "lowest_arrival_height": "lowest height (y) at which an NC cell was counted arrived",
 }
 
 #: The measures behind each claim: what its phase diagram's two axes are ranked by.
@@ -579,6 +593,7 @@ def evaluate_point(config: Config, starts: int, control_steps: int | None = None
     m["arrived_fraction"] = summary["arrived_fraction"]
     m["steps_to_90pct"] = _mean(own, "steps_to_90pct", cap + 1.0)
     m["arrival_height"] = _mean(own, "arrival_height")
+    m["lowest_arrival_height"] = _mean(own, "lowest_arrival_height")
     return {"measures": m, "verdicts": {v.claim: v for v in verdicts}, "rows": rows}
 
 
@@ -734,7 +749,8 @@ def sensitivity(
     return rows
 
 
-def _influence(row: dict[str, Any]) -> float:
+def influence(row: dict[str, Any]) -> float:
+    """A sensitivity row's index: ``ST`` where there is one, else ``S1`` (-inf: none)."""
     for k in ("ST", "S1"):
         v = row.get(k)
         if v is not None and math.isfinite(v):
@@ -742,23 +758,147 @@ def _influence(row: dict[str, Any]) -> float:
     return -math.inf
 
 
-# ----------------------------------------------------------------------------- outputs
+def sensitivity_points(spec: MapSpec, points: Sequence[Point]) -> list[int]:
+    """The positions in ``points`` (finished points of ``spec``) the indices rest on: every
+    one for a given-data method; for Saltelli only the complete groups of D + 2 points (a
+    base sample with its D + 1 partners), in design order, as Sobol's estimator needs."""
+    if spec.design != "saltelli":
+        return list(range(len(points)))
+    per = len(spec.axes) + 2
+    groups: dict[int, list[int]] = {}
+    for i, p in enumerate(points):
+        groups.setdefault(p.index // per, []).append(i)
+    return [
+        i
+        for _, members in sorted(groups.items())
+        if len(members) == per
+        for i in sorted(members, key=lambda j: points[j].index)
+    ]
 
 
-def _figure(
+def partial_note(spec: MapSpec, done: int, with_value: int) -> str:
+    """Why a measure of an unfinished map (``done`` of its points finished, ``with_value`` of
+    them with a value) has no indices yet, or "" when it has enough points for them."""
+    if spec.design == "saltelli":
+        per = len(spec.axes) + 2
+        groups = with_value // per
+        if groups >= MIN_SENSITIVITY_POINTS["sobol"]:
+            return ""
+        return (
+            f"{done} of {spec.total} points done, {groups} complete base samples: Sobol's "
+            f"estimator needs each base sample with its {per - 1} partners, and at least "
+            f"{MIN_SENSITIVITY_POINTS['sobol']} of them"
+        )
+    least = MIN_SENSITIVITY_POINTS["rbd_fast"]
+    if with_value >= least:
+        return ""
+    return (
+        f"{done} of {spec.total} points done ({with_value} with a value): too few for RBD-FAST "
+        f"on a partial {spec.design} design. RBD-FAST takes given data, so the finished points "
+        "serve (the design's first points but for those still running, nearly as even as a "
+        f"sequence of that length), but below {least} points its ten harmonics give indices "
+        "near 1 for every axis"
+    )
+
+
+def map_sensitivity(
+    spec: MapSpec, points: Sequence[Point], rows: Sequence[dict[str, Any]]
+) -> list[dict[str, Any]]:
+    """The ``sensitivity.csv`` rows of the finished ``points`` (their ``map.csv`` ``rows``):
+    one per measure with a value somewhere and axis, with ``points`` (the points with a value
+    the indices rest on) and ``total_points`` (the design's); an unfinished map's measure
+    with too few points has no indices and says why (:func:`partial_note`)."""
+    keys = [a.key for a in spec.axes]
+    use = sensitivity_points(spec, points)
+    unit = np.array([points[i].unit for i in use], dtype=float).reshape(-1, len(keys))
+    method = "sobol" if spec.design == "saltelli" else "rbd_fast"
+    partial = len(points) < spec.total
+    out: list[dict[str, Any]] = []
+    for name in MEASURES:
+        if all(r.get(name) is None for r in rows):
+            continue
+        ys = [rows[i].get(name) for i in use]
+        n = sum(y is not None and math.isfinite(float(y)) for y in ys)
+        note = partial_note(spec, len(points), n) if partial else ""
+        if note:
+            found = [
+                {"param": k, "method": method, "S1": None, "S1_conf": None, "ST": None}
+                | {"ST_conf": None, "note": note}
+                for k in keys
+            ]
+        else:
+            found = sensitivity(keys, unit, ys, spec.design, seed=spec.root_seed)
+        for r in found:
+            out.append({"measure": name, **r, "points": n, "total_points": spec.total})
+    return out
+
+
+def ranked_axes(
+    claim: str,
+    spec: MapSpec,
+    points: Sequence[Point],
+    rows: Sequence[dict[str, Any]],
+    sens: Sequence[dict[str, Any]],
+) -> tuple[list[int], str, dict[int, float]]:
+    """The axes by their influence on the claim's measures (:data:`CLAIM_MEASURES`), most
+    influential first, by what, and each axis's score (-inf: none): the largest sensitivity
+    index over those measures; where none has an index (too few points), the largest
+    absolute Spearman correlation of a measure with the axis over the finished points (a
+    hint, not an index); where none varies, the map's order."""
+    names = [a.key for a in spec.axes]
+    score = dict.fromkeys(range(len(names)), -math.inf)
+    for r in sens:
+        if r["measure"] in CLAIM_MEASURES[claim]:
+            i = names.index(r["param"])
+            score[i] = max(score[i], influence(r))
+    how = "the largest sensitivity index of its measures"
+    if all(v == -math.inf for v in score.values()):
+        from scipy.stats import spearmanr
+
+        how = "the largest |Spearman rho| of its measures (too few points for indices)"
+        for name in CLAIM_MEASURES[claim]:
+            ok = [
+                i
+                for i, r in enumerate(rows)
+                if r.get(name) is not None and math.isfinite(float(r[name]))
+            ]
+            y = np.array([float(rows[i][name]) for i in ok])
+            if len(ok) < 3 or float(np.ptp(y)) == 0.0:
+                continue
+            for j in range(len(names)):
+                x = np.array([points[i].unit[j] for i in ok])
+                if float(np.ptp(x)) == 0.0:
+                    continue
+                rho = float(spearmanr(x, y).statistic)
+                if math.isfinite(rho):
+                    score[j] = max(score[j], abs(rho))
+        if all(v == -math.inf for v in score.values()):
+            how = "the map's order (no measure of the claim varies)"
+    return sorted(score, key=lambda i: (-score[i], i)), how, score
+
+
+def phase_diagram(
     path: Path,
     claim: str,
-    axes: Sequence[Axis],
-    rows: list[dict[str, Any]],
+    spec: MapSpec,
+    rows: Sequence[dict[str, Any]],
     pair: Sequence[int],
+    *,
+    done: int,
+    how: str = "",
 ) -> Path:
+    """The claim's verdict at every finished point (``rows``, ``done`` of the map's points)
+    over the axes ``pair`` (positions in ``spec.axes``): a PNG at ``path``."""
+    import textwrap
+
     import matplotlib.pyplot as plt
 
     from crestrl.drawing.figures import save_png
 
+    axes = spec.axes
     colours = {"holds": "#2a9d55", "fails": "#d1495b", "undecided": "#9a9a9a"}
     rng = np.random.default_rng(0)
-    fig, ax = plt.subplots(figsize=(5.2, 4.2))
+    fig, ax = plt.subplots(figsize=(5.2, 4.4))
 
     def coords(axis: Axis, values: list[Any]) -> np.ndarray:
         if axis.categorical:
@@ -789,22 +929,14 @@ def _figure(
             ticks(range(len(a.choices)), list(a.choices))
     if len(pair) == 1:
         ax.set_yticks([])
-    import textwrap
-
-    ax.set_title(textwrap.fill(f"{claim}: {cl.STATEMENTS[claim][1]}", 70), fontsize=8)
-    ax.legend(fontsize=7, loc="best")
+    title = f"{claim}: {cl.STATEMENTS[claim][1]} ({done} of {spec.total} points)"
+    if how:
+        title += f" Axes ranked by {how}."
+    ax.set_title(textwrap.fill(title, 72), fontsize=7.5)
+    if shown:
+        ax.legend(fontsize=7, loc="best")
     fig.tight_layout()
     return save_png(fig, path)
-
-
-def _ranked(claim: str, names: Sequence[str], sens: list[dict[str, Any]]) -> list[int]:
-    """The axes by their largest index over the claim's measures, most influential first."""
-    score = dict.fromkeys(range(len(names)), -math.inf)
-    for r in sens:
-        if r["measure"] in CLAIM_MEASURES[claim]:
-            i = names.index(r["param"])
-            score[i] = max(score[i], _influence(r))
-    return sorted(score, key=lambda i: (-score[i], i))
 
 
 def _markdown(
@@ -819,11 +951,18 @@ def _markdown(
         if spec.design == "saltelli"
         else "SALib's RBD-FAST on the given design (first order S1; no total order from given data)"
     )
+    done = len(rows)
     fields = sorted({str(r.get("fields")) for r in rows})
     sets = " ".join(f"--set {k}=VALUE" for k in (a.key for a in spec.axes))
-    lines = [
-        "# Map",
-        "",
+    lines = [f"# Map: {done} of {spec.total} points", ""]
+    if done < spec.total:
+        lines += [
+            f"**Unfinished: {done} of the map's {spec.total} points are done.** Every table, "
+            "index and figure here is of those points only (`crestrl map --summarize`); "
+            "running the map's command again continues it.",
+            "",
+        ]
+    lines += [
         f"Config {spec.source or 'config'}; {' '.join(a.option for a in spec.axes)}; design "
         f"{spec.design}, {spec.total} points; {spec.starts} starts per point (episodes "
         f"0..{spec.starts - 1} of seed {spec.root_seed}, the same at every point); agent-based "
@@ -835,7 +974,7 @@ def _markdown(
         "arrived_fraction are simulate's, which always runs the paper's fields (rows on cheap "
         "fields: their twins in confirm.csv).",
         "",
-        "## Verdicts",
+        f"## Verdicts ({done} of {spec.total} points)",
         "",
         "| claim | holds | fails | undecided | not run | figure |",
         "|---|---|---|---|---|---|",
@@ -845,7 +984,13 @@ def _markdown(
         missing = sum(not r.get(c) for r in rows)
         fig = f"[{c}](figures/{figures[c].name})" if c in figures else ""
         lines.append(f"| {c} | {' | '.join(map(str, counts))} | {missing} | {fig} |")
-    lines += ["", f"## Sensitivity: {method}", "", "| measure | most influential |", "|---|---|"]
+    lines += [
+        "",
+        f"## Sensitivity: {method} ({done} of {spec.total} points)",
+        "",
+        "| measure | most influential |",
+        "|---|---|",
+    ]
     for name in MEASURES:
         mine = [r for r in sens if r["measure"] == name]
         if not mine:
@@ -853,8 +998,8 @@ def _markdown(
         if mine[0]["note"]:
             lines.append(f"| {name} | {mine[0]['note']} |")
             continue
-        best = sorted(mine, key=lambda r: -_influence(r))[:3]
-        text = ", ".join(f"{r['param']} {_influence(r):.2f}" for r in best)
+        best = sorted(mine, key=lambda r: -influence(r))[:3]
+        text = ", ".join(f"{r['param']} {influence(r):.2f}" for r in best)
         lines.append(f"| {name} | {text} |")
     if confirmed:
         lines += [
@@ -872,6 +1017,21 @@ def _markdown(
     return "\n".join(lines) + "\n"
 
 
+#: The columns of ``sensitivity.csv``.
+SENSITIVITY_COLUMNS = (
+    "measure",
+    "param",
+    "method",
+    "S1",
+    "S1_conf",
+    "ST",
+    "ST_conf",
+    "points",
+    "total_points",
+    "note",
+)
+
+
 def write_outputs(
     out: Path,
     spec: MapSpec,
@@ -880,33 +1040,28 @@ def write_outputs(
     confirmed: list[dict[str, Any]] | None = None,
 ) -> list[Path]:
     """``map.csv``, ``sensitivity.csv``, ``figures/<claim>.png``, ``confirm.csv`` (when points
-    were confirmed) and ``map.md`` of the finished points."""
+    were confirmed) and ``map.md`` of the finished ``points`` (all of the map's, or those of
+    an unfinished map: every output then says how many of how many)."""
     keys = [a.key for a in spec.axes]
     rows = [point_row(p, infos[p.name]) for p in points]
     header = ["point", *keys, *MEASURES, *CLAIMS, "fields", "seconds", "node"]
     atomic.write_csv(out / "map.csv", header, [[csv_cell(r.get(h)) for h in header] for r in rows])
     written = [out / "map.csv"]
-    unit = np.array([p.unit for p in points])
-    sens: list[dict[str, Any]] = []
-    for name in MEASURES:
-        ys = [r.get(name) for r in rows]
-        if all(v is None for v in ys):
-            continue
-        for s in sensitivity(keys, unit, ys, spec.design, seed=spec.root_seed):
-            sens.append({"measure": name, **s})
-    sens_header = ["measure", "param", "method", "S1", "S1_conf", "ST", "ST_conf", "note"]
+    sens = map_sensitivity(spec, points, rows)
     atomic.write_csv(
         out / "sensitivity.csv",
-        sens_header,
-        [[csv_cell(r.get(h)) for h in sens_header] for r in sens],
+        list(SENSITIVITY_COLUMNS),
+        [[csv_cell(r.get(h)) for h in SENSITIVITY_COLUMNS] for r in sens],
     )
     written.append(out / "sensitivity.csv")
     figures: dict[str, Path] = {}
     for c in CLAIMS:
         if any(r.get(c) for r in rows):
             (out / "figures").mkdir(exist_ok=True)
-            pair = _ranked(c, keys, sens)[:2]
-            figures[c] = _figure(out / "figures" / f"{c}.png", c, spec.axes, rows, pair)
+            order, how, _ = ranked_axes(c, spec, points, rows, sens)
+            figures[c] = phase_diagram(
+                out / "figures" / f"{c}.png", c, spec, rows, order[:2], done=len(rows), how=how
+            )
     written += figures.values()
     if confirmed:
         atomic.write_csv(
@@ -916,6 +1071,99 @@ def write_outputs(
     atomic.write_text(out / "map.md", _markdown(spec, rows, sens, figures, confirmed or []))
     written.append(out / "map.md")
     return written
+
+
+def read_map(directory: Path) -> MapSpec:
+    """The map of ``directory`` (its ``map.json``); refuses (one line) a directory without one
+    or with one that cannot be read."""
+    path = Path(directory) / SPEC_FILE
+    if not path.is_file():
+        raise CrestrlError(f"{directory} holds no map ({SPEC_FILE})")
+    try:
+        return MapSpec.from_json(json.loads(path.read_text("utf-8")))
+    except (OSError, ValueError, KeyError, TypeError, RecursionError) as exc:
+        raise CrestrlError(
+            f"{path} is not a readable map file ({' '.join(str(exc).split())[:120]})"
+        ) from None
+
+
+def finished_points(
+    directory: Path, spec: MapSpec, *, confirm: bool = False
+) -> tuple[list[Point], dict[str, dict[str, Any]]]:
+    """The finished points of the map in ``directory`` (or, with ``confirm``, those confirmed
+    on the paper's fields) in design order, and their ``point.json`` records by name. Takes
+    no lock: a running map writes each record atomically and last, so a record read is
+    whole, and a point still running is simply not yet finished."""
+    where = Path(directory) / (CONFIRM_DIR if confirm else POINTS_DIR)
+    points = [p for p in plan_map(spec, paper_fields=confirm) if point_finished(where / p.name)]
+    infos = {
+        p.name: dict(json.loads((where / p.name / POINT_FILE).read_text("utf-8"))) for p in points
+    }
+    return points, infos
+
+
+#: What ``crestrl map --summarize --from DIR --out OUT`` writes into OUT beside the tables:
+#: the map it summarizes (relative to OUT) and how many of its points were done.
+SUMMARY_FILE = "summary.json"
+
+
+def _check_summary_out(target: Path, force: bool) -> None:
+    """OUT of a summary: new, empty, an earlier summary (its :data:`SUMMARY_FILE`), or
+    replaced with ``force``; never a map's own directory."""
+    from crestrl.io.rundir import check_can_write, remove_output
+
+    if (target / SPEC_FILE).exists():
+        raise CrestrlError(
+            f"--out {target} holds a map; summarize it there with `crestrl map --summarize "
+            f"--out {target}`"
+        )
+    if (target / SUMMARY_FILE).is_file() and not (target / SUMMARY_FILE).is_symlink():
+        return
+    check_can_write(target, force=force)
+    if force and target.exists():
+        remove_output(target)
+
+
+def summarize_map(
+    directory: Path, out: Path | None = None, *, force: bool = False
+) -> tuple[int, int, list[Path]]:
+    """Write the tables, figures and summary of the finished points of the map in
+    ``directory`` (finished or not; :func:`write_outputs`) into ``out``. None: into
+    ``directory`` itself, under its lock, so never while a map runs there (refused in one
+    line). Another ``out`` gets the map's ``config.toml`` and :data:`SUMMARY_FILE` too; it
+    must be new, empty or an earlier summary (or ``force``). Returns (points done, points in
+    all, the files written)."""
+    from crestrl.io.lock import locked
+    from crestrl.io.rundir import mark_output
+
+    directory = Path(directory)
+    spec = read_map(directory)
+    target = directory if out is None else Path(out)
+    separate = os.path.realpath(target) != os.path.realpath(directory)
+    with locked(target, note="crestrl map --summarize"):
+        if separate:
+            _check_summary_out(target, force)
+        points, infos = finished_points(directory, spec)
+        if not points:
+            raise CrestrlError(f"{directory}: none of the map's {spec.total} points is done yet")
+        confirmed_points, confirmed_infos = finished_points(directory, spec, confirm=True)
+        confirmed = [point_row(p, confirmed_infos[p.name]) for p in confirmed_points]
+        target.mkdir(parents=True, exist_ok=True)
+        written = write_outputs(target, spec, points, infos, confirmed)
+        if separate:
+            mark_output(target)
+            atomic.write_text(target / "config.toml", (directory / "config.toml").read_text())
+            atomic.write_json(
+                target / SUMMARY_FILE,
+                {
+                    "map": os.path.relpath(directory, target),
+                    "points_done": len(points),
+                    "total_points": spec.total,
+                    "done": [p.index for p in points],
+                },
+            )
+            written += [target / "config.toml", target / SUMMARY_FILE]
+    return len(points), spec.total, written
 
 
 # ----------------------------------------------------------------------------- the driver
