@@ -39,7 +39,9 @@ extensions = [
 ]
 
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
-exclude_patterns = ["_build", "_ext", "tutorials/*.py", "tutorials/README.rst"]
+# The kept maps' own summaries (map.md, written by crestrl map) are read through the page on
+# where the claims hold, which is generated from the same directories.
+exclude_patterns = ["_build", "_ext", "tutorials/*.py", "tutorials/README.rst", "results/map/**"]
 root_doc = "index"
 
 # Warnings are errors (make docs passes -W): every reference into crestrl must resolve. Names

@@ -138,6 +138,7 @@ def test_a_summary_refuses_a_foreign_directory_and_bad_options(tmp_path, capsys,
         (["--from", str(src), "--out", str(foreign)], "pass --force"),
         (["--from", str(src), "--out", str(empty)], "holds a map"),
         (["--out", str(src), "--param", "followers.w_local=0:1"], "takes no --param"),
+        (["--out", str(src), "--page", str(tmp_path / "p.md")], "not both"),
         (["--from", str(src)], "needs --out"),
     ]
     for extra, fragment in cases:

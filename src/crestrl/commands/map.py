@@ -129,13 +129,21 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         "or, with --from MAP, of the map in MAP into DIR (MAP may be running); runs no point",
     )
     p.add_argument(
+        "--page",
+        type=Path,
+        default=None,
+        metavar="PAGE",
+        help="write the page 'Where the paper's claims hold' (PAGE.md and its figures in the "
+        "folder PAGE without .md) from the maps of --from; runs no point",
+    )
+    p.add_argument(
         "--from",
         dest="sources",
         type=Path,
         action="append",
         default=[],
         metavar="MAP",
-        help="with --summarize: the map directory to read",
+        help="a map directory to read: one with --summarize, one or more with --page",
     )
     p.add_argument(
         "--resume",
@@ -173,7 +181,7 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
 
 
 def _only(args: argparse.Namespace, mode: str) -> None:
-    """Refuse (one line) the options that run points beside --summarize."""
+    """Refuse (one line) the options that run points beside --summarize or --page."""
     given = [
         name
         for name, on in (
@@ -194,6 +202,8 @@ def _summarize(args: argparse.Namespace) -> int:
     from crestrl.reproduce.mapping import require_salib, summarize_map
 
     _only(args, "--summarize")
+    if args.page is not None:
+        raise CrestrlError("give --summarize or --page, not both")
     if len(args.sources) > 1:
         raise CrestrlError("--summarize reads one map: give --from MAP once")
     if args.out is None:
@@ -207,9 +217,24 @@ def _summarize(args: argparse.Namespace) -> int:
     return 0
 
 
+def _page(args: argparse.Namespace) -> int:
+    from crestrl.reproduce.claims_page import write_page
+    from crestrl.reproduce.mapping import require_salib
+
+    _only(args, "--page")
+    if not args.sources:
+        raise CrestrlError("--page needs the maps it rests on: --from MAP (repeatable)")
+    if args.out is not None:
+        raise CrestrlError("--page writes PAGE and its figures beside it; it takes no --out")
+    require_salib()
+    written = write_page(args.page, args.sources, force=args.force)
+    print(f"page: {written[0]} ({len(written) - 1} figures)")
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     """``crestrl map``: check everything, then run the map's missing points into DIR (or,
-    with ``--summarize``, write the outputs of the points finished before)."""
+    with ``--summarize`` / ``--page``, write the outputs of points finished before)."""
     from tqdm import tqdm
 
     from crestrl.config import load_config
@@ -225,8 +250,10 @@ def run(args: argparse.Namespace) -> int:
 
     if args.summarize:
         return _summarize(args)
+    if args.page is not None:
+        return _page(args)
     if args.sources:
-        raise CrestrlError("--from MAP goes with --summarize")
+        raise CrestrlError("--from MAP goes with --summarize or --page")
     if args.out is None:
         raise CrestrlError("map needs --out DIR")
     require_salib()

@@ -88,6 +88,7 @@ __all__ = [
     "partial_note",
     "phase_diagram",
     "plan_map",
+    "point_row",
     "prepare_map_out",
     "ranked_axes",
     "read_map",
@@ -98,6 +99,7 @@ __all__ = [
     "sensitivity_points",
     "summarize_map",
     "unit_design",
+    "write_outputs",
 ]
 
 SPEC_FILE = "map.json"

@@ -1,0 +1,525 @@
+"""The page "Where the paper's claims hold", written from kept maps (``crestrl map --page``).
+
+For each agent-based claim of 3.2 and 3.3 the page gives, in one table, the share of the
+mapped space where it holds under the paper's follower rule (points of the map where the
+report's claim function says it holds, with how many points decided it and how many of the
+map's points are done), the open choices that influence its measures most (sensitivity
+indices with their 95 % intervals, or why there are none yet) and its phase diagram; then the
+decision: whether a point holds every agent-based claim, and if none does, the closest one
+(:func:`closest_points`: fewest claims not holding, then the smallest summed shortfall,
+:func:`shortfall`).
+
+Everything on the page is computed from the maps' directories (their ``map.json`` and the
+``point.json`` / ``episodes.csv`` of each finished point), so it cannot drift from them: a
+test writes the page again from the kept maps and compares. A file ``chain_arrival.json`` in
+the page's folder (``benchmarks/chain_arrival.py --out``) adds what arrival within a distance
+changes in the report's agent-based 3.3 verdicts.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tomllib
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from crestrl.errors import CrestrlError
+from crestrl.io import atomic
+from crestrl.reproduce import claims as cl
+from crestrl.reproduce.mapping import (
+    CLAIM_MEASURES,
+    CLAIMS,
+    MIN_SENSITIVITY_POINTS,
+    MapSpec,
+    Point,
+    finished_points,
+    map_sensitivity,
+    phase_diagram,
+    point_row,
+    ranked_axes,
+    read_map,
+)
+
+__all__ = [
+    "ARRIVAL_FILE",
+    "PAGE_MARK",
+    "MapView",
+    "closest_points",
+    "load_map",
+    "page_text",
+    "redecide",
+    "shortfall",
+    "write_page",
+]
+
+#: The first line of a page this module writes; a file without it is not replaced.
+PAGE_MARK = "<!-- written by `crestrl map --page`; do not edit: run it again -->"
+#: The measurements of arrival within a distance, in the page's folder (optional).
+ARRIVAL_FILE = "chain_arrival.json"
+
+#: The claims of each study, in the report's order.
+STUDY_CLAIMS = {"3.2": CLAIMS[:3], "3.3": CLAIMS[3:]}
+#: How many influential choices a claim's cell names.
+TOP = 3
+
+
+@dataclass(frozen=True)
+class MapView:
+    """One kept map as the page reads it: its directory and spec, its finished points with
+    their records and ``map.csv`` rows, its sensitivity rows and the study it decides."""
+
+    directory: Path
+    spec: MapSpec
+    points: list[Point]
+    infos: dict[str, dict[str, Any]]
+    rows: list[dict[str, Any]]
+    sens: list[dict[str, Any]]
+    study: str  # "3.2" or "3.3"
+    name: str
+    confirmed: int = 0  # points confirmed on the paper's fields (``--confirm``)
+
+    @property
+    def rule(self) -> str:
+        """The follower rule of the map's base config, in words."""
+        c3a = tomllib.loads(self.spec.base_toml).get("c3a", {})
+        if c3a.get("follower_sources", "all") == "all":
+            return "the paper's follower rule"
+        return "followers sense leader C3a (an option outside the paper)"
+
+    @property
+    def fields(self) -> str:
+        """The C3a fields its points ran on."""
+        return ", ".join(sorted({str(r.get("fields")) for r in self.rows}))
+
+
+def load_map(directory: Path) -> MapView:
+    """The finished points of the map in ``directory`` (it may be unfinished or running)."""
+    directory = Path(directory)
+    spec = read_map(directory)
+    points, infos = finished_points(directory, spec)
+    if not points:
+        raise CrestrlError(f"{directory}: none of the map's {spec.total} points is done yet")
+    rows = [point_row(p, infos[p.name]) for p in points]
+    decided = {c for info in infos.values() for c in info.get("verdicts", {})}
+    study = "3.3" if decided & set(STUDY_CLAIMS["3.3"]) else "3.2"
+    if not decided:
+        raise CrestrlError(f"{directory}: its points decide no claim of 3.2 or 3.3")
+    sens = map_sensitivity(spec, points, rows)
+    confirmed = 0
+    if (directory / "confirm").is_dir():
+        confirmed = len(finished_points(directory, spec, confirm=True)[0])
+    return MapView(directory, spec, points, infos, rows, sens, study, directory.name, confirmed)
+
+
+# ----------------------------------------------------------------------------- closeness
+
+
+def _p_shortfall(p: Any) -> float:
+    """Decades of p above the level over the two decades from p = 1 to the level (0.01):
+    0 at or below the level, 1 at p = 1 or with no test possible (no variation)."""
+    if p is None or not math.isfinite(float(p)):
+        return 1.0
+    alpha = cl.EFFECT_ALPHA
+    return min(1.0, max(0.0, math.log10(float(p) / alpha) / math.log10(1.0 / alpha)))
+
+
+def _over(value: Any, limit: float) -> float:
+    """How far ``value`` lies above ``limit``, as a fraction of it (0 when at or below)."""
+    if value is None or not math.isfinite(float(value)):
+        return math.inf
+    return max(0.0, (float(value) - limit) / limit)
+
+
+def _under(value: Any, limit: float) -> float:
+    """How far ``value`` lies below ``limit``, as a fraction of it (0 when at or above)."""
+    if value is None or not math.isfinite(float(value)):
+        return 1.0
+    return max(0.0, (limit - float(value)) / limit)
+
+
+def shortfall(verdict: cl.Verdict) -> float | None:
+    """How far ``verdict`` is from holding, normalised: 0 when it holds, None when it is
+    undecided; else the largest shortfall of its criteria, each the distance of its number
+    from the claim's threshold as a fraction of the threshold (a fraction of episodes below
+    0.95, clusters above 4, a ratio below 1.02, ...) or, for a paired test, the decades of p
+    above 0.01 over the two decades from p = 1 to 0.01 (1: no effect at all)."""
+    if verdict.holds is None:
+        return None
+    if verdict.holds:
+        return 0.0
+    n = verdict.numbers
+    parts: list[float]
+    if verdict.claim == "3.3-lead":
+        p_closed = n.get("distance_closed_wilcoxon_p")
+        parts = [_p_shortfall(p_closed), _p_shortfall(n.get("arrived_fraction_wilcoxon_p"))]
+    elif verdict.claim == "3.3-group":
+        parts = [
+            _over(n.get("nc_clusters_at_100"), cl.GROUP_MAX_AT_100),
+            _over(n.get("nc_clusters_at_500"), cl.GROUP_MAX_AT_500),
+        ]
+    elif verdict.claim == "3.3-leaders-arrive":
+        parts = [_under(n.get("fraction"), cl.LEADERS_ARRIVE_AT_LEAST)]
+    elif verdict.claim == "3.3-all-arrive":
+        parts = [
+            _under(n.get("fraction"), cl.ALL_ARRIVE_AT_LEAST),
+            _over(n.get("spread"), cl.ALL_ARRIVE_SPREAD),
+        ]
+    elif verdict.claim == "3.2-slower":
+        parts = [_p_shortfall(n.get("wilcoxon_p")), _under(n.get("median_ratio"), cl.SLOWER_RATIO)]
+    elif verdict.claim == "3.2-cluster":
+        parts = [_p_shortfall(n.get("wilcoxon_p")), _under(n.get("relative_drop"), cl.CLUSTER_DROP)]
+    elif verdict.claim == "3.2-arrive":
+        missing = int(n.get("episodes_not_reaching_90pct") or 0)
+        parts = [1.0 if missing else _over(n.get("max_steps_to_90pct"), cl.ARRIVE_32_WITHIN)]
+    else:
+        raise ValueError(f"no shortfall for claim {verdict.claim!r}")
+    return float(max(parts))
+
+
+def redecide(view: MapView, point: Point) -> dict[str, cl.Verdict]:
+    """The claims of a finished point decided again, by the report's claim functions, from
+    its kept per-episode rows (``episodes.csv``): the verdicts with their numbers, which
+    ``point.json`` keeps only as text."""
+    from crestrl.reproduce.report import read_rows
+    from crestrl.reproduce.run import verdicts_32, verdicts_33
+
+    rows = read_rows(view.directory / "points" / point.name / "episodes.csv")
+    cap = int(tomllib.loads(point.config_toml)["episode"]["max_steps"])
+    by_case: dict[str, list[dict[str, Any]]] = {}
+    for r in rows:
+        by_case.setdefault(str(r["case"]), []).append(r)
+    if view.study == "3.3":
+        found = verdicts_33(by_case.get("with_leaders", []), by_case.get("no_leaders", []), cap)
+    else:
+        found = verdicts_32(by_case.get("cil", []), by_case.get("coa", []), cap)
+    return {v.claim: v for v in found}
+
+
+def closest_points(view: MapView) -> list[dict[str, Any]]:
+    """The map's finished points, closest to holding every claim of its study first: fewest
+    claims not holding (failing or undecided), then the smallest sum of the failing claims'
+    :func:`shortfall`, then the design's order. Each entry: ``point``, ``not_holding``,
+    ``shortfall`` and ``verdicts`` (claim -> :class:`~crestrl.reproduce.claims.Verdict`)."""
+    out = []
+    for p in view.points:
+        verdicts = redecide(view, p)
+        claims = [c for c in STUDY_CLAIMS[view.study] if c in verdicts]
+        gaps = [shortfall(verdicts[c]) for c in claims]
+        not_holding = sum(verdicts[c].holds is not True for c in claims)
+        total = sum(g for g in gaps if g is not None)
+        out.append(
+            {"point": p, "not_holding": not_holding, "shortfall": total, "verdicts": verdicts}
+        )
+    return sorted(out, key=lambda e: (e["not_holding"], e["shortfall"], e["point"].index))
+
+
+# ----------------------------------------------------------------------------- the text
+
+
+def _interval(k: int, n: int) -> tuple[float, float]:
+    """Clopper-Pearson 95 % interval of a share k / n."""
+    from scipy.stats import beta
+
+    lo = 0.0 if k == 0 else float(beta.ppf(0.025, k, n - k + 1))
+    hi = 1.0 if k == n else float(beta.ppf(0.975, k + 1, n - k))
+    return lo, hi
+
+
+def _share(view: MapView, claim: str) -> str:
+    held = sum(r.get(claim) == "holds" for r in view.rows)
+    failed = sum(r.get(claim) == "fails" for r in view.rows)
+    undecided = sum(r.get(claim) == "undecided" for r in view.rows)
+    n = held + failed
+    if n == 0:
+        return f"no point decides it ({undecided} undecided)"
+    lo, hi = _interval(held, n)
+    text = (
+        f"**{100 * held / n:.0f} %**: {held} of {n} points (95 % interval {100 * lo:.0f}-"
+        f"{100 * hi:.0f} %); "
+        f"{len(view.rows)} of {view.spec.total} points done"
+    )
+    return text + (f", {undecided} undecided" if undecided else "")
+
+
+def _influential(view: MapView, claim: str) -> str:
+    """The claim's most influential choices: the first of its measures with indices, its
+    ``TOP`` axes by S1 with the 95 % interval S1 +- S1_conf; or why none yet."""
+    notes = []
+    for measure in CLAIM_MEASURES[claim]:
+        mine = [r for r in view.sens if r["measure"] == measure]
+        if not mine:
+            continue
+        if mine[0]["note"] or all(r["S1"] is None for r in mine):
+            notes.append(mine[0]["note"])
+            continue
+        best = sorted((r for r in mine if r["S1"] is not None), key=lambda r: -r["S1"])[:TOP]
+        cells = []
+        for r in best:
+            s1 = r["S1"]
+            half = r["S1_conf"] if r["S1_conf"] is not None else math.nan
+            cells.append(f"`{r['param']}` {s1:.2f} ({s1 - half:.2f} to {s1 + half:.2f})")
+        return f"{measure}, S1 (95 % interval): " + "; ".join(cells)
+    design = "sobol" if view.spec.design == "saltelli" else "rbd_fast"
+    if any(f"of {view.spec.total} points done" in n for n in notes):
+        text = (
+            f"none yet: {len(view.rows)} of {view.spec.total} points done, fewer than "
+            f"{MIN_SENSITIVITY_POINTS[design]} (below)"
+        )
+    else:
+        text = "none: " + (notes[0] if notes else "no measure of the claim has a value")
+    order, how, score = ranked_axes(claim, view.spec, view.points, view.rows, view.sens)
+    hints = [i for i in order[:TOP] if math.isfinite(score[i])]
+    if "Spearman" in how and hints:
+        text += "; largest absolute Spearman correlation with its measures (a hint, not an index): "
+        text += ", ".join(f"`{view.spec.axes[i].key}` {score[i]:.2f}" for i in hints)
+    return text
+
+
+def _figure_name(view: MapView, claim: str) -> str:
+    return f"{view.name}-{claim}.png"
+
+
+def _values(point: Point) -> str:
+    return ", ".join(f"`{s}`" for s in point.sets)
+
+
+def _decision(views: Sequence[MapView]) -> list[str]:
+    lines = ["## The decision", ""]
+    lines += [
+        "3.1's claims compare the learned agents with the agent-based model, which is their "
+        "reference; none is a claim of the agent-based model alone, so no map decides them "
+        "(the report decides them, at the paper's values). The agent-based claims are those of "
+        "3.2 (a map of `leaders_coa`) and of 3.3 (a map of `leaders_followers`). A point holds "
+        "its study's claims when every one of them holds there; **closest** means: fewest "
+        "claims not holding (failing or undecided), then the smallest sum of the failing "
+        "claims' shortfalls, each the distance of the claim's number from its threshold as a "
+        "fraction of the threshold (the fraction of episodes in which every leader arrived "
+        "below 0.95, clusters above 4 at step 100 or 3 at step 500, ...), or for a paired "
+        "test the decades of p above 0.01 over the two decades from p = 1 to 0.01 (1: no "
+        "effect at all); the largest of a claim's criteria counts. The numbers are the "
+        "report's claim functions on the point's kept rows.",
+        "",
+    ]
+    studies = {v.study: v for v in views}
+    if "3.2" not in studies:
+        lines += [
+            "- **3.2: no map yet.** No kept map of `leaders_coa` exists, so nothing here says "
+            "where the 3.2 claims hold; a point where every agent-based claim of 3.1-3.3 holds "
+            "cannot be named until one does.",
+        ]
+    for study in ("3.2", "3.3"):
+        view = studies.get(study)
+        if view is None:
+            continue
+        ranked = closest_points(view)
+        every = [e for e in ranked if e["not_holding"] == 0]
+        n_claims = len(STUDY_CLAIMS[study])
+        head = (
+            f"- **{study}** ({view.name}, {len(view.rows)} of {view.spec.total} points done, "
+            f"{view.rule}): "
+        )
+        if every:
+            shown = ", ".join(f"p{e['point'].index:04d}" for e in every[:10])
+            lines.append(
+                head + f"**every {study} claim holds at {len(every)} of {len(view.rows)} "
+                f"points** ({shown}{', ...' if len(every) > 10 else ''})."
+            )
+            continue
+        best = ranked[0]
+        p = best["point"]
+        lines.append(
+            head + f"**no point holds every {study} claim.** The closest is point "
+            f"{p.index} (`{p.name}`), where {n_claims - best['not_holding']} of its {n_claims} "
+            f"claims hold (summed shortfall {best['shortfall']:.2f}): {_values(p)}."
+        )
+        lines += ["", "  | claim | there | shortfall |", "  |---|---|---|"]
+        for c in STUDY_CLAIMS[study]:
+            v = best["verdicts"].get(c)
+            if v is None:
+                continue
+            mark = {True: "holds", False: "fails", None: "undecided"}[v.holds]
+            gap = shortfall(v)
+            lines.append(
+                f"  | {c} | {mark}: {v.summary} | {'-' if gap is None else f'{gap:.2f}'} |"
+            )
+        lines.append("")
+        counts: dict[int, int] = {}
+        for e in ranked:
+            counts[n_claims - e["not_holding"]] = counts.get(n_claims - e["not_holding"], 0) + 1
+        spread = ", ".join(
+            f"{k} of {n_claims} at {counts[k]}" for k in sorted(counts, reverse=True)
+        )
+        lines.append(f"  Claims holding per point: {spread} points.")
+    done_all = all(len(v.rows) == v.spec.total for v in views)
+    lines += [
+        "",
+        "No scenario is shipped from the map: "
+        + (
+            "it is unfinished, and the decision may change as its points are done."
+            if not done_all
+            else "no point holds every agent-based claim."
+        ),
+    ]
+    return lines
+
+
+def _arrival(path: Path) -> list[str]:
+    """The section on arrival within a distance, from ``benchmarks/chain_arrival.py``."""
+    data = json.loads(path.read_text("utf-8"))
+    limits = data["limits"]
+    claims = [c for c in STUDY_CLAIMS["3.3"] if c in next(iter(limits.values()))["verdicts"]]
+    lines = [
+        "## Arrival that means arrival",
+        "",
+        f'Under `arrival.rule = "chain"` a cell touching an arrived cell counts as arrived '
+        f"wherever that is; `arrival.chain_max_distance` counts it only within that distance of "
+        f"the nearest placode centre (0: any distance, the default). The report's agent-based "
+        f"3.3 claims under the paper's follower rule at each limit, decided by the report's "
+        f"claim functions on its starts ({data['starts']}, seed {data['seed']}; cap "
+        f"{data['max_steps']:,} steps, control to step {data['control_steps']:,}; the paper's "
+        f"fields), `benchmarks/chain_arrival.py`:",
+        "",
+        "| limit | " + " | ".join(claims) + " | arrivals (deeper than 1.05 / 2.05 below the row) |",
+        "|---|" + "---|" * len(claims) + "---|",
+    ]
+    for limit, entry in limits.items():
+        cells = []
+        for c in claims:
+            v = entry["verdicts"][c]
+            mark = {True: "holds", False: "**fails**", None: "undecided"}[v["holds"]]
+            cells.append(f"{mark}: {v['summary']}")
+        deep = entry.get("arrivals_deeper_than")
+        arr = (
+            f"{entry['arrivals']} ({deep['1.05']} / {deep['2.05']})"
+            if deep is not None
+            else "kept rows (not recorded)"
+        )
+        name = "0 (default; the report's rows)" if entry.get("from") else limit
+        lines.append(f"| {name} | " + " | ".join(cells) + f" | {arr} |")
+    return [*lines, ""]
+
+
+def page_text(views: Sequence[MapView], folder: str, arrival: Path | None = None) -> str:
+    """The page's Markdown for the maps ``views``, its figures in ``folder`` (relative to the
+    page); ``arrival``: a ``chain_arrival.json`` to add."""
+    lines = [
+        PAGE_MARK,
+        "",
+        "# Where the paper's claims hold",
+        "",
+        "The [reproduction report](report.md) decides each claim at one setting of the "
+        "choices the paper leaves open. This page says where in the space of those choices "
+        "each agent-based claim of 3.2 and 3.3 holds, from the kept maps ([the map "
+        "guide](../guide/map.md); [the open choices](../model.md), 2.19). It is written by "
+        "`crestrl map --page` from the maps' directories, so it cannot drift from them.",
+        "",
+    ]
+    for v in views:
+        done = len(v.rows)
+        status = (
+            f"**unfinished: {done} of {v.spec.total} points done**"
+            if done < v.spec.total
+            else f"all {v.spec.total} points done"
+        )
+        lines.append(
+            f"- `map/{v.name}`: {v.spec.source}, {v.rule}; {len(v.spec.axes)} open choices "
+            f"({', '.join(f'`{a.key}`' for a in v.spec.axes)}), {v.spec.design} design of "
+            f"{v.spec.total} points, {v.spec.starts} paired starts each, C3a fields: "
+            f"{v.fields} ({v.confirmed} points confirmed on the paper's fields); {status}."
+        )
+    lines += [
+        "",
+        "## Where each claim holds",
+        "",
+        "Share of the mapped space: the points of the space-filling design where the claim "
+        "holds (each point stands for an equal share of the space), with a binomial 95 % "
+        "interval as if they were a random sample of it.",
+        "",
+        "| claim | section | map | holds at (share of the mapped space) | most influential "
+        "choices | phase diagram |",
+        "|---|---|---|---|---|---|",
+    ]
+    studies = {v.study: v for v in views}
+    for study in ("3.2", "3.3"):
+        view = studies.get(study)
+        for c in STUDY_CLAIMS[study]:
+            section = cl.STATEMENTS[c][0]
+            text = cl.STATEMENTS[c][1]
+            if view is None:
+                lines.append(
+                    f"| {text} | {section} | none | not mapped yet (no map of `leaders_coa`) "
+                    "| - | - |"
+                )
+                continue
+            fig = f"[{c}]({folder}/{_figure_name(view, c)})"
+            lines.append(
+                f"| {text} | {section} | `{view.name}` | {_share(view, c)} | "
+                f"{_influential(view, c)} | {fig} |"
+            )
+    for view in views:
+        notes = sorted({r["note"] for r in view.sens if r["note"]})
+        if notes:
+            lines += ["", f"Sensitivity of `{view.name}`: {notes[0]}."]
+            if len(notes) > 1:
+                lines += [f"(And {len(notes) - 1} other reasons, in its sensitivity.csv.)"]
+    lines += [""]
+    lines += _decision(views)
+    lines += ["", "## Phase diagrams", ""]
+    for view in views:
+        for c in STUDY_CLAIMS[view.study]:
+            lines += [
+                f"### {c} (`{view.name}`)",
+                "",
+                f"![{c} over the two most influential choices]({folder}/{_figure_name(view, c)})",
+                "",
+            ]
+    if arrival is not None and arrival.is_file():
+        lines += _arrival(arrival)
+    return "\n".join(lines).rstrip("\n") + "\n"
+
+
+def write_page(page: Path, maps: Sequence[Path], *, force: bool = False) -> list[Path]:
+    """Write ``page`` (Markdown) and its phase diagrams into the folder beside it named as
+    the page without ``.md``, from the maps in ``maps``; refuses (one line) a page file this
+    module did not write (without ``force``) and two maps of one study. Returns the page
+    and the figures."""
+    page = Path(page)
+    if page.suffix != ".md":
+        raise CrestrlError(f"--page {page}: give a Markdown file name ending in .md")
+    if page.is_file() and not force:
+        first = page.read_text("utf-8", errors="replace").split("\n", 1)[0]
+        if first != PAGE_MARK:
+            raise CrestrlError(
+                f"--page {page} exists and was not written by crestrl map --page; pass --force "
+                "to replace it or choose another file"
+            )
+    views = [load_map(m) for m in maps]
+    studies = [v.study for v in views]
+    if len(set(studies)) < len(studies):
+        raise CrestrlError("--from: give one map of each study (3.2, 3.3), not two of one")
+    views.sort(key=lambda v: v.study)
+    folder = page.with_suffix("")
+    folder.mkdir(parents=True, exist_ok=True)
+    written = [page]
+    for view in views:
+        for c in STUDY_CLAIMS[view.study]:
+            order, how, _ = ranked_axes(c, view.spec, view.points, view.rows, view.sens)
+            written.append(
+                phase_diagram(
+                    folder / _figure_name(view, c),
+                    c,
+                    view.spec,
+                    view.rows,
+                    order[:2],
+                    done=len(view.rows),
+                    how=how,
+                )
+            )
+    arrival = folder / ARRIVAL_FILE
+    text = page_text(views, os.path.relpath(folder, page.parent), arrival)
+    atomic.write_text(page, text)
+    return written
