@@ -124,3 +124,28 @@ def test_the_kept_3_3_rows_give_the_reports_agent_based_verdicts_again():
     for c in kept:
         mine = found[(c["id"], c["policy"])]
         assert (mine.test, mine.holds, mine.summary) == (c["test"], c["holds"], c["summary"])
+
+
+def test_the_kept_reports_table_is_what_report_md_writes_and_3_3_links_the_page():
+    """The main table of report.md, rebuilt from report.json by report_md, is the kept one;
+    its 3.3 rows (and only those) link to the page on where the claims hold, which exists."""
+    from crestrl.reproduce.report import CLAIMS_PAGE, Claim, report_md
+
+    report = json.loads((RESULTS / "report.json").read_text())
+    meta = {k: report[k] for k in ("budget", "seed", "train_seeds", "targets", "pretrained")}
+    claims = [Claim(**c) for c in report["claims"]]  # over all seeds already
+    text = report_md(claims, [], RESULTS, {**meta, "wall_minutes": report["wall_minutes"]})
+    header = "| claim | section | policy | test | ours | holds |"
+
+    def table(md):
+        lines = md.splitlines()
+        start = lines.index(header) + 2
+        end = next(i for i in range(start, len(lines)) if not lines[i].startswith("|"))
+        return lines[start:end]
+
+    kept = table((RESULTS / "report.md").read_text())
+    assert kept == table(text) and len(kept) == len(claims)
+    link = f"[where it holds]({CLAIMS_PAGE})"
+    for row, c in zip(kept, claims, strict=True):
+        assert (link in row) == c.section.startswith("3.3"), row
+    assert (RESULTS / CLAIMS_PAGE).is_file()

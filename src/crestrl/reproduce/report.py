@@ -15,6 +15,7 @@ from crestrl.io import atomic
 from crestrl.reproduce.claims import STATEMENTS, Verdict, across_seeds
 
 __all__ = [
+    "CLAIMS_PAGE",
     "Claim",
     "across",
     "append_source_check",
@@ -24,6 +25,7 @@ __all__ = [
     "jsonable",
     "read_rows",
     "report_md",
+    "section_cell",
     "trend",
     "verdicts",
     "write_rows",
@@ -202,6 +204,19 @@ def _count(v: Any) -> str:
     return "-" if v is None else f"{v:,}"
 
 
+#: The page on where the claims hold over the open choices (``crestrl map --page``), beside
+#: the kept report in docs/results; the report's 3.3 rows link to it.
+CLAIMS_PAGE = "where_claims_hold.md"
+
+
+def section_cell(c: Claim) -> str:
+    """The section cell of a claim's row in the report: its section, and for 3.3 a link to
+    :data:`CLAIMS_PAGE`, which says where in the space of the open choices the claim holds."""
+    if c.section.startswith("3.3"):
+        return f"{c.section}, [where it holds]({CLAIMS_PAGE})"
+    return c.section
+
+
 def report_md(
     claims: list[Claim],
     figures: list[Path],
@@ -237,7 +252,8 @@ def report_md(
     ]
     for c in across(claims):
         lines.append(
-            f"| {c.claim} | {c.section} | {c.policy} | {c.test} | {c.summary} | {_mark(c.holds)} |"
+            f"| {c.claim} | {section_cell(c)} | {c.policy} | {c.test} | {c.summary} | "
+            f"{_mark(c.holds)} |"
         )
     per_seed = [c for c in claims if c.train.startswith("seed")]
     if per_seed:
