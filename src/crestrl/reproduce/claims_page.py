@@ -305,6 +305,7 @@ def _decision(views: Sequence[MapView]) -> list[str]:
         "",
     ]
     studies = {v.study: v for v in views}
+    any_holds = False
     if "3.2" not in studies:
         lines += [
             "- **3.2: no map yet.** No kept map of `leaders_coa` exists, so nothing here says "
@@ -323,6 +324,7 @@ def _decision(views: Sequence[MapView]) -> list[str]:
             f"{view.rule}): "
         )
         if every:
+            any_holds = True
             shown = ", ".join(f"p{e['point'].index:04d}" for e in every[:10])
             lines.append(
                 head + f"**every {study} claim holds at {len(every)} of {len(view.rows)} "
@@ -355,19 +357,21 @@ def _decision(views: Sequence[MapView]) -> list[str]:
         )
         lines.append(f"  Claims holding per point: {spread} points.")
     done_all = all(len(v.rows) == v.spec.total for v in views)
-    lines += [
-        "",
-        "No scenario is shipped from the map: "
-        + (
-            "it is unfinished, and the decision may change as its points are done."
-            if not done_all
-            else "no point holds every agent-based claim."
-        ),
-    ]
-    return lines
+    if not done_all:
+        last = "No scenario is shipped from a map that is unfinished: the decision may change as "
+        last += "its points are done."
+    elif any_holds:
+        last = (
+            "Before a scenario is shipped from such a point, it must be confirmed on the "
+            "paper's fields (`crestrl map --confirm`) and, for 3.1-3.3 together, a 3.2 map "
+            "must say the same of its choices."
+        )
+    else:
+        last = "No scenario is shipped: no point holds every agent-based claim of its study."
+    return [*lines, "", last]
 
 
-def _arrival(path: Path) -> list[str]:
+def _arrival(path: Path, views: Sequence[MapView]) -> list[str]:
     """The section on arrival within a distance, from ``benchmarks/chain_arrival.py``."""
     data = json.loads(path.read_text("utf-8"))
     limits = data["limits"]
@@ -375,16 +379,20 @@ def _arrival(path: Path) -> list[str]:
     lines = [
         "## Arrival that means arrival",
         "",
-        f'Under `arrival.rule = "chain"` a cell touching an arrived cell counts as arrived '
-        f"wherever that is; `arrival.chain_max_distance` counts it only within that distance of "
-        f"the nearest placode centre (0: any distance, the default). The report's agent-based "
-        f"3.3 claims under the paper's follower rule at each limit, decided by the report's "
-        f"claim functions on its starts ({data['starts']}, seed {data['seed']}; cap "
-        f"{data['max_steps']:,} steps, control to step {data['control_steps']:,}; the paper's "
-        f"fields), `benchmarks/chain_arrival.py`:",
+        'Under `arrival.rule = "chain"` a cell touching an arrived cell counts as arrived '
+        "wherever that is; `arrival.chain_max_distance` counts it only within that distance of "
+        "the nearest placode centre (0: any distance, the default; the placode centres lie "
+        "0.25 below the top wall, direct contact at most 0.5 below them, a second row at about "
+        "1). The report's agent-based 3.3 claims under the paper's follower rule at each "
+        "limit, decided by the report's claim functions on its starts "
+        f"({data['starts']}, seed {data['seed']}; cap {data['max_steps']:,} steps, control to "
+        f"step {data['control_steps']:,}; the paper's fields; `benchmarks/chain_arrival.py`):",
         "",
-        "| limit | " + " | ".join(claims) + " | arrivals (deeper than 1.05 / 2.05 below the row) |",
-        "|---|" + "---|" * len(claims) + "---|",
+        "| limit | "
+        + " | ".join(claims)
+        + " | arrivals: all, deeper than 1.05 / 2.05 below the centres, lowest y | episodes "
+        "as at the default |",
+        "|---|" + "---|" * len(claims) + "---|---|",
     ]
     for limit, entry in limits.items():
         cells = []
@@ -393,13 +401,31 @@ def _arrival(path: Path) -> list[str]:
             mark = {True: "holds", False: "**fails**", None: "undecided"}[v["holds"]]
             cells.append(f"{mark}: {v['summary']}")
         deep = entry.get("arrivals_deeper_than")
-        arr = (
-            f"{entry['arrivals']} ({deep['1.05']} / {deep['2.05']})"
-            if deep is not None
-            else "kept rows (not recorded)"
-        )
-        name = "0 (default; the report's rows)" if entry.get("from") else limit
-        lines.append(f"| {name} | " + " | ".join(cells) + f" | {arr} |")
+        if deep is None:
+            arr, same = "not recorded in the kept rows", "-"
+        else:
+            low = entry["lowest_arrival_height"]
+            arr = f"{entry['arrivals']}, {deep['1.05']} / {deep['2.05']}, " + (
+                "-" if low is None else f"{low:.2f}"
+            )
+            same = str(entry.get("episodes_as_default", "-"))
+        name = "0 (default: the report's kept rows)" if entry.get("from") else limit
+        lines.append(f"| {name} | " + " | ".join(cells) + f" | {arr} | {same} |")
+    if data.get("control_without_arrivals"):
+        lines += [
+            "",
+            "No follower arrived in the leaders-removed control at the default, and the limit "
+            "acts only once a cell has arrived, so the control is the same at every limit (the "
+            "kept rows).",
+        ]
+    for v in views:
+        axis = next((a for a in v.spec.axes if a.key == "arrival.chain_max_distance"), None)
+        if axis is not None and not axis.categorical:
+            lines += [
+                "",
+                f"The map `{v.name}` varies the limit over {axis.low:g}-{axis.high:g}, so none "
+                "of its points counts a chain at any distance, as the report does.",
+            ]
     return [*lines, ""]
 
 
@@ -478,7 +504,7 @@ def page_text(views: Sequence[MapView], folder: str, arrival: Path | None = None
                 "",
             ]
     if arrival is not None and arrival.is_file():
-        lines += _arrival(arrival)
+        lines += _arrival(arrival, views)
     return "\n".join(lines).rstrip("\n") + "\n"
 
 
