@@ -156,3 +156,24 @@ def test_rows_read_back_as_written(tmp_path):
         {"a": 1, "b": 2.5, "c": True, "d": None, "e": "x", "f": None},
         {"a": 2, "b": None, "c": None, "d": None, "e": None, "f": False},
     ]
+
+
+def test_a_finished_map_with_such_a_point_asks_for_confirmation_first(tmp_path, fake_map):
+    src = tmp_path / "lf"
+    fake_map(src, total=16, every_at=8)
+    page = tmp_path / "where.md"
+    cp.write_page(page, [src])
+    text = page.read_text()
+    assert "all 16 points done" in text and "unfinished" not in text
+    assert "**every 3.3 claim holds at 1 of 16 points** (p0008)" in text
+    assert "it must be confirmed on the paper's fields" in text
+
+
+def test_from_without_summarize_or_page_is_refused_in_one_line(tmp_path, capsys, fake_map):
+    src = tmp_path / "lf"
+    fake_map(src, total=16, done={0})
+    assert main(["map", "--from", str(src), "--out", str(tmp_path / "x"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "goes with --summarize or --page" in err
+    assert main(["map", "leaders_coa", "--param", "c3a.decay=0.01:1", "--quiet"]) == 2
+    assert "map needs --out DIR" in capsys.readouterr().err
