@@ -114,7 +114,37 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
         help="also rerun these points on the paper's C3a fields into DIR/confirm/ "
         "(DIR/confirm.csv; map.md compares the verdicts)",
     )
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="map directory")
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="map directory (with --summarize --from MAP: where the summary goes)",
+    )
+    p.add_argument(
+        "--summarize",
+        action="store_true",
+        help="write map.csv, sensitivity.csv, the figures and map.md from the points finished "
+        "so far (of an unfinished map too; each says how many of how many) into --out DIR, "
+        "or, with --from MAP, of the map in MAP into DIR (MAP may be running); runs no point",
+    )
+    p.add_argument(
+        "--page",
+        type=Path,
+        default=None,
+        metavar="PAGE",
+        help="write the page 'Where the paper's claims hold' (PAGE.md and its figures in the "
+        "folder PAGE without .md) from the maps of --from; runs no point",
+    )
+    p.add_argument(
+        "--from",
+        dest="sources",
+        type=Path,
+        action="append",
+        default=[],
+        metavar="MAP",
+        help="a map directory to read: one with --summarize, one or more with --page",
+    )
     p.add_argument(
         "--resume",
         action="store_true",
@@ -150,8 +180,61 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     return p
 
 
+def _only(args: argparse.Namespace, mode: str) -> None:
+    """Refuse (one line) the options that run points beside --summarize or --page."""
+    given = [
+        name
+        for name, on in (
+            ("CONFIG", args.config is not None),
+            ("--param", bool(args.param)),
+            ("--set", bool(args.overrides)),
+            ("--seed", args.seed is not None),
+            ("--resume", args.resume),
+            ("--confirm", bool(args.confirm)),
+        )
+        if on
+    ]
+    if given:
+        raise CrestrlError(f"{mode} runs no point; it takes no {', '.join(given)}")
+
+
+def _summarize(args: argparse.Namespace) -> int:
+    from crestrl.reproduce.mapping import require_salib, summarize_map
+
+    _only(args, "--summarize")
+    if args.page is not None:
+        raise CrestrlError("give --summarize or --page, not both")
+    if len(args.sources) > 1:
+        raise CrestrlError("--summarize reads one map: give --from MAP once")
+    if args.out is None:
+        raise CrestrlError("--summarize needs --out DIR (the map, or with --from MAP the summary)")
+    require_salib()
+    source = args.sources[0] if args.sources else args.out
+    target = args.out if args.sources else None
+    done, total, written = summarize_map(source, target, force=args.force)
+    where = args.out / "map.md"
+    print(f"map: summary of {done} of {total} points ({len(written)} files) -> {where}")
+    return 0
+
+
+def _page(args: argparse.Namespace) -> int:
+    from crestrl.reproduce.claims_page import write_page
+    from crestrl.reproduce.mapping import require_salib
+
+    _only(args, "--page")
+    if not args.sources:
+        raise CrestrlError("--page needs the maps it rests on: --from MAP (repeatable)")
+    if args.out is not None:
+        raise CrestrlError("--page writes PAGE and its figures beside it; it takes no --out")
+    require_salib()
+    written = write_page(args.page, args.sources, force=args.force)
+    print(f"page: {written[0]} ({len(written) - 1} figures)")
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
-    """``crestrl map``: check everything, then run the map's missing points into DIR."""
+    """``crestrl map``: check everything, then run the map's missing points into DIR (or,
+    with ``--summarize`` / ``--page``, write the outputs of points finished before)."""
     from tqdm import tqdm
 
     from crestrl.config import load_config
@@ -165,6 +248,14 @@ def run(args: argparse.Namespace) -> int:
         run_map,
     )
 
+    if args.summarize:
+        return _summarize(args)
+    if args.page is not None:
+        return _page(args)
+    if args.sources:
+        raise CrestrlError("--from MAP goes with --summarize or --page")
+    if args.out is None:
+        raise CrestrlError("map needs --out DIR")
     require_salib()
     confirm = [i for group in args.confirm for i in group]
     spec = None

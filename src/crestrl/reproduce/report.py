@@ -15,6 +15,7 @@ from crestrl.io import atomic
 from crestrl.reproduce.claims import STATEMENTS, Verdict, across_seeds
 
 __all__ = [
+    "CLAIMS_PAGE",
     "Claim",
     "across",
     "append_source_check",
@@ -22,7 +23,9 @@ __all__ = [
     "claim",
     "compare_verdicts",
     "jsonable",
+    "read_rows",
     "report_md",
+    "section_cell",
     "trend",
     "verdicts",
     "write_rows",
@@ -171,12 +174,47 @@ def write_rows(path: Path, rows: list[dict[str, Any]]) -> None:
     atomic.write_csv(path, keys, [[_csv(r.get(k)) for k in keys] for r in rows])
 
 
+def _cell(text: str) -> Any:
+    if text == "":
+        return None
+    if text in ("True", "False"):
+        return text == "True"
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
+def read_rows(path: Path) -> list[dict[str, Any]]:
+    """Rows written by :func:`write_rows`, read back: an empty cell None, ``True`` / ``False``
+    booleans, numbers as numbers, anything else text."""
+    import csv
+
+    with Path(path).open(newline="", encoding="utf-8") as fh:
+        return [{k: _cell(v) for k, v in r.items()} for r in csv.DictReader(fh)]
+
+
 def _mark(holds: bool | None) -> str:
     return "n/a" if holds is None else ("yes" if holds else "**no**")
 
 
 def _count(v: Any) -> str:
     return "-" if v is None else f"{v:,}"
+
+
+#: The page on where the claims hold over the open choices (``crestrl map --page``), beside
+#: the kept report in docs/results; the report's 3.3 rows link to it.
+CLAIMS_PAGE = "where_claims_hold.md"
+
+
+def section_cell(c: Claim) -> str:
+    """The section cell of a claim's row in the report: its section, and for 3.3 a link to
+    :data:`CLAIMS_PAGE`, which says where in the space of the open choices the claim holds."""
+    if c.section.startswith("3.3"):
+        return f"{c.section}, [where it holds]({CLAIMS_PAGE})"
+    return c.section
 
 
 def report_md(
@@ -214,7 +252,8 @@ def report_md(
     ]
     for c in across(claims):
         lines.append(
-            f"| {c.claim} | {c.section} | {c.policy} | {c.test} | {c.summary} | {_mark(c.holds)} |"
+            f"| {c.claim} | {section_cell(c)} | {c.policy} | {c.test} | {c.summary} | "
+            f"{_mark(c.holds)} |"
         )
     per_seed = [c for c in claims if c.train.startswith("seed")]
     if per_seed:
