@@ -51,7 +51,7 @@ MAX_TRAIN_STEPS = 10**12
 MAX_FPS, MAX_STRIDE, MAX_COLUMNS = 1000, 10_000_000, 100
 
 
-def _int_in(low: int, high: int) -> Any:
+def int_in(low: int, high: int) -> Any:
     """An argparse type: an integer in ``low..high``, refused with a one-line message
     otherwise; its ``low`` and ``high`` are kept on it (for --help and the tests)."""
 
@@ -69,24 +69,26 @@ def _int_in(low: int, high: int) -> Any:
         return value
 
     parse.low, parse.high = low, high  # type: ignore[attr-defined]
+    parse.__doc__ = f"An argparse type: an integer in {low}..{high}."
     return parse
 
 
-_seed = _int_in(0, MAX_SEED)
-_episodes = _int_in(1, MAX_EPISODES)
-_jobs = _int_in(1, MAX_JOBS)
+seed_type = int_in(0, MAX_SEED)
+episodes_type = int_in(1, MAX_EPISODES)
+jobs_type = int_in(1, MAX_JOBS)
 
 
-def _episode_arg(text: str) -> int | str:
+def episode_arg(text: str) -> int | str:
     """An argparse type: 'all' or an episode index >= 0."""
-    return "all" if text == "all" else _episode_index(text)
+    return "all" if text == "all" else episode_index_type(text)
 
 
-_episode_index = _int_in(0, MAX_EPISODES)
-_episode_arg.low, _episode_arg.high = 0, MAX_EPISODES  # type: ignore[attr-defined]
+episode_index_type = int_in(0, MAX_EPISODES)
+episode_arg.low, episode_arg.high = 0, MAX_EPISODES  # type: ignore[attr-defined]
 
 
-def _add_set_arg(p: argparse.ArgumentParser, example: str) -> None:
+def add_set_arg(p: argparse.ArgumentParser, example: str) -> None:
+    """Add the repeatable ``--set SECTION.KEY=VALUE`` to ``p``, its help showing ``example``."""
     p.add_argument(
         "--set",
         dest="overrides",
@@ -98,19 +100,22 @@ def _add_set_arg(p: argparse.ArgumentParser, example: str) -> None:
     )
 
 
-def _add_config_args(p: argparse.ArgumentParser) -> None:
+def add_config_args(p: argparse.ArgumentParser) -> None:
+    """Add the positional ``CONFIG`` (a TOML file or bundled scenario) and ``--set`` to ``p``."""
     p.add_argument(
         "config",
         metavar="CONFIG",
         help="a scenario TOML file or a bundled scenario name (see `crestrl scenarios`)",
     )
-    _add_set_arg(p, "--set c3a.enabled=true --set leaders.count=5")
+    add_set_arg(p, "--set c3a.enabled=true --set leaders.count=5")
 
 
-_CONFIG_SEED = "root seed (default: the config's seed)"
+#: The help of a ``--seed`` whose default is the config's own seed.
+CONFIG_SEED_HELP = "root seed (default: the config's seed)"
 
 
-def _add_ray_args(p: argparse.ArgumentParser, *, listen: bool) -> None:
+def add_ray_args(p: argparse.ArgumentParser, *, listen: bool) -> None:
+    """Add ``--address`` to ``p`` and, when ``listen``, ``--listen`` with its confirmation."""
     p.add_argument(
         "--address",
         default=None,
@@ -143,7 +148,7 @@ def _add_ray_args(p: argparse.ArgumentParser, *, listen: bool) -> None:
         )
 
 
-def _shared(
+def shared_options(
     *,
     force: str,
     quiet: str | None = "no progress bar",
@@ -153,14 +158,16 @@ def _shared(
     replaces), ``--quiet`` unless None, and ``--seed`` as ``(default, help)`` when given."""
     p = _Parser(add_help=False)
     if seed is not None:
-        p.add_argument("--seed", type=_seed, default=seed[0], help=seed[1])
+        p.add_argument("--seed", type=seed_type, default=seed[0], help=seed[1])
     p.add_argument("--force", action="store_true", help=force)
     if quiet is not None:
         p.add_argument("--quiet", action="store_true", help=quiet)
     return p
 
 
-def _add_pretrained_args(p: argparse.ArgumentParser, metavar: str | None, text: str) -> None:
+def add_pretrained_args(p: argparse.ArgumentParser, metavar: str | None, text: str) -> None:
+    """Add ``--pretrained`` (a flag when ``metavar`` is None, else a value) and
+    ``--pretrained-dir`` to ``p``."""
     if metavar is None:
         p.add_argument("--pretrained", action="store_true", help=text)
     else:

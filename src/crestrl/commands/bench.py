@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from crestrl.cli import _shared
+from crestrl.cli import shared_options
 from crestrl.commands.common import check_out, command_line
 from crestrl.errors import CrestrlError
 
@@ -19,7 +19,7 @@ def add_parser(sub: Any) -> None:
 
     bench = sub.add_parser(
         "bench",
-        parents=[_shared(force="replace OUT if it exists", quiet="no progress lines")],
+        parents=[shared_options(force="replace OUT if it exists", quiet="no progress lines")],
         help="measure performance side by side (diffusion, envs, training, scaling, video)",
         description="Time the C3a diffusion kernel against its NumPy reference, the "
         "environments, training against Stable-Baselines3 (if installed: the 'bench' extra), "

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from crestrl.cli import MAX_TRAIN_STEPS, _episodes, _int_in, _shared
+from crestrl.cli import MAX_TRAIN_STEPS, episodes_type, int_in, shared_options
 from crestrl.commands.common import check_out
 from crestrl.commands.runs import (
     evaluate_command,
@@ -133,7 +133,7 @@ def add_parser(sub: Any) -> None:
     demo = sub.add_parser(
         "demo",
         parents=[
-            _shared(
+            shared_options(
                 force="replace OUT if it exists",
                 quiet="no progress bars",
                 seed=(0, "root seed (default 0)"),
@@ -145,15 +145,15 @@ def add_parser(sub: Any) -> None:
         "--train-steps env steps and evaluate it against the agent-based model (Fig. 4, S1).",
     )
     demo.add_argument("--out", type=Path, default=Path("runs/demo"), help="output directory")
-    demo.add_argument("--episodes", type=_episodes, default=200, help="episodes (default 200)")
+    demo.add_argument("--episodes", type=episodes_type, default=200, help="episodes (default 200)")
     demo.add_argument(
         "--train-steps",
-        type=_int_in(1, MAX_TRAIN_STEPS),
+        type=int_in(1, MAX_TRAIN_STEPS),
         default=3_000_000,
         help="DDPG training budget in env steps (default 3,000,000: a few minutes)",
     )
     demo.add_argument(
-        "--eval-episodes", type=_episodes, default=2000, help="evaluation episodes (2000)"
+        "--eval-episodes", type=episodes_type, default=2000, help="evaluation episodes (2000)"
     )
 
 

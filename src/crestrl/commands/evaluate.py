@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from crestrl.cli import _add_pretrained_args, _episodes, _shared
+from crestrl.cli import add_pretrained_args, episodes_type, shared_options
 from crestrl.commands.common import check_out, pretrained_set
 from crestrl.errors import CrestrlError
 
@@ -18,7 +18,9 @@ def add_parser(sub: Any) -> None:
     ev = sub.add_parser(
         "evaluate",
         parents=[
-            _shared(force="replace an existing OUT", seed=(2020, "seed of the starts (2020)"))
+            shared_options(
+                force="replace an existing OUT", seed=(2020, "seed of the starts (2020)")
+            )
         ],
         help="evaluate a trained run against the agent-based model (Fig. 4 and S1)",
         description="Evaluate RUN's final networks: direction error against the Sdf1 gradient "
@@ -33,9 +35,9 @@ def add_parser(sub: Any) -> None:
         nargs="?",
         help="a run directory made by crestrl train (or an exported actor directory)",
     )
-    ev.add_argument("--episodes", type=_episodes, default=10000, help="episodes (10000)")
+    ev.add_argument("--episodes", type=episodes_type, default=10000, help="episodes (10000)")
     ev.add_argument("--out", type=Path, default=None, help="output directory (RUN/eval)")
-    _add_pretrained_args(
+    add_pretrained_args(
         ev,
         "STAGE",
         "evaluate the shipped actors of STAGE (e.g. single_leader, "

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from crestrl.cli import _shared
+from crestrl.cli import shared_options
 from crestrl.commands.common import check_out
 
 __all__ = ["add_parser", "run"]
@@ -16,7 +16,7 @@ def add_parser(sub: Any) -> None:
     """Add ``export-pretrained`` to the subparsers ``sub``."""
     exp = sub.add_parser(
         "export-pretrained",
-        parents=[_shared(force="replace an existing set in OUT", quiet=None)],
+        parents=[shared_options(force="replace an existing set in OUT", quiet=None)],
         help="export the trained actors of a reproduce output as a pretrained set",
         description="Write the actors of every training run of DIR (the output of `crestrl "
         "reproduce`: every stage, training seed and budget-study run its report.json names) "

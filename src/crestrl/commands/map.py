@@ -37,10 +37,10 @@ def _indices(text: str) -> list[int]:
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
     """Add ``map`` to the subparsers ``sub``."""
-    from crestrl.cli import _shared
+    from crestrl.cli import shared_options
     from crestrl.reproduce.mapping import DESIGNS, MAX_POINTS
 
-    shared = _shared(
+    shared = shared_options(
         force="start over: delete what DIR holds (finished points included)",
         seed=(None, "root seed of the starts and the design (default: the config's)"),
     )

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from crestrl.cli import MAX_COLUMNS, MAX_FPS, MAX_STRIDE, _episode_arg, _int_in, _shared
+from crestrl.cli import MAX_COLUMNS, MAX_FPS, MAX_STRIDE, episode_arg, int_in, shared_options
 
 __all__ = ["add_parser", "run"]
 
@@ -17,7 +17,7 @@ def add_parser(sub: Any) -> None:
 
     ren = sub.add_parser(
         "render",
-        parents=[_shared(force="replace FILE if it exists")],
+        parents=[shared_options(force="replace FILE if it exists")],
         help="render trajectories as an MP4 or GIF video (side by side when several)",
         description="Render a trajectory .npz, or a run directory written by `crestrl simulate "
         "--save-trajectories K` (its first saved episode, or --episode K), as a video: the "
@@ -38,16 +38,16 @@ def add_parser(sub: Any) -> None:
         "--episode",
         dest="episodes",
         action="append",
-        type=_episode_arg,
+        type=episode_arg,
         default=[],
         metavar="K",
         help="episode of a run directory to render (repeatable; 'all' for every saved one; "
         "default: the first saved)",
     )
-    ren.add_argument("--fps", type=_int_in(1, MAX_FPS), default=30, help="frames per second (30)")
+    ren.add_argument("--fps", type=int_in(1, MAX_FPS), default=30, help="frames per second (30)")
     ren.add_argument(
         "--stride",
-        type=_int_in(1, MAX_STRIDE),
+        type=int_in(1, MAX_STRIDE),
         default=1,
         metavar="K",
         help="draw every K-th frame (1)",
@@ -60,13 +60,13 @@ def add_parser(sub: Any) -> None:
     )
     ren.add_argument(
         "--pixels",
-        type=_int_in(64, MAX_PIXELS),
+        type=int_in(64, MAX_PIXELS),
         default=480,
         help=f"side of each box in pixels (480; at most {MAX_PIXELS})",
     )
     ren.add_argument(
         "--columns",
-        type=_int_in(1, MAX_COLUMNS),
+        type=int_in(1, MAX_COLUMNS),
         default=None,
         help="panels per row (default: one row)",
     )

@@ -8,11 +8,11 @@ from typing import Any
 
 from crestrl.cli import (
     MAX_TRAIN_SEEDS,
-    _add_pretrained_args,
-    _add_ray_args,
-    _int_in,
-    _jobs,
-    _shared,
+    add_pretrained_args,
+    add_ray_args,
+    int_in,
+    jobs_type,
+    shared_options,
 )
 from crestrl.commands.common import pretrained_set
 from crestrl.errors import ConfigError
@@ -27,7 +27,7 @@ def add_parser(sub: Any) -> None:
     rep = sub.add_parser(
         "reproduce",
         parents=[
-            _shared(
+            shared_options(
                 force="write into an existing DIR (finished stages there with the same config "
                 "are reused)",
                 quiet=None,
@@ -62,13 +62,13 @@ def add_parser(sub: Any) -> None:
     rep.add_argument("--quick", action="store_true", help="the same as --budget quick")
     rep.add_argument(
         "--train-seeds",
-        type=_int_in(1, MAX_TRAIN_SEEDS),
+        type=int_in(1, MAX_TRAIN_SEEDS),
         default=None,
         metavar="K",
         help="train each learned stage from K independent seeds (default 3 for the full "
         "budget, 1 for quick and tiny); a learned claim holds when it holds for every seed",
     )
-    _add_pretrained_args(
+    add_pretrained_args(
         rep,
         None,
         "evaluate the shipped trained agents (every stage, "
@@ -83,12 +83,12 @@ def add_parser(sub: Any) -> None:
     )
     rep.add_argument(
         "--jobs",
-        type=_jobs,
+        type=jobs_type,
         default=None,
         metavar="N",
         help="stages trained at once with --executor local (default: the CPUs)",
     )
-    _add_ray_args(rep, listen=True)
+    add_ray_args(rep, listen=True)
     rep.add_argument(
         "--runs",
         action="append",

@@ -6,7 +6,14 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from crestrl.cli import _CONFIG_SEED, MAX_EPISODES, _add_config_args, _episodes, _int_in, _shared
+from crestrl.cli import (
+    CONFIG_SEED_HELP,
+    MAX_EPISODES,
+    add_config_args,
+    episodes_type,
+    int_in,
+    shared_options,
+)
 from crestrl.commands.common import check_out, command_line
 from crestrl.errors import CrestrlError
 
@@ -30,9 +37,9 @@ def add_parser(sub: Any) -> None:
     sim = sub.add_parser(
         "simulate",
         parents=[
-            _shared(
+            shared_options(
                 force="replace OUT if it exists (only once the run is done)",
-                seed=(None, _CONFIG_SEED),
+                seed=(None, CONFIG_SEED_HELP),
             )
         ],
         help="run a rule-based policy for many episodes and write arrivals and trajectories",
@@ -41,7 +48,7 @@ def add_parser(sub: Any) -> None:
         "OUT/arrivals.csv and, for the first K episodes, OUT/trajectories/episode_XXXX.npz "
         "and .extxyz (OVITO/ASE).",
     )
-    _add_config_args(sim)
+    add_config_args(sim)
     sim.add_argument(
         "--policy",
         choices=("gradient", "random"),
@@ -50,19 +57,19 @@ def add_parser(sub: Any) -> None:
         "random directions (default: gradient)",
     )
     sim.add_argument(
-        "--episodes", type=_episodes, default=100, help="number of episodes (default 100)"
+        "--episodes", type=episodes_type, default=100, help="number of episodes (default 100)"
     )
     sim.add_argument("--out", type=Path, required=True, help="output directory (must not exist)")
     sim.add_argument(
         "--save-trajectories",
-        type=_int_in(0, MAX_EPISODES),
+        type=int_in(0, MAX_EPISODES),
         default=0,
         metavar="K",
         help="save full trajectories of the first K episodes (default 0)",
     )
     sim.add_argument(
         "--c3a-every",
-        type=_int_in(0, MAX_EPISODES),
+        type=int_in(0, MAX_EPISODES),
         default=0,
         metavar="K",
         help="store the C3a field in the saved trajectories every K frames, for videos "

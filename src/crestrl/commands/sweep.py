@@ -8,13 +8,13 @@ from typing import Any
 
 from crestrl.cli import (
     MAX_SWEEP_SEEDS,
-    _add_ray_args,
-    _add_set_arg,
-    _episodes,
-    _int_in,
-    _jobs,
-    _seed,
-    _shared,
+    add_ray_args,
+    add_set_arg,
+    episodes_type,
+    int_in,
+    jobs_type,
+    seed_type,
+    shared_options,
 )
 from crestrl.errors import CrestrlError
 
@@ -26,7 +26,7 @@ def add_parser(sub: Any) -> None:
     sw = sub.add_parser(
         "sweep",
         parents=[
-            _shared(
+            shared_options(
                 force="start over: delete what DIR holds (finished runs included)",
                 seed=(None, "root seed the run seeds are spawned from (default: the config's)"),
             )
@@ -46,7 +46,7 @@ def add_parser(sub: Any) -> None:
         nargs="?",
         help="a scenario TOML file or a bundled scenario name; omit with --resume",
     )
-    _add_set_arg(sw, "--set train.total_env_steps=200000")
+    add_set_arg(sw, "--set train.total_env_steps=200000")
     sw.add_argument(
         "--grid",
         action="append",
@@ -57,7 +57,7 @@ def add_parser(sub: Any) -> None:
     )
     sw.add_argument(
         "--seeds",
-        type=_int_in(1, MAX_SWEEP_SEEDS),
+        type=int_in(1, MAX_SWEEP_SEEDS),
         default=1,
         metavar="K",
         help="seeds per combination (1)",
@@ -70,12 +70,12 @@ def add_parser(sub: Any) -> None:
     )
     sw.add_argument(
         "--eval-episodes",
-        type=_episodes,
+        type=episodes_type,
         default=1000,
         help="evaluation episodes of every run (1000)",
     )
     sw.add_argument(
-        "--eval-seed", type=_seed, default=2020, help="seed of the evaluation starts (2020)"
+        "--eval-seed", type=seed_type, default=2020, help="seed of the evaluation starts (2020)"
     )
     sw.add_argument(
         "--executor",
@@ -86,12 +86,12 @@ def add_parser(sub: Any) -> None:
     )
     sw.add_argument(
         "--jobs",
-        type=_jobs,
+        type=jobs_type,
         default=None,
         metavar="N",
         help="runs at once with --executor local (default: the CPUs / the CPUs a run uses)",
     )
-    _add_ray_args(sw, listen=True)
+    add_ray_args(sw, listen=True)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from crestrl.cli import _CONFIG_SEED, _add_ray_args, _add_set_arg, _jobs, _shared
+from crestrl.cli import CONFIG_SEED_HELP, add_ray_args, add_set_arg, jobs_type, shared_options
 from crestrl.commands.common import check_out, command_line
 from crestrl.errors import CrestrlError
 
@@ -17,7 +17,9 @@ def add_parser(sub: Any) -> None:
     """Add ``train`` to the subparsers ``sub``."""
     tr = sub.add_parser(
         "train",
-        parents=[_shared(force="replace an existing run directory", seed=(None, _CONFIG_SEED))],
+        parents=[
+            shared_options(force="replace an existing run directory", seed=(None, CONFIG_SEED_HELP))
+        ],
         help="train DDPG agents on a scenario (checkpoints, CSV and TensorBoard logs)",
         description="Train one DDPG learner per cell type. RUN receives config.toml, run.json, "
         "progress.csv, episodes.csv, tb/ (TensorBoard), checkpoint/ (every "
@@ -30,12 +32,12 @@ def add_parser(sub: Any) -> None:
         nargs="?",
         help="a scenario TOML file or a bundled name (e.g. single_leader); omit with --resume",
     )
-    _add_set_arg(tr, "--set train.total_env_steps=200000")
+    add_set_arg(tr, "--set train.total_env_steps=200000")
     tr.add_argument("--out", type=Path, help="run directory to create")
     tr.add_argument("--resume", type=Path, metavar="RUN", help="continue RUN from its checkpoint")
     tr.add_argument(
         "--rollout-workers",
-        type=_jobs,
+        type=jobs_type,
         default=None,
         metavar="N",
         help="collect transitions with N Ray actors, each stepping train.n_worlds worlds with "
@@ -47,7 +49,7 @@ def add_parser(sub: Any) -> None:
         help="with --rollout-workers: rounds in lock step, so the same seed and N give the "
         "same run (slower: the learner waits for every worker)",
     )
-    _add_ray_args(tr, listen=False)
+    add_ray_args(tr, listen=False)
 
 
 def run(args: argparse.Namespace) -> int:

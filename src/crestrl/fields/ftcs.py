@@ -35,12 +35,12 @@ __all__ = [
 
 Array = npt.NDArray[Any]
 
-# FMA contraction only: every other fastmath flag could change results beyond rounding or
-# break NaN handling.
+#: numba's fastmath flags of the FTCS kernels: FMA contraction only, as every other flag
+#: could change results beyond rounding or break NaN handling.
 FASTMATH = {"contract"}
-# Scratch rows are aligned to this many bytes (one AVX2 register).
+#: Bytes each scratch row is aligned to (one AVX2 register).
 ALIGN = 32
-# Matches the tolerance of :meth:`crestrl.fields.grid.Grid.disk_nodes`.
+#: Tolerance of a node on a source disk's edge, as :meth:`crestrl.fields.grid.Grid.disk_nodes`.
 TOL = 1e-9
 
 
