@@ -126,3 +126,71 @@ def _private_imports() -> list[str]:
 
 def test_no_module_imports_a_private_name_of_another():
     assert _private_imports() == []
+
+
+WORLD = SRC / "world"
+
+
+def _world_private_names() -> set[str]:
+    """The private names a World defines: its ``_`` methods and the ``self._x`` it assigns."""
+    tree = ast.parse((WORLD / "world.py").read_text())
+    world = next(n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == "World")
+    names = set()
+    for node in ast.walk(world):
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef) and _private(node.name):
+            names.add(node.name)
+        elif (
+            isinstance(node, ast.Attribute)
+            and isinstance(node.ctx, ast.Store)
+            and isinstance(node.value, ast.Name)
+            and node.value.id == "self"
+            and _private(node.attr)
+        ):
+            names.add(node.attr)
+    return names
+
+
+def _names_a_world(node: ast.expr) -> bool:
+    """``world``, ``self.world``, ``env.world``, ``worlds[b]``: an expression named a world."""
+    while isinstance(node, ast.Subscript):
+        node = node.value
+    name = node.id if isinstance(node, ast.Name) else getattr(node, "attr", "")
+    return "world" in name.lower()
+
+
+def _world_private_uses(paths: list[Path]) -> list[str]:
+    """``x._name`` outside world/ where ``x`` is named a world, or ``_name`` is a private name
+    of World taken from anything but ``self``/``cls`` (``w = env.world; w._accel_contact``)."""
+    private = _world_private_names()
+    out = []
+    for path in paths:
+        for node in ast.walk(ast.parse(path.read_text())):
+            if not isinstance(node, ast.Attribute) or not _private(node.attr):
+                continue
+            own = isinstance(node.value, ast.Name) and node.value.id in ("self", "cls")
+            if _names_a_world(node.value) or (node.attr in private and not own):
+                where = path.relative_to(SRC.parent) if SRC.parent in path.parents else path
+                out.append((str(where), node.lineno, ast.unparse(node)))
+    return [f"{where}:{line} uses {text}" for where, line, text in sorted(out)]
+
+
+def test_the_world_check_knows_the_private_names():
+    assert {"_accel_contact", "_contact", "_required"} <= _world_private_names()
+
+
+def test_the_world_check_finds_a_planted_use(tmp_path):
+    planted = tmp_path / "planted.py"
+    planted.write_text(
+        "def f(env, w, self):\n"
+        "    a = env.world._accel_contact\n"
+        "    b = w._contact(0)\n"
+        "    c = self.worlds[0]._anything\n"
+        "    d = self._accel_contact  # a class's own attribute of the same name\n"
+    )
+    found = [ln.split(" uses ")[1] for ln in _world_private_uses([planted])]
+    assert found == ["env.world._accel_contact", "w._contact", "self.worlds[0]._anything"]
+
+
+def test_no_module_outside_world_uses_a_private_name_of_the_world():
+    paths = [p for p in sorted(SRC.rglob("*.py")) if WORLD not in p.parents]
+    assert _world_private_uses(paths) == []

@@ -84,3 +84,31 @@ def test_arrived_cells_are_not_paid_again():
         elif arrived_at is not None:
             assert rew[0, 0] == 0.0 and rew[0, 1] == -0.1
     assert arrived_at is not None
+
+
+@pytest.mark.parametrize("mode", ["SameStep", "NextStep"])
+def test_an_env_loaded_from_its_state_goes_on_as_the_original(mode):
+    """BatchEnv.state_dict: the worlds, their episode indices and the episode counter, so the
+    loaded env starts the same episodes and steps the same worlds as the original."""
+
+    def make():
+        return BatchEnv("single_leader", 3, seed=2, max_steps=6, autoreset_mode=mode)
+
+    a = make()
+    obs_a = a.reset()
+    for _ in range(6):  # every world ends (next-step mode: resets on the next step)
+        obs_a, *_ = a.step(_gradient_actions(a, obs_a))
+    b = make()
+    b.reset(seed=9)  # other episodes, overwritten
+    b.load_state_dict(a.state_dict())
+    obs_b = b.observe(b.sensing)
+    np.testing.assert_array_equal(obs_b["leader"], obs_a["leader"])
+    for _ in range(10):
+        obs_a, rew_a, _, _, info_a = a.step(_gradient_actions(a, obs_a))
+        obs_b, rew_b, _, _, info_b = b.step(_gradient_actions(b, obs_b))
+        np.testing.assert_array_equal(obs_b["leader"], obs_a["leader"])
+        np.testing.assert_array_equal(rew_b, rew_a)
+        np.testing.assert_array_equal(info_b["episode_index"], info_a["episode_index"])
+    assert b.episodes_finished == a.episodes_finished
+    with pytest.raises(ValueError, match="episode_index"):
+        BatchEnv("single_leader", 2, seed=2).load_state_dict(a.state_dict())

@@ -163,3 +163,36 @@ def test_paper_scheme_ignores_the_cheap_keys():
     world = World(cfg)
     assert world.c3a is not None and world.c3a.shape == (1, 101, 101)
     assert world.c3a_coarse is None
+
+
+def test_a_checkpoint_taken_in_the_step_that_reaches_the_switch_resumes(tmp_path):
+    """A checkpoint written after the step that reaches the paper-fields point but before the
+    switch (the loop switches at the top of its next round) holds the cheap fields: resume
+    restores them, and the switch comes as it would have in the uninterrupted run."""
+    sets = [
+        "c3a.scheme=window",
+        "train.paper_fields_fraction=0.5",
+        "train.total_env_steps=400",
+        "train.n_worlds=4",
+        "train.action_repeat=5",
+        "train.episode_max_steps=50",
+        "leader_agent.learning_starts=50",
+        "leader_agent.batch_size=16",
+        "train.checkpoint_every=1000",
+    ]
+    cfg = load_config("leaders_coa", [*sets, "leaders.count=4"])
+    (tmp_path / "run").mkdir()
+    t = Trainer(cfg, tmp_path / "run")
+    while t.c.env_steps < 200:
+        t._apply_fidelity(t.c.env_steps)
+        t.step()
+    assert t.env.world.c3a_scheme == "window"
+    t.checkpoint(None)
+    again = Trainer(cfg, tmp_path / "run")
+    again.restore()
+    assert again.c.env_steps == 200 and again.env.world.c3a_scheme == "window"
+    np.testing.assert_array_equal(again.env.world.c3a_window, t.env.world.c3a_window)
+    for trainer in (t, again):
+        trainer._apply_fidelity(trainer.c.env_steps)
+        trainer.step()
+    np.testing.assert_array_equal(again.env.world.c3a_others, t.env.world.c3a_others)

@@ -232,3 +232,55 @@ def test_ring_sensing_self_bias_of_a_lone_moving_cell_is_as_documented():
     s = w.sense()
     assert 0.04 < s.c3a_norm[0, 0] < 0.08  # measured 0.057
     assert s.c3a[0, 0, 0] < -0.99  # backwards, along its own trail
+
+
+def _advance(w, steps):
+    pol = GradientPolicy(w.w_local)
+    for _ in range(steps):
+        s = w.sense()
+        w.step(pol.act(s), s)
+
+
+@pytest.mark.parametrize(
+    ("scenario", "sets"),
+    [
+        ("leaders_coa", ["leaders.count=3"]),
+        ("leaders_coa", ["leaders.count=3", "c3a.scheme=window"]),
+        ("leaders_cil", ["arrival.rule=remove"]),
+    ],
+)
+def test_a_world_loaded_from_its_state_goes_on_as_the_original(scenario, sets):
+    """state_dict/load_state_dict: every array the next steps need, the contact acceleration
+    and the C3a fields included (a world missing one of them drifts off in a few steps)."""
+    cfg = load_config(scenario, sets)
+    a = World(cfg, n_worlds=2)
+    a.reset([np.random.default_rng(s) for s in (1, 2)])
+    _advance(a, 25)
+    state = a.state_dict()
+    assert {"positions", "velocities", "accel_contact", "arrival_y"} <= set(state)
+    assert set(a.field_arrays()) <= set(state)
+    b = World(cfg, n_worlds=2)
+    b.reset([np.random.default_rng(s) for s in (8, 9)])  # another start, overwritten
+    b.load_state_dict(state)
+    state["positions"][...] = 0.0  # the state is a copy: the world does not change with it
+    _advance(a, 40)
+    _advance(b, 40)
+    for k, v in a.state_dict().items():
+        np.testing.assert_array_equal(v, b.state_dict()[k], err_msg=k)
+
+
+def test_a_paper_fields_state_switches_a_cheap_world_and_a_wrong_one_is_refused():
+    cheap = load_config("leaders_coa", ["leaders.count=3", "c3a.scheme=window"])
+    a = World(cheap, n_worlds=2)
+    a.reset([np.random.default_rng(s) for s in (1, 2)])
+    _advance(a, 5)
+    a.use_paper_fields()
+    _advance(a, 5)
+    b = World(cheap, n_worlds=2)
+    b.load_state_dict(a.state_dict())
+    assert b.c3a_scheme == "paper" and b.c3a_coarse is None
+    np.testing.assert_array_equal(b.c3a_others, a.c3a_others)
+    with pytest.raises(ValueError, match="c3a_coarse"):
+        b.load_state_dict(World(cheap, n_worlds=2).state_dict())  # cheap fields, paper world
+    with pytest.raises(ValueError, match="'positions' has shape"):
+        World(cheap, n_worlds=3).load_state_dict(World(cheap, n_worlds=2).state_dict())

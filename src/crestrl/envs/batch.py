@@ -135,11 +135,46 @@ class BatchEnv:
         """The observation dict of ``sensing``, one (B, n_g, D_g) array per group."""
         return task.observe_groups(sensing, self.groups, self.config.box.size)
 
-    def resense(self) -> Obs:
-        """Sense again and return the observation, after the world's arrays were set from
-        outside (restoring a checkpoint); the episode bookkeeping is left as it is."""
+    def state_dict(self) -> dict[str, Any]:
+        """Everything the next steps depend on: the worlds (:meth:`World.state_dict`), the
+        episode each world runs, the root seed and next episode index, the count of finished
+        episodes and, in next-step mode, the worlds to reset on the next step. The episodes
+        recorded for :meth:`pop_finished` are not part of it (pop them first)."""
+        state: dict[str, Any] = {
+            "world": self.world.state_dict(),
+            "episode_index": self.episode_index.copy(),
+            "seed_root": self.seeds.root,
+            "next_episode": self.seeds.next_episode,
+            "episodes_finished": self.episodes_finished,
+        }
+        if self.autoreset_mode is AutoresetMode.NEXT_STEP:
+            state["pending"] = self._pending.copy()
+        return state
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore what :meth:`state_dict` gave (same scenario, B and auto-reset mode) and sense
+        the worlds again: the next :meth:`step` goes on from there, and
+        ``observe(sensing)`` is the observation it continues from. Refused with a ValueError
+        (the worlds' own included, :meth:`World.load_state_dict`) before anything is
+        overwritten."""
+        index = np.asarray(state["episode_index"], dtype=np.int64)
+        if index.shape != self.episode_index.shape:
+            raise ValueError(
+                f"env state 'episode_index' has shape {index.shape}, this env "
+                f"{self.episode_index.shape}"
+            )
+        pending = np.zeros(self.n_worlds, dtype=bool)
+        if self.autoreset_mode is AutoresetMode.NEXT_STEP:
+            pending[...] = np.asarray(state["pending"], dtype=bool)
+        root = None if state["seed_root"] is None else int(state["seed_root"])
+        next_episode, finished = int(state["next_episode"]), int(state["episodes_finished"])
+        self.world.load_state_dict(state["world"])
+        self.episode_index[...] = index
+        self.seeds.root, self.seeds.next_episode = root, next_episode
+        self.episodes_finished = finished
+        self._pending = pending
+        self._finished = []
         self._sensing = self.world.sense()
-        return self.observe(self._sensing)
 
     def reset(self, seed: int | None = None) -> Obs:
         """Start new episodes in every world; ``seed`` restarts the episode count at 0."""

@@ -525,23 +525,12 @@ class Trainer:
 
     # ----------------------------------------------------------------- checkpoints
 
-    def _state_arrays(self) -> dict[str, NDArray[Any]]:
-        w = self.env.world
-        arrays: dict[str, NDArray[Any]] = {
-            "world.positions": w.positions,
-            "world.velocities": w.velocities,
-            "world.states": w.states,
-            "world.arrival_step": w.arrival_step,
-            "world.arrival_y": w.arrival_y,
-            "world.step_count": w.step_count,
-            "world.ended": w.ended,
-            "world.accel_contact": w._accel_contact,
-            "env.episode_index": self.env.episode_index,
-            "loop.left": self.left,
-            "loop.directions": self.directions,
-            "loop.ep_return": self.ep_return,
-        }
-        arrays.update({f"world.{k}": v for k, v in w.field_arrays().items()})
+    def _state_arrays(self, env: dict[str, Any]) -> dict[str, NDArray[Any]]:
+        arrays: dict[str, NDArray[Any]] = {f"world.{k}": v for k, v in env["world"].items()}
+        arrays["env.episode_index"] = env["episode_index"]
+        arrays["loop.left"] = self.left
+        arrays["loop.directions"] = self.directions
+        arrays["loop.ep_return"] = self.ep_return
         for name, op in self.open.items():
             for attr in ("obs", "raw", "reward", "steps", "live"):
                 arrays[f"open.{name}.{attr}"] = getattr(op, attr)
@@ -555,7 +544,8 @@ class Trainer:
             _named(tmp / f"{name}.pt", agent.save, tmp / f"{name}.pt", include_replay=True)
         c = self.c
         losses = list(c.losses)
-        arrays = self._state_arrays()
+        env = self.env.state_dict()
+        arrays = self._state_arrays(env)
         for i, key in enumerate(losses):
             arrays[f"loss.{i}"] = np.asarray(c.losses[key], dtype=np.float64)
         _named(tmp / "state.npz", atomic.save_npz, tmp / "state.npz", **arrays)
@@ -574,9 +564,9 @@ class Trainer:
             "recent_length": list(c.recent_length),
             "recent_arrival": list(c.recent_arrival),
             "recent_arrived": list(c.recent_arrived),
-            "env_seed_root": self.env.seeds.root,
-            "env_next_episode": self.env.seeds.next_episode,
-            "env_episodes_finished": self.env.episodes_finished,
+            "env_seed_root": env["seed_root"],
+            "env_next_episode": env["next_episode"],
+            "env_episodes_finished": env["episodes_finished"],
             "lr_scale": self._lr_scale,
             "losses": losses,  # values since the last log row: arrays loss.<i> of state.npz
         }
@@ -715,30 +705,25 @@ class Trainer:
                 arrays = {k: z[k] for k in z.files}
         except _READ_ERRORS as exc:
             raise CheckpointError(f"{ck / 'state.npz'} is not readable ({_short(exc)})") from None
-        w = self.env.world
-        self._apply_fidelity(int(meta["env_steps"]))  # the fields the checkpoint holds
-        w.positions[...] = arrays["world.positions"]
-        w.velocities[...] = arrays["world.velocities"]
-        w.states[...] = arrays["world.states"]
-        w.arrival_step[...] = arrays["world.arrival_step"]
-        if "world.arrival_y" in arrays:  # absent from checkpoints written before it existed
-            w.arrival_y[...] = arrays["world.arrival_y"]
-        w.step_count[...] = arrays["world.step_count"]
-        w.ended[...] = arrays["world.ended"]
-        w._accel_contact[...] = arrays["world.accel_contact"]
-        for k, v in w.field_arrays().items():
-            v[...] = arrays[f"world.{k}"]
-        self.env.episode_index[...] = arrays["env.episode_index"]
-        self.env.seeds.root = meta["env_seed_root"]
-        self.env.seeds.next_episode = meta["env_next_episode"]
-        self.env.episodes_finished = meta["env_episodes_finished"]
+        world = {k[len("world.") :]: v for k, v in arrays.items() if k.startswith("world.")}
+        # absent from checkpoints written before it existed: NaN, as in a fresh world
+        world.setdefault("arrival_y", np.full(world["arrival_step"].shape, np.nan))
+        self.env.load_state_dict(
+            {
+                "world": world,
+                "episode_index": arrays["env.episode_index"],
+                "seed_root": meta["env_seed_root"],
+                "next_episode": meta["env_next_episode"],
+                "episodes_finished": meta["env_episodes_finished"],
+            }
+        )
         self.left[...] = arrays["loop.left"]
         self.directions[...] = arrays["loop.directions"]
         self.ep_return[...] = arrays["loop.ep_return"]
         for name, op in self.open.items():
             for attr in ("obs", "raw", "reward", "steps", "live"):
                 getattr(op, attr)[...] = arrays[f"open.{name}.{attr}"]
-        self.obs = self.env.resense()
+        self.obs = self.env.observe(self.env.sensing)
         c = self.c
         for key in (
             "env_steps",

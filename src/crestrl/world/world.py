@@ -15,13 +15,13 @@ M = N + P particles.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from crestrl.config import Config, with_paper_fields
 from crestrl.errors import ConfigError
@@ -296,7 +296,7 @@ class World:
         return self.sense()
 
     def field_arrays(self) -> dict[str, NDArray[Any]]:
-        """The C3a state of the worlds by name (what a checkpoint saves and restores)."""
+        """The C3a state of the worlds by name, the arrays themselves (in :meth:`state_dict`)."""
         arrays = {
             "c3a": self.c3a,
             "c3a_others": self.c3a_others,
@@ -306,6 +306,55 @@ class World:
             "c3a_origin": self.c3a_origin,
         }
         return {k: v for k, v in arrays.items() if v is not None}
+
+    def _state_arrays(self) -> dict[str, NDArray[Any]]:
+        """The arrays of :meth:`state_dict` themselves, by name."""
+        return {
+            "positions": self.positions,
+            "velocities": self.velocities,
+            "states": self.states,
+            "arrival_step": self.arrival_step,
+            "arrival_y": self.arrival_y,
+            "step_count": self.step_count,
+            "ended": self.ended,
+            # the contact acceleration of the last step: the leapfrog's next half kick uses it
+            "accel_contact": self._accel_contact,
+            **self.field_arrays(),
+        }
+
+    def state_dict(self) -> dict[str, NDArray[Any]]:
+        """Copies of every array the worlds' future depends on: positions, velocities, cell
+        states, arrival steps and heights, step counts, ended flags, the contact acceleration
+        of the last step and the C3a fields (:meth:`field_arrays`). With
+        :meth:`load_state_dict` the worlds go on exactly as they would have (episode starts
+        come from their env's seeds, not from the world)."""
+        return {k: v.copy() for k, v in self._state_arrays().items()}
+
+    def load_state_dict(self, state: Mapping[str, ArrayLike]) -> None:
+        """Restore what :meth:`state_dict` gave into this world of the same scenario and size.
+
+        A state taken on the paper's C3a fields (no ``c3a_coarse``) switches a world still on a
+        cheap scheme to them first (:meth:`use_paper_fields`, as multi-fidelity training had
+        done before the state was taken). Refused with a ValueError naming the array (missing,
+        unknown, or of another shape) before any array is overwritten; a world switched to
+        the paper's fields for the state stays switched.
+        """
+        if self.c3a_scheme != "paper" and "c3a" in state and "c3a_coarse" not in state:
+            self.use_paper_fields()
+        mine = self._state_arrays()
+        missing, unknown = sorted(mine.keys() - state.keys()), sorted(state.keys() - mine.keys())
+        if missing or unknown:
+            what = [f"lacks {missing}"] if missing else []
+            what += [f"has {unknown}, which this world has not"] if unknown else []
+            raise ValueError(f"world state {' and '.join(what)} (C3a scheme {self.c3a_scheme!r})")
+        arrays = {k: np.asarray(state[k]) for k in mine}
+        for k, arr in arrays.items():
+            if arr.shape != mine[k].shape:
+                raise ValueError(
+                    f"world state {k!r} has shape {arr.shape}, this world {mine[k].shape}"
+                )
+        for k, arr in arrays.items():
+            mine[k][...] = arr
 
     def use_paper_fields(self) -> None:
         """Switch a cheap C3a scheme to the paper's fields, carrying the fields over.
