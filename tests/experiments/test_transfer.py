@@ -9,7 +9,8 @@ from crestrl.config import load_config
 from crestrl.envs import task
 from crestrl.errors import CrestrlError
 from crestrl.experiments.metadata import write_run_metadata
-from crestrl.training.trainer import Trainer, widen_inputs
+from crestrl.training.learners import widen_inputs
+from crestrl.training.trainer import Trainer
 
 SMALL = [
     "train.n_worlds=2",

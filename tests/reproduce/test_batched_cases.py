@@ -21,7 +21,7 @@ from crestrl.reproduce.cases import (
     run_cases,
     run_episodes,
 )
-from crestrl.training.trainer import agent_config
+from crestrl.training.learners import agent_config
 
 
 @pytest.mark.parametrize("scenario", ["leaders_followers", "leaders_followers_leader_c3a"])

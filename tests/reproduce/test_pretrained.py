@@ -17,7 +17,7 @@ from crestrl.io.manifest import ManifestError
 from crestrl.reproduce import planning, pretrained
 from crestrl.reproduce import report as report_mod
 from crestrl.training.actors import export_actors, is_actor_dir, load_actors, load_agents
-from crestrl.training.trainer import agent_config
+from crestrl.training.learners import agent_config
 
 
 def fake_run(run, stage, seed):

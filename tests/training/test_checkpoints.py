@@ -15,15 +15,16 @@ from crestrl import cli
 from crestrl.config import load_config
 from crestrl.io import atomic
 from crestrl.io.manifest import verify_manifest
-from crestrl.training import trainer as train_mod
-from crestrl.training.trainer import (
+from crestrl.training import checkpoint as ck_mod
+from crestrl.training.checkpoint import (
     CHECKPOINT_DIR,
     PREVIOUS_DIR,
     STAGING_DIR,
     CheckpointError,
-    Trainer,
-    _truncate_csv,
+    Checkpoints,
 )
+from crestrl.training.logs import truncate_csv
+from crestrl.training.trainer import Trainer
 
 # A run of a few seconds with many checkpoints, and log rows far enough apart that loss sums
 # are pending at most checkpoints.
@@ -122,7 +123,7 @@ def test_checkpoint_has_a_manifest_and_the_previous_one_is_kept(finished):
     old = verify_manifest(finished / PREVIOUS_DIR, kind="crestrl-checkpoint", version=1)
     assert set(cur["files"]) == {"leader.pt", "state.npz", "state.json", "config.toml"}
     assert cur["env_steps"] == 12000 and old["env_steps"] <= cur["env_steps"]
-    assert cur["config_sha256"] == train_mod.config_digest(_config())
+    assert cur["config_sha256"] == ck_mod.config_digest(_config())
     assert not (finished / STAGING_DIR).exists()
 
 
@@ -156,10 +157,10 @@ def test_refused_fallback_does_not_announce_resuming(finished, capsys, monkeypat
     """Newest checkpoint damaged, the previous one unreadable: no "resuming from" line first."""
     _flip(finished / CHECKPOINT_DIR / "leader.pt", 1)
 
-    def unreadable(self, ck):
-        raise CheckpointError(f"{ck / 'state.json'} is not readable (test)")
+    def unreadable(self, found, *args):
+        raise CheckpointError(f"{found.path / 'state.json'} is not readable (test)")
 
-    monkeypatch.setattr(Trainer, "_load_checkpoint", unreadable)
+    monkeypatch.setattr(Checkpoints, "load", unreadable)
     code, lines = _resume_cli(finished, capsys)
     assert code == 2 and len(lines) == 1, lines
     assert "resuming" not in lines[0] and PREVIOUS_DIR in lines[0]
@@ -231,14 +232,15 @@ def _kill_on_call(monkeypatch, module, name, hit):
     return calls
 
 
-# Kill points inside Trainer.checkpoint, reached once checkpoint/ and checkpoint.prev/ exist:
-# deleting checkpoint.prev/, writing the new files, and between the two renames.
+# Kill points inside Trainer.checkpoint (Checkpoints.save), reached once checkpoint/ and
+# checkpoint.prev/ exist: deleting checkpoint.prev/, writing the new files, and between the two
+# renames.
 KILL_POINTS = {
-    "deleting checkpoint.prev": (train_mod.shutil, "rmtree", lambda p, *a: p.name == PREVIOUS_DIR),
-    "writing state.npz": (train_mod.atomic, "save_npz", lambda *a: True),
-    "writing the manifest": (train_mod, "write_manifest", lambda *a: True),
+    "deleting checkpoint.prev": (ck_mod.shutil, "rmtree", lambda p, *a: p.name == PREVIOUS_DIR),
+    "writing state.npz": (ck_mod.atomic, "save_npz", lambda *a: True),
+    "writing the manifest": (ck_mod, "write_manifest", lambda *a: True),
     "between the renames": (
-        train_mod.os,
+        ck_mod.os,
         "replace",
         lambda src, dst: Path(src).name == STAGING_DIR,
     ),
@@ -282,14 +284,14 @@ def test_resume_before_the_first_checkpoint_starts_over(twin, tmp_path, capsys):
 def test_truncate_csv_keeps_line_endings_and_drops_a_cut_row(tmp_path):
     p = tmp_path / "log.csv"
     p.write_bytes(b"a,b\r\n1,2\r\n3,4\r\n5,")
-    _truncate_csv(p, 2)
+    truncate_csv(p, 2)
     assert p.read_bytes() == b"a,b\r\n1,2\r\n3,4\r\n"
-    _truncate_csv(p, 1)
+    truncate_csv(p, 1)
     assert p.read_bytes() == b"a,b\r\n1,2\r\n"
-    _truncate_csv(p, 0)
+    truncate_csv(p, 0)
     assert p.read_bytes() == b"a,b\r\n"
     p.write_bytes(b"a,")
-    _truncate_csv(p, 0)
+    truncate_csv(p, 0)
     assert not p.exists()  # a header cut short: the next row writes it anew
 
 

@@ -217,7 +217,7 @@ def test_a_world_that_blows_up_stops_training_with_an_error(tmp_path):
 
 def test_the_training_env_holds_decisions_by_train_action_repeat_only():
     """env.action_repeat is the Gymnasium envs' hold; training uses train.action_repeat alone."""
-    from crestrl.training.trainer import train_config_for_env
+    from crestrl.training.collector import train_config_for_env
 
     cfg = load_config("single_leader", ["env.action_repeat=3", "train.action_repeat=10"])
     env_cfg = train_config_for_env(cfg)

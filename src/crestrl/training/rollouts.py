@@ -1,8 +1,9 @@
 """One training run with its transitions collected by N Ray actors (``--rollout-workers N``).
 
-Each :class:`RolloutWorker` is a Ray actor holding a batched world of ``train.n_worlds`` boxes
-and a copy of the actors; asked to collect, it loads the learner's latest actor weights, steps
-its worlds ``chunk`` env steps exactly as :class:`~crestrl.training.trainer.Trainer` does
+Each :class:`RolloutWorker` is a Ray actor holding a
+:class:`~crestrl.training.collector.Collector` (a batched world of ``train.n_worlds`` boxes and
+a copy of the actors), the one a :class:`~crestrl.training.trainer.Trainer` steps; asked to
+collect, it loads the learner's latest actor weights, steps its worlds ``chunk`` env steps
 (action repeat, exploration noise, frozen cell types) and returns the closed decisions and the
 finished episodes. The learner (:class:`DistributedTrainer`, in the driver) stores them in its
 replay memories and updates. DDPG is off-policy, so the learner keeps updating while the
@@ -25,7 +26,6 @@ episodes. Logs, checkpoints and ``final/`` are the learner's, as in a single-pro
 
 from __future__ import annotations
 
-import tempfile
 import time
 import tomllib
 from pathlib import Path
@@ -36,7 +36,8 @@ import numpy as np
 from crestrl.config import Config, resolve_config
 from crestrl.seeding import derived_seed
 from crestrl.threads import limit_threads
-from crestrl.training.trainer import EPISODE_KEYS, Trainer
+from crestrl.training.collector import Collector, Episode
+from crestrl.training.trainer import Trainer
 
 __all__ = ["DistributedTrainer", "RolloutWorker", "worker_cpus"]
 
@@ -49,34 +50,23 @@ def worker_cpus(config: Config) -> int:
     return max(1, config.train.sim_threads, config.leader_agent.torch_threads)
 
 
-class _Collector(Trainer):
-    """A Trainer that only acts: closed decisions and finished episodes are kept to be sent."""
-
-    def __init__(self, config: Config, run_dir: Path) -> None:
-        super().__init__(config, run_dir)
-        self.sent: dict[str, list[tuple[Any, ...]]] = {}
-        self.episodes: list[tuple[list[Any], float]] = []
-
-    def _store(self, name: str, *transitions: Any) -> None:
-        self.sent.setdefault(name, []).append(tuple(np.array(t) for t in transitions))
-
-    def _learn(self) -> None:  # the learner updates
-        pass
-
-    def _append_csv(self, name: str, header: tuple[str, ...], row: list[Any]) -> None:
-        # Called by _episode_done after it recorded the episode's arrived fraction.
-        self.episodes.append((row, self.c.recent_arrived[-1]))
-
-
 class RolloutWorker:
-    """Steps ``train.n_worlds`` worlds with the weights it is given (a Ray actor's class)."""
+    """Steps ``train.n_worlds`` worlds with the weights it is given (a Ray actor's class).
+
+    Its :class:`~crestrl.training.collector.Collector` keeps the closed decisions to send
+    instead of storing them; the learning is the learner's.
+    """
 
     def __init__(self, config_toml: str, index: int) -> None:
         config = resolve_config(tomllib.loads(config_toml), label="rollout worker")
         limit_threads(worker_cpus(config))
         seed = derived_seed(config.seed, 1000 + index)
-        self.collector = _Collector(config.replace(seed=seed), Path(tempfile.gettempdir()))
+        self.sent: dict[str, list[tuple[Any, ...]]] = {}
+        self.collector = Collector(config.replace(seed=seed), store=self._keep)
         self.index = index
+
+    def _keep(self, name: str, *transitions: Any) -> None:
+        self.sent.setdefault(name, []).append(tuple(np.array(t) for t in transitions))
 
     def collect(self, weights: dict[str, Any], env_steps: int, chunk: int) -> dict[str, Any]:
         """Load the actors' ``weights``, step ``chunk`` env steps, return what was collected.
@@ -88,16 +78,16 @@ class RolloutWorker:
         c = self.collector
         for name, state in weights.items():
             c.agents[name].actor.load_state_dict({k: torch.from_numpy(v) for k, v in state.items()})
-        c.c.env_steps = env_steps
         start = time.perf_counter()
-        for _ in range(chunk):
-            c.step()
+        episodes: list[Episode] = []
+        for i in range(chunk):
+            episodes += c.step(env_steps + i * c.env.n_worlds)
         seconds = time.perf_counter() - start
         sent = {
             name: tuple(np.concatenate([t[i] for t in parts]) for i in range(5))
-            for name, parts in c.sent.items()
+            for name, parts in self.sent.items()
         }
-        episodes, c.sent, c.episodes = c.episodes, {}, []
+        self.sent = {}
         return {
             "worker": self.index,
             "transitions": sent,
@@ -143,19 +133,8 @@ class DistributedTrainer(Trainer):
     def _absorb(self, out: dict[str, Any]) -> None:
         for name, transitions in out["transitions"].items():
             self.agents[name].store(*transitions)
-        for row, arrived in out["episodes"]:
-            _, _, steps, _, ret, mean_arr = row
-            self.c.recent_return.append(ret)
-            self.c.recent_length.append(steps)
-            self.c.recent_arrived.append(arrived)
-            if np.isfinite(mean_arr):
-                self.c.recent_arrival.append(mean_arr)
-            # one numbering of the episodes over all workers
-            self._append_csv(
-                "episodes.csv", EPISODE_KEYS, [self.c.episodes, self.c.env_steps, *row[2:]]
-            )
-            self.c.episodes += 1
-            self.c.episode_rows += 1
+        for ep in out["episodes"]:
+            self.record_episode(ep, self.c.episodes)  # one numbering over all workers
         self.c.env_steps += out["env_steps"]
         self.collect_seconds += out["seconds"]
         # as many learning rounds as the single-process loop would do for this much data
@@ -167,7 +146,7 @@ class DistributedTrainer(Trainer):
     def _learn_due(self, at_most: int | None = None) -> None:
         n = self._rounds_due if at_most is None else min(at_most, self._rounds_due)
         for _ in range(n):
-            self._learn()
+            self.learn()
         self._rounds_due -= n
 
     def step(self) -> None:

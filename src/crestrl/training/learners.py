@@ -1,0 +1,119 @@
+"""The learners of a run: one DDPG per cell type, which of them learn, and their start.
+
+All cells of a type share its learner (actor, critic, replay memory). ``train.learn`` names
+the types that learn (all by default); the others are frozen: driven by their network when
+``train.init_from`` brought one, else by the agent-based rule. ``train.init_from`` copies the
+networks of a previous run, widening their first layer to observation features added since
+(:func:`widen_inputs`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from crestrl.agents.ddpg import DDPG
+from crestrl.config import Config, DDPGConfig, load_config
+from crestrl.envs import task
+from crestrl.envs.task import FeatureGroup
+from crestrl.errors import CrestrlError
+from crestrl.seeding import derived_seed
+from crestrl.training.actors import load_agents
+
+__all__ = ["agent_config", "init_from", "learning_types", "make_agents", "widen_inputs"]
+
+
+def agent_config(config: Config, group: str) -> DDPGConfig:
+    """The learner settings of a cell type: ``[leader_agent]`` or ``[follower_agent]``."""
+    return config.leader_agent if group == "leader" else config.follower_agent
+
+
+def make_agents(config: Config, groups: tuple[FeatureGroup, ...]) -> dict[str, DDPG]:
+    """A fresh learner for each cell type, seeded from the run's seed and the type's place."""
+    return {
+        g.name: DDPG(g.dim, agent_config(config, g.name), seed=derived_seed(config.seed, gi))
+        for gi, g in enumerate(groups)
+    }
+
+
+def learning_types(config: Config, groups: tuple[FeatureGroup, ...]) -> set[str]:
+    """The cell types that learn (``train.learn``, all when empty); refuses a list naming
+    none of this scenario's."""
+    learn = config.train.learn
+    present = [g.name for g in groups]
+    learning: set[str] = {n for n in present if not learn or n in learn}
+    if not learning:
+        raise CrestrlError(
+            f"train.learn = {list(learn)} names no cell type of this scenario (present: {present})"
+        )
+    return learning
+
+
+def init_from(agents: dict[str, DDPG], groups: tuple[FeatureGroup, ...], run: Path) -> set[str]:
+    """Copy the networks of a previous run into the learners of the same cell types; returns
+    the types that got one.
+
+    Observations may have gained features since (a 3.1 leader sees (x, y, Sdf1), a CoA
+    leader also C3a): the new input columns start at zero weight, so the transferred
+    network first acts exactly as before and learns to use the new cue.
+    """
+    src = load_agents(run)
+    src_cfg_path = run / "config.toml"
+    src_groups = (
+        {g.name: g for g in task.feature_groups(load_config(src_cfg_path))}
+        if src_cfg_path.exists()
+        else {}
+    )
+    done: set[str] = set()
+    for g in groups:
+        if g.name not in src:
+            continue
+        agent = agents[g.name]
+        state = src[g.name].state_dict(include_replay=False)
+        old = src_groups.get(g.name)
+        old_features = old.features if old is not None else g.features
+        nets = ("actor", "critic", "actor_target", "critic_target")
+        keep = {k: widen_inputs(state[k], old_features, g.features, agent.obs_dim) for k in nets}
+        agent_state = agent.state_dict(include_replay=True)
+        agent_state.update(keep)
+        agent.load_state_dict(agent_state)
+        done.add(g.name)
+    return done
+
+
+def _input_columns(features: tuple[str, ...]) -> list[str]:
+    return [f"{f}.{i}" for f in features for i in range(task.FEATURE_DIMS[f])]
+
+
+def widen_inputs(
+    net: dict[str, Any], old: tuple[str, ...], new: tuple[str, ...], obs_dim: int
+) -> dict[str, Any]:
+    """A network state dict whose first layer takes observation features ``new``.
+
+    Columns of features present in ``old`` are copied, columns of added features are zero;
+    inputs after the observation (the critic's action) keep their order. Dropping a feature
+    is refused: the old network's behaviour would change silently.
+    """
+    if tuple(old) == tuple(new):
+        return net
+    missing = [f for f in old if f not in new]
+    if missing:
+        raise CrestrlError(
+            f"train.init_from: the new observation {list(new)} lacks {missing} that the "
+            f"initialising networks were trained on ({list(old)})"
+        )
+    cols_old, cols_new = _input_columns(old), _input_columns(new)
+    if len(cols_new) != obs_dim:
+        raise CrestrlError(f"train.init_from: features {list(new)} do not give {obs_dim} inputs")
+    first = next(k for k in net if k.endswith(".weight"))  # layer order: "net.0.weight"
+    w_old = net[first]
+    extra = w_old.shape[1] - len(cols_old)  # critic: the action inputs after the observation
+    w_new = w_old.new_zeros((w_old.shape[0], len(cols_new) + extra))
+    for j, col in enumerate(cols_new):
+        if col in cols_old:
+            w_new[:, j] = w_old[:, cols_old.index(col)]
+    if extra:
+        w_new[:, len(cols_new) :] = w_old[:, len(cols_old) :]
+    out = dict(net)
+    out[first] = w_new
+    return out

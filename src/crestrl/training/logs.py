@@ -1,0 +1,118 @@
+"""A training run's logs: ``progress.csv``, ``episodes.csv`` and TensorBoard's ``tb/``.
+
+``progress.csv`` holds one row of scalars every ``train.log_every`` env steps (columns
+:data:`PROGRESS_KEYS`; TensorBoard gets the same keys, those with a ``/``), ``episodes.csv`` one
+row per finished training episode (:data:`EPISODE_KEYS`). Rows are appended as they come; a
+resume cuts both files back to the rows its checkpoint counted (:meth:`RunLog.truncate`), and
+TensorBoard drops the events written after it (``purge_step``).
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from crestrl.io import atomic
+from crestrl.io.paths import write_path
+
+__all__ = ["EPISODE_KEYS", "PROGRESS_KEYS", "RunLog", "truncate_csv"]
+
+PROGRESS_KEYS = (
+    "env_steps",
+    "episodes",
+    "updates",
+    "wall_seconds",
+    "charts/steps_per_second",
+    "charts/episodic_return",
+    "charts/episodic_length",
+    "charts/arrival_steps",
+    "charts/arrived_fraction",
+    "charts/noise_sigma",
+    "charts/learning_rate_scale",
+    "losses/critic",
+    "losses/actor",
+    "values/q_mean",
+    "values/target_mean",
+    "eval/direction_error_deg",
+    "eval/mean_arrival_steps",
+    "eval/baseline_mean_arrival_steps",
+    "eval/mannwhitney_p",
+    "eval/arrived_fraction",
+)
+EPISODE_KEYS = ("episode", "env_steps", "steps", "terminated", "return", "mean_arrival_step")
+
+
+class RunLog:
+    """The log files of one run directory (see the module docstring)."""
+
+    def __init__(self, run_dir: Path) -> None:
+        self.run_dir = run_dir
+        self._writer: Any = None
+
+    def episode(self, row: list[Any]) -> None:
+        """Append one row of :data:`EPISODE_KEYS` to ``episodes.csv``."""
+        self._append("episodes.csv", EPISODE_KEYS, row)
+
+    def progress(self, row: dict[str, float], env_steps: int) -> None:
+        """Append ``row`` to ``progress.csv`` (NaN for missing keys) and its ``/`` keys with a
+        finite value to TensorBoard at ``env_steps``."""
+        self._append(
+            "progress.csv", PROGRESS_KEYS, [row.get(k, float("nan")) for k in PROGRESS_KEYS]
+        )
+        writer = self._tensorboard(env_steps)
+        if writer is not None:
+            for k, v in row.items():
+                if "/" in k and np.isfinite(v):
+                    writer.add_scalar(k, v, env_steps)
+
+    def flush(self) -> None:
+        """Write out what TensorBoard holds back."""
+        if self._writer is not None:
+            self._writer.flush()
+
+    def truncate(self, progress_rows: int, episode_rows: int) -> None:
+        """Cut both CSV files back to their first rows (a resume: drop what a killed run wrote
+        after its checkpoint)."""
+        truncate_csv(write_path(self.run_dir, "progress.csv"), progress_rows)
+        truncate_csv(write_path(self.run_dir, "episodes.csv"), episode_rows)
+
+    def _tensorboard(self, env_steps: int) -> Any:
+        if self._writer is None:
+            try:
+                from torch.utils.tensorboard import SummaryWriter
+            except ImportError:  # tensorboard is an optional part of the train extra
+                return None
+            # purge_step drops events a killed run wrote after its last checkpoint
+            self._writer = SummaryWriter(
+                str(write_path(self.run_dir, "tb")), purge_step=env_steps or None
+            )
+        return self._writer
+
+    def _append(self, name: str, header: tuple[str, ...], row: list[Any]) -> None:
+        path = write_path(self.run_dir, name)
+        new = not path.exists()
+        with path.open("a", newline="") as fh:
+            w = csv.writer(fh)
+            if new:
+                w.writerow(header)
+            w.writerow(["" if isinstance(v, float) and np.isnan(v) else v for v in row])
+
+
+def truncate_csv(path: Path, rows: int) -> None:
+    """Keep the header and the first ``rows`` data rows (drop what a killed run wrote later).
+
+    Works on bytes, so the line endings stay as written (the csv module ends rows with CRLF)
+    and a row a kill cut short is dropped; a file left without its header is removed.
+    """
+    if not path.exists():
+        return
+    data = path.read_bytes()
+    lines = data.splitlines(keepends=True)
+    keep = [ln for ln in lines[: rows + 1] if ln.endswith(b"\n")]
+    if not keep:
+        path.unlink()
+    elif len(keep) < len(lines) or b"".join(keep) != data:
+        atomic.write_stream(path, lambda fh: fh.write(b"".join(keep)))
