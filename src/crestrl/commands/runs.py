@@ -317,15 +317,11 @@ def _train_command(
     existing: bool,
     shown_as: Path | None,
 ) -> int:
-    from crestrl.config import load_config
-    from crestrl.errors import CrestrlError
     from crestrl.experiments.evaluate import quick_evaluation
-    from crestrl.training.trainer import train_run
+    from crestrl.training.trainer import resume_config, train_run
 
     if resume:
-        if not (out / "config.toml").is_file():
-            raise CrestrlError(f"{out} is not a run directory (no config.toml); nothing to resume")
-        config = load_config(out / "config.toml")
+        config = resume_config(out)  # resolved once, here: train_run trains with this one
     elif not existing:
         assert config is not None
         if force:

@@ -364,7 +364,7 @@ def run_trial(trial: Trial, run_dir: str) -> dict[str, Any]:
     from crestrl.io.lock import locked
     from crestrl.io.rundir import staged_run_dir
     from crestrl.training.actors import load_agents
-    from crestrl.training.trainer import train_run
+    from crestrl.training.trainer import resume_config, train_run
 
     run = Path(run_dir)
     if trial_finished(run):
@@ -381,7 +381,9 @@ def run_trial(trial: Trial, run_dir: str) -> dict[str, Any]:
                     run, config, kind="train", sweep={"run": trial.name, "values": trial.values}
                 )
             evaluate = quick_evaluation(config) if config.train.eval_every else None
-            train_run(config, run, resume=resume, evaluate=evaluate)
+            # a killed run goes on with the config it was started with, as written
+            trained_with = resume_config(run) if resume else config
+            train_run(trained_with, run, resume=resume, evaluate=evaluate)
         trained = time.perf_counter()
         limit_threads(trial.cpus)  # training set the simulator's own thread count
         agents = load_agents(run)

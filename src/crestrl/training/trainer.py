@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from crestrl.config import Config, load_config
+from crestrl.errors import CrestrlError
 from crestrl.io import atomic
 from crestrl.io.paths import refuse_links, write_path
 from crestrl.training.checkpoint import Checkpoints
@@ -37,7 +38,7 @@ from crestrl.training.collector import Collector, Episode
 from crestrl.training.learners import agent_config
 from crestrl.training.logs import RunLog
 
-__all__ = ["Counters", "Trainer", "train_run"]
+__all__ = ["Counters", "Trainer", "resume_config", "train_run"]
 
 _COUNTERS = (
     "env_steps",
@@ -332,6 +333,13 @@ def _mean(values: deque[float]) -> float:
     return float(np.mean(values)) if values else float("nan")
 
 
+def resume_config(run_dir: Path) -> Config:
+    """The config a run directory goes on with: its resolved ``config.toml``."""
+    if not (run_dir / "config.toml").is_file():
+        raise CrestrlError(f"{run_dir} is not a run directory (no config.toml); nothing to resume")
+    return load_config(run_dir / "config.toml")
+
+
 def train_run(
     config: Config,
     run_dir: Path,
@@ -343,14 +351,15 @@ def train_run(
 ) -> Trainer:
     """Train into ``run_dir`` (created by the caller), or continue it with ``resume``.
 
-    ``evaluate``: the periodic evaluation every ``train.eval_every`` episodes (none without it;
+    With ``resume``, ``config`` is the run's own, resolved once by the caller
+    (:func:`resume_config`); a checkpoint written for another one is refused. ``evaluate``: the
+    periodic evaluation every ``train.eval_every`` episodes (none without it;
     :func:`crestrl.experiments.evaluate.quick_evaluation` is the one ``crestrl train`` uses).
     ``resumed``: called once a checkpoint has been restored, before training goes on.
     """
     if resume:
         # A run handed over may hold links (final/ -> elsewhere): refused before any write.
         refuse_links(run_dir, f"cannot resume {run_dir}")
-        config = load_config(run_dir / "config.toml")
     trainer = Trainer(config, run_dir, evaluate=evaluate)
     if resume:
         trainer.restore()
