@@ -56,8 +56,11 @@ __all__ = [
 
 CHECKPOINT_FORMAT = 1
 CHECKPOINT_KIND = "crestrl-checkpoint"
+#: The newest checkpoint of a run directory.
 CHECKPOINT_DIR = "checkpoint"
+#: The one before it, kept until the next one is complete.
 PREVIOUS_DIR = "checkpoint.prev"
+#: Where a checkpoint is written before it is moved into place (never read).
 STAGING_DIR = ".checkpoint.tmp"
 #: Settings a resume may change (the budget, the simulator's threads): left out of the hash.
 _RESUMABLE_KEYS = ("total_env_steps", "max_episodes", "max_minutes", "sim_threads")

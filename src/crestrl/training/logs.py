@@ -20,6 +20,7 @@ from crestrl.io.paths import write_path
 
 __all__ = ["EPISODE_KEYS", "PROGRESS_KEYS", "RunLog", "truncate_csv"]
 
+#: The columns of ``progress.csv``; TensorBoard gets those with a ``/``.
 PROGRESS_KEYS = (
     "env_steps",
     "episodes",
@@ -42,6 +43,7 @@ PROGRESS_KEYS = (
     "eval/mannwhitney_p",
     "eval/arrived_fraction",
 )
+#: The columns of ``episodes.csv``.
 EPISODE_KEYS = ("episode", "env_steps", "steps", "terminated", "return", "mean_arrival_step")
 
 
