@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
 
 from crestrl.errors import CrestrlError, OutputExistsError
 from crestrl.io import check_can_write, staged_run_dir
-from crestrl.io.rundir import MARKER
+from crestrl.io.rundir import MARKER, remove_output
 
 
 def _snapshot(root: Path) -> dict[str, bytes | None]:
@@ -138,3 +139,110 @@ def test_output_appearing_during_run_keeps_results(tmp_path: Path) -> None:
     assert (out / "metrics.json").read_text() == '{"old": true}\n'
     assert (stage / "result.txt").read_text() == "new"
     assert str(stage) in str(info.value)
+
+
+# ----------------------------------------------------------------------------- kill -9 half way
+
+# A child that marks a new directory as a run does (`crestrl train --out` before its
+# config.toml) and ends itself as kill -9 would, right after the first file of the directory
+# is opened: no finally, no clean-up.
+_MARK_AND_DIE = r"""
+import builtins, os, sys
+from pathlib import Path
+from crestrl.io.rundir import mark_output
+
+out = Path(sys.argv[1])
+
+def inside(path):
+    try:
+        return Path(os.path.abspath(os.fspath(path))).parent == out
+    except TypeError:  # a descriptor
+        return False
+
+def then_die(fn):
+    def wrapped(path, *args, **kwargs):
+        result = fn(path, *args, **kwargs)
+        if inside(path):
+            os._exit(137)
+        return result
+    return wrapped
+
+builtins.open, os.open = then_die(builtins.open), then_die(os.open)
+out.mkdir()
+mark_output(out)
+"""
+
+
+def test_force_replaces_a_directory_killed_while_being_marked(tmp_path: Path) -> None:
+    # The marker used to be written through a temporary (..crestrl.<hex>.tmp): killed between
+    # its creation and its rename, the directory held that hidden file alone, and
+    # `crestrl train --force` refused it as "not written by crestrl" (tools/kill_points.py).
+    import subprocess
+    import sys
+
+    out = tmp_path / "run"
+    res = subprocess.run(
+        [sys.executable, "-c", _MARK_AND_DIE, str(out)], capture_output=True, text=True
+    )
+    assert res.returncode == 137, res.stderr
+    assert [p.name for p in out.iterdir()], "killed before anything was written"
+    check_can_write(out, force=True)  # refused before the fix
+    remove_output(out)
+    assert list(tmp_path.iterdir()) == []
+
+
+class _Killed(BaseException):
+    """Stands for kill -9: nothing catches it."""
+
+
+class _Listing:
+    """An os.scandir result listing MARKER first, as a file system may."""
+
+    def __init__(self, entries: list[os.DirEntry[str]]) -> None:
+        self._it = iter(sorted(entries, key=lambda e: e.name != MARKER))
+
+    def __enter__(self) -> _Listing:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        pass
+
+    def __iter__(self) -> _Listing:
+        return self
+
+    def __next__(self) -> os.DirEntry[str]:
+        return next(self._it)
+
+    def close(self) -> None:
+        pass
+
+
+@pytest.mark.parametrize("kill_at", [1, 2, 3])
+def test_force_removal_killed_half_way_leaves_a_directory_force_replaces(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, kill_at: int
+) -> None:
+    # A run killed before its config.toml holds the marker and crestrl's hidden temporaries;
+    # the --force that starts it again deletes them. Killed after the marker went and before
+    # the rest, it left a directory the next --force refused: the marker now goes last.
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / MARKER).write_text("written by crestrl\n")
+    for name in (".config.toml.0123456789ab.tmp", ".run.json.ba9876543210.tmp", "tb"):
+        (out / name).mkdir() if name == "tb" else (out / name).write_text("half")
+    real_scandir, real_unlink = os.scandir, os.unlink
+    calls = {"n": 0}
+
+    def unlink(path: object, *args: object, **kwargs: object) -> None:
+        calls["n"] += 1
+        if calls["n"] == kill_at:
+            raise _Killed
+        real_unlink(path, *args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(os, "scandir", lambda p=".": _Listing(list(real_scandir(p))))
+    monkeypatch.setattr(os, "unlink", unlink)
+    with pytest.raises(_Killed):
+        remove_output(out)
+    monkeypatch.undo()
+    check_can_write(out, force=True)  # refused before the fix for kill_at 2 and 3
+    remove_output(out)
+    assert not out.exists()

@@ -28,8 +28,9 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from crestrl.errors import CrestrlError, OutputExistsError
-from crestrl.io.atomic import fsync_dir, write_text
+from crestrl.io.atomic import fsync_dir
 from crestrl.io.lock import hold_lock, locked, release_lock
+from crestrl.io.paths import write_path
 
 __all__ = [
     "MARKER",
@@ -45,6 +46,9 @@ __all__ = [
 ]
 
 StrPath = str | os.PathLike[str]
+
+# Never follow a link; O_NONBLOCK: opening a FIFO planted there does not hang.
+_NOFOLLOW = getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0) | os.O_NONBLOCK
 
 #: The marker file of a directory crestrl made; ``--force`` replaces only such directories.
 MARKER = ".crestrl"
@@ -63,8 +67,22 @@ RECORDS = {
 
 
 def mark_output(directory: StrPath) -> None:
-    """Write :data:`MARKER` into ``directory``: crestrl made it, ``--force`` may replace it."""
-    write_text(Path(directory) / MARKER, _MARKER_TEXT, inside=directory)
+    """Write :data:`MARKER` into ``directory``: crestrl made it, ``--force`` may replace it.
+
+    Made in place, not through an atomic write's hidden temporary: the marker is the first
+    file of a new run directory, and a kill between that temporary's creation and its rename
+    left a directory holding ``..crestrl.<hex>.tmp`` alone, which ``--force`` then refused as
+    not crestrl's. The marker's presence is the mark (its text is never read), so a kill at
+    any moment leaves the directory empty or marked.
+    """
+    path = write_path(directory, MARKER)  # never written through a link planted there
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | _NOFOLLOW, 0o666)
+    try:
+        os.write(fd, _MARKER_TEXT.encode())
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+    fsync_dir(Path(directory))
 
 
 def _is_record(path: Path, key: str) -> bool:
@@ -137,11 +155,23 @@ def check_replaceable(out: StrPath) -> None:
 
 
 def remove_output(out: StrPath) -> None:
-    """Delete ``out`` for ``--force``, once :func:`check_replaceable` allows it."""
+    """Delete ``out`` for ``--force``, once :func:`check_replaceable` allows it.
+
+    What makes ``out`` crestrl's (:data:`MARKER`, a record) is deleted last, so that a kill
+    half way leaves a directory the next ``--force`` still replaces.
+    """
     check_replaceable(out)
     path = Path(out)
-    if path.is_dir():
-        shutil.rmtree(path)
+    if not path.is_dir():
+        return
+    with os.scandir(path) as listing:
+        entries = sorted(listing, key=lambda e: e.name == MARKER or e.name in RECORDS)
+    for entry in entries:
+        if entry.is_dir(follow_symlinks=False):
+            shutil.rmtree(entry.path)
+        else:
+            os.unlink(entry.path)
+    os.rmdir(path)
 
 
 def _refusal(out: Path) -> str | None:
