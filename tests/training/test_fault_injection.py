@@ -39,3 +39,4 @@ def test_ten_kills_and_resumes_end_like_the_uninterrupted_twin(tmp_path):
         assert k <= 20, (
             f"only {kills} kills landed in {k} cycles (seed {seed}, scale {window.scale:.2f})"
         )
+    print(f"fault-injection seed {seed}: {kills} kills in {k} cycles, identical to the twin")
