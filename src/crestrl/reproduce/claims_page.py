@@ -264,8 +264,11 @@ def _influential(view: MapView, claim: str) -> str:
         cells = []
         for r in best:
             s1 = r["S1"]
-            half = r["S1_conf"] if r["S1_conf"] is not None else math.nan
-            cells.append(f"`{r['param']}` {s1:.2f} ({s1 - half:.2f} to {s1 + half:.2f})")
+            half = r["S1_conf"]
+            if half is None or not math.isfinite(half):  # the bootstrap found no spread
+                cells.append(f"`{r['param']}` {s1:.2f} (no interval: too little spread)")
+            else:
+                cells.append(f"`{r['param']}` {s1:.2f} ({s1 - half:.2f} to {s1 + half:.2f})")
         return f"{measure}, S1 (95 % interval): " + "; ".join(cells)
     design = "sobol" if view.spec.design == "saltelli" else "rbd_fast"
     if any(f"of {view.spec.total} points done" in n for n in notes):
@@ -491,11 +494,13 @@ def page_text(views: Sequence[MapView], folder: str, arrival: Path | None = None
                 f"{_influential(view, c)} | {fig} |"
             )
     for view in views:
-        notes = sorted({r["note"] for r in view.sens if r["note"]})
-        if notes:
-            lines += ["", f"Sensitivity of `{view.name}`: {notes[0]}."]
-            if len(notes) > 1:
-                lines += [f"(And {len(notes) - 1} other reasons, in its sensitivity.csv.)"]
+        by_note: dict[str, list[str]] = {}
+        for r in view.sens:
+            if r["note"] and r["measure"] not in by_note.setdefault(r["note"], []):
+                by_note[r["note"]].append(r["measure"])
+        for note, measures in sorted(by_note.items()):
+            names = ", ".join(f"`{m}`" for m in measures)
+            lines += ["", f"Sensitivity of `{view.name}`, no indices for {names}: {note}."]
     lines += [""]
     lines += _decision(views)
     lines += ["", "## Phase diagrams", ""]
