@@ -10,7 +10,7 @@ BIN    := $(VENV)/bin
 PIP    := $(BIN)/python -m pip
 export OMP_NUM_THREADS ?= 1
 
-.PHONY: demo test test-ray docs lint typecheck pytest bench bench-quick clean
+.PHONY: demo test test-ray docs docs-fast lint typecheck pytest bench bench-quick clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -64,6 +64,12 @@ test-ray: $(VENV)/.installed-ray
 docs: $(VENV)/.installed-docs
 	$(BIN)/sphinx-build -E -W --keep-going -n -q -b html docs docs/_build/html
 	@echo "docs: docs/_build/html/index.html"
+
+# The same build without running the tutorials (their pages show the code, no outputs): for
+# iterating on the other pages. `make docs` is the build that counts.
+docs-fast: $(VENV)/.installed-docs
+	CRESTRL_DOCS_TUTORIALS=0 $(BIN)/sphinx-build -E -W --keep-going -n -q -b html docs docs/_build/html
+	@echo "docs (tutorials not run): docs/_build/html/index.html"
 
 # Stable-Baselines3 (the optional 'bench' extra) is installed if it can be; without it the
 # training comparison is recorded as skipped.

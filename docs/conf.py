@@ -22,6 +22,10 @@ sys.path.insert(0, str(HERE / "_ext"))
 os.environ.setdefault("CRESTRL_TUTORIAL_FAST", "1")
 os.environ.setdefault("CRESTRL_TUTORIAL_OUT", os.path.join("..", "_build", "tutorial-runs"))
 os.environ.setdefault("MPLBACKEND", "Agg")
+# CRESTRL_DOCS_TUTORIALS=0 (`make docs-fast`) builds the site without running the tutorials:
+# their pages then show the code without outputs. For iterating on the other pages only; the
+# full build (`make docs`) always runs them.
+RUN_TUTORIALS = os.environ.get("CRESTRL_DOCS_TUTORIALS", "1") != "0"
 
 import crestrl  # noqa: E402  (after the environment above)
 
@@ -75,6 +79,7 @@ sphinx_gallery_conf = {
     "reset_modules": ("matplotlib",),
     "capture_repr": (),
     "min_reported_time": 1e9,
+    "plot_gallery": RUN_TUTORIALS,
 }
 
 html_theme = "alabaster"
