@@ -516,7 +516,10 @@ def docstring_args(obj: Any) -> dict[str, str]:
 
 
 def _docstring_markdown(obj: Any) -> str:
+    """A docstring as the Markdown of a generated page. A wrapped line that starts with ``>``
+    (``x\n> 0``) would open a block quote there, so its ``>`` is escaped."""
     doc = inspect.cleandoc(_own_doc(obj))
+    doc = re.sub(r"(?m)^(\s*)>", r"\1\\>", doc)
     first, _, rest = doc.partition("\n")
     return rst_roles_to_myst(f"{first}\n{rest}").strip()
 
@@ -703,6 +706,59 @@ def unkept_links(text: str, folder: Path) -> str:
     return re.sub(r"(?<!!)\[([^\]]+)\]\(([^)\s]+)\)", replace, text)
 
 
+# An inline literal glued to the text around it, as budget_study's ``m`` followed by "x" or
+# mapping's "..``high``": reST starts a literal only after a space or an opening mark and ends it
+# only before a space or a punctuation mark, so the page would show the backticks as typed.
+_LITERAL = re.compile(r"``[^`\s](?:[^`]*?[^`\s])?``")
+_MAY_PRECEDE = set(" \t-:/'\"<([{")
+_MAY_FOLLOW = set(" \t-.,:;!?\\/'\")]}>")
+
+
+def glued_literals(line: str) -> str:
+    """Inline literals glued to the text before or after them, set off by an escaped space
+    (which reST reads as nothing), so they are shown as literals and no backtick is left."""
+    out, last = [], 0
+    for m in _LITERAL.finditer(line):
+        a, b = m.span()
+        before = line[a - 1] if a else " "
+        after = line[b] if b < len(line) else " "
+        out.append(line[last:a])
+        out.append(("\\ " if before not in _MAY_PRECEDE else "") + m.group(0))
+        out.append("\\ " if after not in _MAY_FOLLOW else "")
+        last = b
+    out.append(line[last:])
+    return "".join(out)
+
+
+# A colon napoleon would split an attribute's first line on (outside ``literals`` and roles).
+_CODE_OR_ROLE = re.compile(
+    r"((?::(?:[a-zA-Z0-9]+[\-_+:.])*[a-zA-Z0-9]+:`.+?`)|(?:``.+?``)|(?::meta .+:.*)|(?:`.+?`))"
+)
+_SINGLE_COLON = re.compile(r"(?<!:):(?!:)")
+#: Stands for those colons while napoleon reads the docstring (a private-use character).
+PROSE_COLON = "\ue000"
+
+
+def keep_inline_prose(what: str, lines: list[str]) -> None:
+    """Hide from napoleon the colons of an attribute's or constant's first line, in place.
+
+    Napoleon reads the first line of such a docstring as ``type: description`` (Google style),
+    so ``#: The training runs behind it: "seed{i}"`` would show "Type: The training runs
+    behind it". crestrl never gives an attribute's type that way (the annotation gives it):
+    the colons become :data:`PROSE_COLON` until :func:`restore_colons`, after napoleon."""
+    if what not in ("attribute", "data", "property") or not lines:
+        return
+    parts = _CODE_OR_ROLE.split(lines[0])
+    lines[0] = "".join(
+        p if i % 2 else _SINGLE_COLON.sub(PROSE_COLON, p) for i, p in enumerate(parts)
+    )
+
+
+def restore_colons(lines: list[str]) -> None:
+    """The colons :func:`keep_inline_prose` hid, back in place."""
+    lines[:] = [line.replace(PROSE_COLON, ":") for line in lines]
+
+
 def _markdown_docstring(lines: list[str]) -> None:
     """Gymnasium-style docstrings (``## Heading``, pipe tables) as reST, in place."""
     out: list[str] = []
@@ -761,7 +817,14 @@ def setup(app: Any) -> dict[str, Any]:
         for what in missing_docstrings():
             logger.warning("missing docstring: %s", what, type="crestrl", subtype="docstring")
 
+    def before_napoleon(
+        app: Any, what: str, name: str, obj: Any, options: Any, lines: list[str]
+    ) -> None:
+        lines[:] = [glued_literals(line) for line in lines]
+        keep_inline_prose(what, lines)
+
     def on_docstring(app: Any, what: str, name: str, obj: Any, options: Any, lines: list[str]):
+        restore_colons(lines)
         lines[:] = [escape_bars(line) for line in lines]
         _markdown_docstring(lines)
         _config_fields(obj, lines)
@@ -822,6 +885,8 @@ def setup(app: Any) -> dict[str, Any]:
 
     app.connect("builder-inited", on_init)
     app.connect("source-read", on_source)
+    # napoleon (Google docstrings) listens at the default priority, 500
+    app.connect("autodoc-process-docstring", before_napoleon, priority=400)
     app.connect("autodoc-process-docstring", on_docstring)
     app.connect("missing-reference", on_missing)
     return {"parallel_read_safe": True, "parallel_write_safe": True}

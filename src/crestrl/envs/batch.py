@@ -83,7 +83,7 @@ class BatchEnv:
 
     Args:
         config: a :class:`~crestrl.config.Config`, a TOML path or a scenario name.
-        n_worlds: B.
+        n_worlds: the number of worlds stepped together, B.
         seed: root seed; None = ``config.seed``.
         overrides: ``section.key=value`` strings applied to ``config``.
         keep_finished: record every ended episode for :meth:`pop_finished` (switch off in

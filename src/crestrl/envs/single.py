@@ -60,8 +60,9 @@ class SingleLeaderEnv(gymnasium.Env[ObsType, ActType]):
     ## Rewards
 
     ``env.step_reward`` = -0.1 per step, ``env.arrival_reward`` = 0 on the step that reaches
-    the placode (paper section 2.3), so the return is -0.1 (steps - 1). With ``leaders.w_local
-    > 0`` the local C3a reward is mixed in as for every cell (:func:`crestrl.envs.task.rewards`).
+    the placode (paper section 2.3), so the return is -0.1 (steps - 1). With a positive
+    ``leaders.w_local`` the local C3a reward is mixed in as for every cell
+    (:func:`crestrl.envs.task.rewards`).
 
     ## Action repeat
 
