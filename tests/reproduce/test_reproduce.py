@@ -136,6 +136,10 @@ def test_reproduce_all_tiny_writes_report_figures_and_videos(tmp_path):
     # S3 is the agent-based model beside the learned agents, not a copy of S4
     s3 = (out / "videos" / "S3_leaders_followers.mp4").read_bytes()
     assert s3 != (out / "videos" / "S4_leaders_followers_mixed.mp4").read_bytes()
+    # each video's trajectory beside it, with its config, for `crestrl view`
+    for name in ("S1_leaders_cil", "S2_leaders_coa", "S3_leaders_followers_agent_based"):
+        assert f"{name}.npz" in videos and f"{name}.toml" in videos
+    assert sum(n.startswith(("S4", "S5", "S6", "S7")) and n.endswith(".npz") for n in videos) == 4
     for stage in STAGES:
         for prefix in ("seed0", "seed1"):
             assert (out / "runs" / prefix / stage / "config.toml").exists()
