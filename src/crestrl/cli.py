@@ -191,6 +191,7 @@ COMMANDS: dict[str, str] = {
     "map": "map",
     "demo": "demo",
     "render": "render",
+    "view": "view",
     "reproduce": "reproduce",
     "export-pretrained": "export_pretrained",
     "bench": "bench",

@@ -308,6 +308,7 @@ OPTION_BASES = {
     "sweep": ["sweep", "single_leader", "--grid", "leaders.w_local=0,1"],
     "demo": ["demo"],
     "render": ["render", "x.npz"],
+    "view": ["view", "RUN", "--out", "x.html"],
     "reproduce": ["reproduce", "fig5"],
     "export-pretrained": ["export-pretrained", "DIR"],
     "bench": ["bench"],

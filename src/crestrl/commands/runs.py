@@ -22,6 +22,7 @@ from crestrl.io.trajectory import Trajectory, save_npz, write_extxyz
 from crestrl.policies import make_policy
 
 __all__ = [
+    "load_trajectory_input",
     "render_command",
     "run_trajectory_files",
     "save_run_trajectory",
@@ -152,7 +153,9 @@ def run_trajectory_files(run: Path) -> dict[int, Path]:
     return dict(sorted(found.items()))
 
 
-def _load_trajectory_input(path: Path) -> Any:
+def load_trajectory_input(path: Path) -> Any:
+    """The trajectory in ``path``, or a one-line :class:`~crestrl.errors.CrestrlError` saying
+    why it cannot be read (not a zip archive, not a crestrl trajectory, broken)."""
     from crestrl.errors import CrestrlError
     from crestrl.io.trajectory import load_npz
 
@@ -236,7 +239,7 @@ def render_command(
             parent = item.parent
             config = _run_config(parent.parent) if parent.name == TRAJECTORY_DIR else None
             panels.append((item, item.stem, config))
-    trajs = [_load_trajectory_input(path) for path, _, _ in panels]
+    trajs = [load_trajectory_input(path) for path, _, _ in panels]
     for (path, _, config), traj in zip(panels, trajs, strict=True):
         # Checked here too, to name the input that lacks the field.
         if field == "c3a" and traj.c3a is None:
