@@ -82,10 +82,28 @@ sphinx_gallery_conf = {
     "plot_gallery": RUN_TUTORIALS,
 }
 
-html_theme = "alabaster"
+# PyData Sphinx Theme: the theme of NumPy, SciPy, matplotlib and pandas, so the reader knows
+# it; a wide article column with the page's contents beside it, every table wrapped in its own
+# horizontally scrolling box (pst-scrollable-table-container), light and dark modes, and no
+# fonts or scripts fetched from the network. _static/crestrl.css widens the page for the wide
+# tables and figures and wraps long code lines instead of hiding their ends.
+html_theme = "pydata_sphinx_theme"
 html_title = f"crestrl {release}"
-html_static_path: list[str] = []
+html_static_path = ["_static"]
+html_css_files = ["crestrl.css"]
+html_favicon = "_static/favicon.svg"  # a placode, a leader and a follower
+html_context = {"default_mode": "light"}
 html_theme_options = {
-    "description": "Neural crest cell migration: particle dynamics and deep RL",
-    "fixed_sidebar": True,
+    "logo": {"text": f"crestrl {release}"},
+    "navbar_align": "left",
+    "header_links_before_dropdown": 6,
+    "show_toc_level": 2,
+    "navigation_depth": 3,
+    "show_nav_level": 1,
+    "secondary_sidebar_items": ["page-toc"],
+    "footer_start": ["copyright"],
+    "footer_end": ["sphinx-version"],
+    "search_bar_text": "Search crestrl ...",
 }
+# Pages without a section of their own get no (empty) navigation column.
+html_sidebars: dict[str, list[str]] = {"index": [], "getting-started": []}
