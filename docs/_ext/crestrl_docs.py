@@ -651,9 +651,91 @@ def api_pages(out: Path) -> list[Path]:
                 options = "   :no-value:\n"  # an install path: the builder's, not the reader's
             lines.append(f".. auto{e.kind}:: {e.target}\n{options}")
         lines += ["```", ""]
+        lines += documented_elsewhere(module, items)
+        lines += submodule_table(module)
         _write(out / f"{module}.md", "\n".join(lines), written)
     _write(out / "index.md", "\n".join(index), written)
     return written
+
+
+def _summary(obj: Any, module: str = "", name: str = "") -> str:
+    """The first sentence of an object's docstring (of a constant's ``#:`` comment), as the
+    Markdown of one table cell."""
+    if _is_code(obj) or inspect.ismodule(obj):
+        text = _own_doc(obj)
+    else:
+        text = _constant_comment(module, name)
+    para = " ".join(inspect.cleandoc(text).split("\n\n")[0].split())
+    m = re.match(r"(.+?[.!?])(\s+[A-Z(`]|$)", para)  # not at "e.g. each"
+    first = m.group(1) if m else para
+    return md_escape(rst_roles_to_myst(first.replace("``", "`")))
+
+
+def _constant_comment(module: str, name: str) -> str:
+    """The ``#:`` comment above a module-level constant (empty when it has none)."""
+    try:
+        source = inspect.getsource(importlib.import_module(module))
+    except (OSError, TypeError):
+        return ""
+    lines = source.splitlines()
+    for node in ast.parse(source).body:
+        targets = node.targets if isinstance(node, ast.Assign) else []
+        if isinstance(node, ast.AnnAssign):
+            targets = [node.target]
+        if any(isinstance(t, ast.Name) and t.id == name for t in targets):
+            comment = []
+            i = node.lineno - 2
+            while i >= 0 and lines[i].strip().startswith("#:"):
+                comment.insert(0, lines[i].strip()[2:].strip())
+                i -= 1
+            return " ".join(comment)
+    return ""
+
+
+def documented_elsewhere(module: str, items: list[Entry]) -> list[str]:
+    """The Markdown section of a module page that names, with a link and a summary, the public
+    names of the module documented on another page (the one of the module users import them
+    from), so that no module page leaves its names unaccounted for."""
+    here = {e.name for e in items}
+    mod = importlib.import_module(module)
+    rows = []
+    for name in public_names(module):
+        if name in here or f"{module}.{name}" in public_modules():
+            continue
+        obj = getattr(mod, name, None)
+        target = canonical_target(f"{module}.{name}")
+        if target is None or target == f"{module}.{name}":
+            continue
+        role = "class" if inspect.isclass(obj) else "func" if _is_code(obj) else "data"
+        where = target.rpartition(".")[0]
+        origin = data_origin(module, name) if role == "data" else (module, name)
+        rows.append(
+            f"| {{py:{role}}}`{name} <{target}>` | {{py:mod}}`{where}` | {_summary(obj, *origin)} |"
+        )
+    if not rows:
+        return []
+    return [
+        "## Documented on another page\n",
+        f"These public names of `{module}` are documented once, on the page of the module "
+        "you import them from:\n",
+        "| name | documented in | summary |",
+        "|---|---|---|",
+        *rows,
+        "",
+    ]
+
+
+def submodule_table(module: str) -> list[str]:
+    """The Markdown table of a package page listing its public submodules with a summary."""
+    children = [
+        m
+        for m in public_modules()
+        if m.startswith(module + ".") and "." not in m[len(module) + 1 :]
+    ]
+    if not children:
+        return []
+    rows = [f"| {{py:mod}}`{m}` | {_summary(importlib.import_module(m))} |" for m in children]
+    return ["## Modules\n", "| module | summary |", "|---|---|", *rows, ""]
 
 
 def _named(target: str) -> Any:

@@ -5,6 +5,7 @@ public module, and a docstring on every public name (the docs build fails withou
 from __future__ import annotations
 
 import dataclasses
+import re
 import importlib.util
 import inspect
 import sys
@@ -107,3 +108,20 @@ def test_one_api_page_per_public_module(docgen, pages):
 
 def test_every_public_name_has_a_docstring(docgen):
     assert docgen.missing_docstrings() == []
+
+
+def test_every_module_page_accounts_for_its_public_names(docgen, pages):
+    """A name of a module's ``__all__`` is documented on its page or named there, with a link
+    to the page that documents it (the module users import it from); no page is a bare
+    summary, and a package's page lists its modules."""
+    for module in docgen.public_modules():
+        text = (pages / "api" / f"{module}.md").read_text()
+        for name in docgen.public_names(module):
+            if f"{module}.{name}" in docgen.public_modules():
+                assert f"{{py:mod}}`{module}.{name}`" in text, (module, name)
+                continue
+            documented = f":: {module}.{name}\n" in text
+            pointed = re.search(rf"\| \{{py:\w+\}}`{re.escape(name)} <crestrl\.[\w.]+>` \|", text)
+            assert documented or pointed, (module, name)
+    world = (pages / "api" / "crestrl.world.world.md").read_text()
+    assert "{py:class}`World <crestrl.world.World>` | {py:mod}`crestrl.world`" in world

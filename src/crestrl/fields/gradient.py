@@ -141,7 +141,8 @@ def gradient_at_each_reference(
     spacing: float = 0.1,
     boundary: str = "zero_flux",
 ) -> F64:
-    """Gradient of field ``f`` at point ``f``, e.g. each cell in its own C3a field.
+    """Gradient of each field ``fields[i]`` at its own point ``points[i]``: each cell in its
+    own C3a field, for example.
 
     Args:
         fields: ``(F, n, n)`` fields.
