@@ -71,7 +71,7 @@ sphinx_gallery_conf = {
     # 'clients' extra (its test runs it where the extra is installed).
     "filename_pattern": r"/tutorial_",
     "ignore_pattern": r"__init__\.py",
-    "within_subsection_order": "FileNameSortKey",
+    "within_subsection_order": "crestrl_docs.tutorial_order",  # by topic, not file name
     "abort_on_example_error": True,
     "download_all_examples": False,
     "write_computation_times": False,

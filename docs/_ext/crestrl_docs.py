@@ -744,6 +744,26 @@ def _named(target: str) -> Any:
     return getattr(importlib.import_module(module), name)
 
 
+#: The tutorials in the order of their topics (sphinx-gallery's ``within_subsection_order``):
+#: the model (run it, your own scenario, the collective cases), then learning (train,
+#: compare, your own learner). A tutorial not listed comes last, by file name.
+TUTORIAL_ORDER = (
+    "tutorial_01_simulate.py",
+    "tutorial_05_scenario.py",
+    "tutorial_03_collective.py",
+    "tutorial_02_train.py",
+    "tutorial_04_compare.py",
+    "clients_sb3_torchrl.py",
+)
+
+
+def tutorial_order(filename: str) -> tuple[int, str]:
+    """The sort key of a tutorial file: its place in :data:`TUTORIAL_ORDER`."""
+    name = Path(filename).name
+    rank = TUTORIAL_ORDER.index(name) if name in TUTORIAL_ORDER else len(TUTORIAL_ORDER)
+    return rank, name
+
+
 def generate(out: Path) -> list[Path]:
     """Write every generated page under ``out``; remove stale ones; return the pages."""
     written = [

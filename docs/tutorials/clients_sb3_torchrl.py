@@ -79,9 +79,9 @@ print("arrival steps (-1: did not arrive):", steps)
 # Every NC cell of a multi-cell scenario is an agent (``leader_0..``, ``follower_0..``).
 # Actions for agents that have arrived are ignored, so TorchRL's wrapper with a mask runs
 # whole episodes; here every leader gets the same action, just to show the shapes.
-from torchrl.envs.libs.pettingzoo import PettingZooWrapper  # noqa: E402
+from torchrl.envs.libs.pettingzoo import PettingZooWrapper
 
-from crestrl.envs import parallel_env  # noqa: E402
+from crestrl.envs import parallel_env
 
 penv = PettingZooWrapper(
     env=parallel_env("leaders_cil", max_steps=50), use_mask=True, done_on_any=False

@@ -2,7 +2,7 @@
 Simulate the agent-based model and open a trajectory
 ====================================================
 
-The agent-based model is the paper's "theoretical solution": every neural crest cell points
+The :term:`agent-based model` is the paper's "theoretical solution": every neural crest cell points
 its self-driven force along the chemical gradient it senses. This tutorial runs it on
 ``single_leader`` (paper 3.1) and on ten leaders with co-attraction (``leaders_coa``, paper
 3.2), reads what ``crestrl simulate`` wrote, and opens a saved trajectory with ASE and OVITO.
@@ -68,8 +68,8 @@ print(sorted(p.name for p in (coa / "trajectories").iterdir()))
 # :func:`crestrl.io.trajectory.load_npz` gives a :class:`~crestrl.io.trajectory.Trajectory`:
 # ``positions`` (T, N, 2) of every particle, NC cells first and the placodes last, ``kinds``
 # and per-frame ``states`` (moving, arrived, removed), and the fields it kept.
-from crestrl.io.trajectory import load_npz  # noqa: E402
-from crestrl.kinds import LEADER, PLACODE  # noqa: E402
+from crestrl.io.trajectory import load_npz
+from crestrl.kinds import LEADER, PLACODE
 
 traj = load_npz(coa / "trajectories" / "episode_0000.npz")
 print(
@@ -100,7 +100,7 @@ plt.show()
 # velocities, radius, kind, id and state per particle, placodes included. Leaders are written
 # as carbon, followers as nitrogen and placodes as oxygen (the symbols carry no chemistry;
 # readers need element names). ASE reads every frame:
-import ase.io  # noqa: E402
+import ase.io
 
 frames = ase.io.read(coa / "trajectories" / "episode_0000.extxyz", index=":")
 first = frames[0]
@@ -110,7 +110,7 @@ print(len(frames), "frames;", first.get_chemical_formula(), "; columns:", sorted
 # In OVITO's desktop application, *File > Load File* on the ``.extxyz`` shows the particles with
 # their radius; colour them by ``kind`` or ``state`` with *Color coding*. The same from OVITO's
 # Python module (``pip install ovito``), if it is installed:
-import importlib.util  # noqa: E402
+import importlib.util
 
 if importlib.util.find_spec("ovito") is not None:
     from ovito.io import import_file

@@ -2,9 +2,10 @@
 The collective cases and what the report's claims mean
 ======================================================
 
-Paper 3.2 compares ten leaders with contact inhibition of locomotion only (CIL, scenario
-``leaders_cil``) and with C3a co-attraction as well (CoA, ``leaders_coa``); paper 3.3 adds
-followers that sense only C3a (``leaders_followers``). ``crestrl reproduce`` turns every claim of
+Paper 3.2 compares ten leaders with contact inhibition of locomotion only
+(:term:`CIL`, scenario ``leaders_cil``) and with :term:`C3a` co-attraction as well
+(:term:`CoA`, ``leaders_coa``); paper 3.3 adds :term:`followers <follower>` that sense only
+C3a (``leaders_followers``). ``crestrl reproduce`` turns every claim of
 the paper into a test on per-episode rows and reports whether it holds
 (:doc:`/results/report`). This tutorial computes the 3.2 claims for the agent-based model from
 a handful of paired episodes, with the same functions the report uses
@@ -12,8 +13,9 @@ a handful of paired episodes, with the same functions the report uses
 """
 
 # %%
-# Paired episodes: episode k of a seed starts from the same configuration in every scenario
-# that has the same cells, so CIL and CoA are compared start by start.
+# :term:`Paired episodes <paired episodes>`: episode k of a seed starts from the same
+# configuration in every scenario that has the same cells, so CIL and CoA are compared start by
+# start.
 import os
 
 import matplotlib.pyplot as plt
@@ -29,7 +31,8 @@ MAX_STEPS = 1500  # the report's cap for 3.2
 rows = {}
 for case in ("leaders_cil", "leaders_coa"):
     cfg = load_config(case, [f"episode.max_steps={MAX_STEPS}"])
-    res = cases.run_episodes(cfg, cases.rule_factory, EPISODES, seed=2024, desc=case)
+    spec = cases.CaseSpec(cases.rule_factory, EPISODES, seed=2024)
+    res = cases.run_cases(cfg, [spec], case, progress=False)[0]
     rows[case] = cases.episode_rows(res, cfg, case=case)
 print(sorted(rows["leaders_coa"][0]))
 

@@ -70,9 +70,9 @@ plt.show()
 # %%
 # The same from Python: :func:`crestrl.config.load_config` takes the overrides as a list, and
 # :func:`crestrl.experiments.simulate` runs them without writing anything.
-from crestrl.config import load_config  # noqa: E402
-from crestrl.experiments import simulate  # noqa: E402
-from crestrl.policies import GradientPolicy  # noqa: E402
+from crestrl.config import load_config
+from crestrl.experiments import simulate
+from crestrl.policies import GradientPolicy
 
 cfg = load_config("single_leader", ["physics.force_gain=0.8"])
 res = simulate(cfg, lambda world: GradientPolicy(world.w_local), episodes=EPISODES, seed=7)
@@ -85,9 +85,9 @@ print(res.summary()["mean_arrival_steps"], "steps, as the run above:", means[0.8
 # the mean and spread over seeds, ``sweep.png`` each metric against each swept key. Rerunning
 # the same command finishes only the runs that are missing. ``--executor ray`` runs the same
 # trials on Ray (docs: Beyond one machine).
-import csv  # noqa: E402
-import subprocess  # noqa: E402
-import sys  # noqa: E402
+import csv
+import subprocess
+import sys
 
 SWEEP = OUT / "sweep"
 budget = (

@@ -58,10 +58,10 @@ max_steps = 3000
 # %%
 # Check it: ``crestrl scenarios --show FILE`` prints the resolved config, every default filled
 # in, exactly what a run records as its ``config.toml``.
-import contextlib  # noqa: E402
-import io  # noqa: E402
+import contextlib
+import io
 
-from crestrl.config import load_config  # noqa: E402
+from crestrl.config import load_config
 
 cfg = load_config(toml)
 print(
@@ -88,7 +88,7 @@ assert code == 2 and not (OUT / "bad").exists()
 
 # %%
 # Run it and draw the paths over the Sdf1 field the two placodes hold.
-from crestrl.io.trajectory import load_npz  # noqa: E402
+from crestrl.io.trajectory import load_npz
 
 run = OUT / "run"
 episodes = 10 if FAST else 200
@@ -113,7 +113,7 @@ plt.show()
 # ``crestrl train FILE``, ``gymnasium.make("crestrl/SingleLeader-v0", config=FILE)`` (one
 # cell) or ``crestrl.envs.parallel_env(FILE)``. To start from a bundled scenario instead,
 # ``crestrl scenarios --show leaders_coa > mine.toml`` writes it out in full.
-from crestrl.envs import parallel_env  # noqa: E402
+from crestrl.envs import parallel_env
 
 env = parallel_env(toml)
 obs, infos = env.reset(seed=0)

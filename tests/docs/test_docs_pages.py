@@ -125,3 +125,11 @@ def test_every_module_page_accounts_for_its_public_names(docgen, pages):
             assert documented or pointed, (module, name)
     world = (pages / "api" / "crestrl.world.world.md").read_text()
     assert "{py:class}`World <crestrl.world.World>` | {py:mod}`crestrl.world`" in world
+
+
+def test_the_tutorials_are_ordered_by_topic(docgen):
+    """Every tutorial has its place in the gallery's order (a new one would land last)."""
+    scripts = {p.name for p in (EXT.parents[1] / "tutorials").glob("*.py")}
+    assert scripts == set(docgen.TUTORIAL_ORDER)
+    ranked = sorted(scripts, key=docgen.tutorial_order)
+    assert ranked[0] == "tutorial_01_simulate.py" and ranked[-1] == "clients_sb3_torchrl.py"

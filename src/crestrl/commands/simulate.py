@@ -125,8 +125,10 @@ def run(args: argparse.Namespace) -> int:
     )
     mean = summary["mean_arrival_steps"]
     mean_text = f"{mean:.2f}" if isinstance(mean, float) else "n/a"
+    n = summary["episodes"]
+    episodes = f"{n} episode{'' if n == 1 else 's'}"
     print(
-        f"{summary['episodes']} episodes of {config.scenario.name} ({args.policy}): mean arrival "
-        f"{mean_text} steps, arrived fraction {summary['arrived_fraction']:.3f} -> {args.out}"
+        f"{episodes} of {config.scenario.name} ({args.policy}): mean arrival {mean_text} "
+        f"steps, arrived fraction {summary['arrived_fraction']:.3f} -> {args.out}"
     )
     return 0
