@@ -260,13 +260,28 @@
       item.appendChild(document.createTextNode(names[kind]));
       legend.appendChild(item);
     }
-    const arrivedItem = document.createElement("span");
-    arrivedItem.innerHTML = '<span class="dot"></span>';
-    arrivedItem.firstChild.style.background = pale[0];
-    arrivedItem.firstChild.style.borderColor = "#ffffff";
-    arrivedItem.firstChild.style.boxShadow = "0 0 0 1px #999";
-    arrivedItem.appendChild(document.createTextNode("arrived (pale, white outline)"));
-    legend.appendChild(arrivedItem);
+    // what arrival looks like in this run: cells that stay (pale) or that leave the box
+    let stays = false;
+    let leaves = false;
+    for (let p = 0; p < states.length; p++) {
+      if (data.kinds[p % N] === data.placode) continue;
+      if (states[p] === data.removed) leaves = true;
+      else if (states[p] !== data.moving) stays = true;
+    }
+    if (stays) {
+      const arrivedItem = document.createElement("span");
+      arrivedItem.innerHTML = '<span class="dot"></span>';
+      arrivedItem.firstChild.style.background = pale[[...kindsPresent][0]];
+      arrivedItem.firstChild.style.borderColor = "#ffffff";
+      arrivedItem.firstChild.style.boxShadow = "0 0 0 1px #999";
+      arrivedItem.appendChild(document.createTextNode("arrived (pale, white outline)"));
+      legend.appendChild(arrivedItem);
+    }
+    if (leaves) {
+      const removedItem = document.createElement("span");
+      removedItem.textContent = "arrived cells leave the box (not drawn)";
+      legend.appendChild(removedItem);
+    }
     document.getElementById("about").textContent =
       "Box " + box + " \u00d7 " + box + ", dt = " + data.dt + ". " +
       (data.stride > 1 ? "Every " + data.stride + "th frame of the file's " +
