@@ -4,13 +4,15 @@
 #   make test   -- creates .venv, installs the dev extras, runs lint, type checks and tests
 #   make docs   -- creates .venv, installs the docs extra, builds the site into docs/_build/html
 #                  (warnings are errors; the tutorials run with small budgets while it builds)
+#   make docs-check -- builds the site, then opens it and `crestrl view` pages in headless
+#                  Chromium (Debian's chromium and chromium-driver, apt-get installed if missing)
 PYTHON ?= python3.11
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 PIP    := $(BIN)/python -m pip
 export OMP_NUM_THREADS ?= 1
 
-.PHONY: demo test test-ray docs docs-fast lint typecheck pytest bench bench-quick clean
+.PHONY: demo test test-ray docs docs-fast docs-check chromium lint typecheck pytest bench bench-quick clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -70,6 +72,38 @@ docs: $(VENV)/.installed-docs
 docs-fast: $(VENV)/.installed-docs
 	CRESTRL_DOCS_TUTORIALS=0 $(BIN)/sphinx-build -E -W --keep-going -n -q -b html docs docs/_build/html
 	@echo "docs (tutorials not run): docs/_build/html/index.html"
+
+# The browser checks (tests marked 'browser' and tests/docs/test_built_html.py): `crestrl view`
+# pages play without a script error and draw the trajectory file's positions (to 1e-6), on a
+# simulate run and on reproduce's videos; the built report and Getting started have no script
+# error and no table or code block wider than their column; the built HTML holds no raw
+# backticks and no prose shown as a type. The browser is the system's: Debian's chromium and
+# chromium-driver, installed with apt-get when missing (root, or sudo); nothing downloads a
+# browser. DOCS_CHECK_BUILD is the build it checks: docs (default, the full build), docs-fast
+# (tutorials not run), or empty to check the site already in docs/_build/html. Under
+# docs-check a missing browser or site fails the checks (CRESTRL_DOCS_CHECK=1) instead of
+# skipping them.
+DOCS_CHECK_BUILD ?= docs
+CHROMIUM_PACKAGES := chromium chromium-driver
+
+$(VENV)/.installed-browser: $(BIN)/python pyproject.toml constraints.txt
+	$(PIP) install -q -c constraints.txt -e '.[dev,docs,browser]'
+	touch $(VENV)/.installed $(VENV)/.installed-train $(VENV)/.installed-dev $(VENV)/.installed-docs $@
+
+chromium:
+	@if command -v chromium >/dev/null 2>&1 && command -v chromedriver >/dev/null 2>&1; then \
+	  :; \
+	elif command -v apt-get >/dev/null 2>&1; then \
+	  echo "docs-check: installing Debian's $(CHROMIUM_PACKAGES)"; \
+	  SUDO=$$([ "$$(id -u)" = 0 ] || echo sudo); \
+	  $$SUDO apt-get update -q && $$SUDO apt-get install -y -q --no-install-recommends $(CHROMIUM_PACKAGES); \
+	else \
+	  echo "docs-check needs chromium and chromedriver (Debian: apt-get install $(CHROMIUM_PACKAGES))"; \
+	  exit 1; \
+	fi
+
+docs-check: $(VENV)/.installed-browser chromium $(DOCS_CHECK_BUILD)
+	CRESTRL_DOCS_CHECK=1 $(BIN)/pytest -q -p no:cacheprovider tests/browser tests/docs/test_built_html.py
 
 # Stable-Baselines3 (the optional 'bench' extra) is installed if it can be; without it the
 # training comparison is recorded as skipped.

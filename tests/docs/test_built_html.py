@@ -17,10 +17,17 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 SITE = Path(os.environ.get("CRESTRL_DOCS_HTML", ROOT / "docs" / "_build" / "html"))
 
-pytestmark = pytest.mark.skipif(
-    not (SITE / "index.html").is_file(),
-    reason=f"no built site in {SITE} (make docs or make docs-fast; or set CRESTRL_DOCS_HTML)",
-)
+_NO_SITE = f"no built site in {SITE} (make docs or make docs-fast; or set CRESTRL_DOCS_HTML)"
+
+
+@pytest.fixture(autouse=True)
+def _site() -> None:
+    """Skip without a built site; under ``make docs-check`` (CRESTRL_DOCS_CHECK=1) fail."""
+    if not (SITE / "index.html").is_file():
+        if os.environ.get("CRESTRL_DOCS_CHECK") == "1":
+            pytest.fail(f"make docs-check: {_NO_SITE}")
+        pytest.skip(_NO_SITE)
+
 
 #: Elements whose text is shown as typed: a backtick there is the reader's to see.
 _VERBATIM = {"pre", "script", "style", "textarea"}

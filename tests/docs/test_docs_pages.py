@@ -5,9 +5,9 @@ public module, and a docstring on every public name (the docs build fails withou
 from __future__ import annotations
 
 import dataclasses
-import re
 import importlib.util
 import inspect
+import re
 import sys
 from pathlib import Path
 
