@@ -75,6 +75,13 @@ def test_view_of_a_simulate_run_holds_its_trajectory(sim: Path, tmp_path: Path, 
     assert data["scenario"]["name"] == "leaders_followers"
 
 
+def test_the_clusters_are_the_reports():
+    from crestrl.drawing.viewer import CONTACT_FACTOR
+    from crestrl.reproduce.cases import CONTACT_FACTOR as REPORT
+
+    assert CONTACT_FACTOR == REPORT
+
+
 def test_view_episode_and_stride(sim: Path, tmp_path: Path) -> None:
     out = tmp_path / "ep1.html"
     assert main(["view", str(sim / "trajectories"), "--episode", "1", "--stride", "7",

@@ -73,6 +73,7 @@ if TYPE_CHECKING:
     from crestrl.config import Config
 
 __all__ = [
+    "CONTACT_FACTOR",
     "GENERATOR",
     "MAX_PAGE_BYTES",
     "Measure",
@@ -90,6 +91,12 @@ StrPath = str | os.PathLike[str]
 MAX_PAGE_BYTES = 256 * 2**20
 
 _FORMAT, _VERSION = "crestrl.viewer", 1
+
+#: Cells count as touching for the page's clusters when their centres are closer than this many
+#: mean diameters, as in the report (``crestrl.reproduce.cases.CONTACT_FACTOR``, docs/model.md
+#: 2.13): the contact force ends at exactly one diameter, and cells pressed together sit at
+#: 0.48-0.52, so a factor of 1 would split a group of touching cells into many "clusters".
+CONTACT_FACTOR = 1.1
 
 #: The tag in the head of every page (``crestrl view --force`` replaces only such a page).
 GENERATOR = '<meta name="generator" content="crestrl view">'
@@ -160,8 +167,11 @@ def frame_measures(
         Measure(
             "clusters",
             "clusters",
-            "groups of touching NC cells (a lone cell is a cluster of one)",
-            cluster_count(pos, states, kinds, traj.diameters).astype(np.float64),
+            f"groups of touching NC cells (centres closer than {CONTACT_FACTOR} mean "
+            "diameters; a lone cell is a cluster of one)",
+            cluster_count(pos, states, kinds, traj.diameters, contact_factor=CONTACT_FACTOR).astype(
+                np.float64
+            ),
             0,
         ),
         Measure(

@@ -186,9 +186,14 @@
       let text = data.fields.notes[field] + "; colour: " + f.scale + " (viridis).";
       if (field === "c3a") {
         const k = f.frame[frame];
-        text += k < 0 ? " No C3a frame stored yet at this step."
-          : " Shown: the frame stored at step " + f.stored_steps[k] + " (range " +
-            f.min[k].toPrecision(3) + " to " + f.max[k].toPrecision(3) + ").";
+        if (k < 0) text += " No C3a frame stored yet at this step.";
+        else {
+          // enough digits to tell the ends apart: C3a fills the box toward a uniform 1
+          let d = 3;
+          while (d < 8 && f.min[k].toPrecision(d) === f.max[k].toPrecision(d)) d++;
+          text += " Shown: the frame stored at step " + f.stored_steps[k] + " (range " +
+            f.min[k].toPrecision(d) + " to " + f.max[k].toPrecision(d) + ").";
+        }
       }
       note.textContent = text;
     }
