@@ -7,7 +7,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from crestrl.cli import MAX_STRIDE, _episode_index, _int_in, _shared
+from crestrl.cli import MAX_STRIDE, episode_index_type, int_in, shared_options
 from crestrl.errors import CrestrlError, OutputExistsError
 
 __all__ = ["add_parser", "find_trajectory", "run"]
@@ -21,7 +21,7 @@ def add_parser(sub: Any) -> None:
     """Add ``view`` to the subparsers ``sub``."""
     v = sub.add_parser(
         "view",
-        parents=[_shared(force="replace FILE if it exists (a file only)", quiet=None)],
+        parents=[shared_options(force="replace FILE if it exists (a file only)", quiet=None)],
         help="write one HTML page that plays a saved trajectory in a browser (no server)",
         description="Write FILE.html, one self-contained page (no server, no network: the data "
         "is inside it) that plays a saved trajectory: cells coloured by kind and arrival, "
@@ -36,7 +36,7 @@ def add_parser(sub: Any) -> None:
     v.add_argument("--out", type=Path, required=True, help="the page to write: FILE.html")
     v.add_argument(
         "--episode",
-        type=_episode_index,
+        type=episode_index_type,
         default=None,
         metavar="K",
         help="the saved episode of a simulate run (default: the first saved)",
@@ -50,7 +50,7 @@ def add_parser(sub: Any) -> None:
     )
     v.add_argument(
         "--stride",
-        type=_int_in(1, MAX_STRIDE),
+        type=int_in(1, MAX_STRIDE),
         default=1,
         metavar="K",
         help="show every K-th frame and the last (default 1: every frame); for long "
