@@ -153,7 +153,7 @@ def shared_options(
     force: str,
     quiet: str | None = "no progress bar",
     seed: tuple[int | None, str] | None = None,
-) -> _Parser:
+) -> argparse.ArgumentParser:
     """A parent parser with the options most commands share: ``--force`` (with what it
     replaces), ``--quiet`` unless None, and ``--seed`` as ``(default, help)`` when given."""
     p = _Parser(add_help=False)
