@@ -37,7 +37,10 @@ _VOID = {"area", "base", "br", "col", "embed", "hr", "img", "input", "link", "me
 
 
 class _Text(HTMLParser):
-    """The text of a page in three parts: verbatim blocks (ignored), inline code and prose."""
+    """The text of a page in three parts: verbatim blocks (ignored), inline code and prose.
+
+    A signature (``<dt class="sig ...">``) counts as verbatim: it shows a constant's value as
+    written, backticks inside a string included."""
 
     def __init__(self) -> None:
         super().__init__(convert_charrefs=True)
@@ -46,13 +49,17 @@ class _Text(HTMLParser):
         self.code: list[str] = []
 
     def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
-        if tag not in _VOID:
-            self.stack.append(tag)
+        if tag in _VOID:
+            return
+        classes = (dict(attrs).get("class") or "").split()
+        self.stack.append("pre" if tag == "dt" and "sig" in classes else tag)
 
     def handle_endtag(self, tag: str) -> None:
-        if tag in self.stack:
-            while self.stack.pop() != tag:
-                pass
+        names = ["dt" if t == "pre" and tag == "dt" else t for t in self.stack]
+        if tag in names:
+            while names.pop() != tag:
+                self.stack.pop()
+            self.stack.pop()
 
     def handle_data(self, data: str) -> None:
         if any(t in _VERBATIM for t in self.stack):
