@@ -22,6 +22,10 @@ sys.path.insert(0, str(HERE / "_ext"))
 os.environ.setdefault("CRESTRL_TUTORIAL_FAST", "1")
 os.environ.setdefault("CRESTRL_TUTORIAL_OUT", os.path.join("..", "_build", "tutorial-runs"))
 os.environ.setdefault("MPLBACKEND", "Agg")
+# CRESTRL_DOCS_TUTORIALS=0 (`make docs-fast`) builds the site without running the tutorials:
+# their pages then show the code without outputs. For iterating on the other pages only; the
+# full build (`make docs`) always runs them.
+RUN_TUTORIALS = os.environ.get("CRESTRL_DOCS_TUTORIALS", "1") != "0"
 
 import crestrl  # noqa: E402  (after the environment above)
 
@@ -67,7 +71,7 @@ sphinx_gallery_conf = {
     # 'clients' extra (its test runs it where the extra is installed).
     "filename_pattern": r"/tutorial_",
     "ignore_pattern": r"__init__\.py",
-    "within_subsection_order": "FileNameSortKey",
+    "within_subsection_order": "crestrl_docs.tutorial_order",  # by topic, not file name
     "abort_on_example_error": True,
     "download_all_examples": False,
     "write_computation_times": False,
@@ -75,12 +79,31 @@ sphinx_gallery_conf = {
     "reset_modules": ("matplotlib",),
     "capture_repr": (),
     "min_reported_time": 1e9,
+    "plot_gallery": RUN_TUTORIALS,
 }
 
-html_theme = "alabaster"
+# PyData Sphinx Theme: the theme of NumPy, SciPy, matplotlib and pandas, so the reader knows
+# it; a wide article column with the page's contents beside it, every table wrapped in its own
+# horizontally scrolling box (pst-scrollable-table-container), light and dark modes, and no
+# fonts or scripts fetched from the network. _static/crestrl.css widens the page for the wide
+# tables and figures and wraps long code lines instead of hiding their ends.
+html_theme = "pydata_sphinx_theme"
 html_title = f"crestrl {release}"
-html_static_path: list[str] = []
+html_static_path = ["_static"]
+html_css_files = ["crestrl.css"]
+html_favicon = "_static/favicon.svg"  # a placode, a leader and a follower
+html_context = {"default_mode": "light"}
 html_theme_options = {
-    "description": "Neural crest cell migration: particle dynamics and deep RL",
-    "fixed_sidebar": True,
+    "logo": {"text": f"crestrl {release}"},
+    "navbar_align": "left",
+    "header_links_before_dropdown": 6,
+    "show_toc_level": 2,
+    "navigation_depth": 3,
+    "show_nav_level": 1,
+    "secondary_sidebar_items": ["page-toc"],
+    "footer_start": ["copyright"],
+    "footer_end": ["sphinx-version"],
+    "search_bar_text": "Search crestrl ...",
 }
+# Pages without a section of their own get no (empty) navigation column.
+html_sidebars: dict[str, list[str]] = {"index": [], "getting-started": []}

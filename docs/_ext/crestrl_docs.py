@@ -516,7 +516,10 @@ def docstring_args(obj: Any) -> dict[str, str]:
 
 
 def _docstring_markdown(obj: Any) -> str:
+    """A docstring as the Markdown of a generated page. A wrapped line that starts with ``>``
+    (``x\n> 0``) would open a block quote there, so its ``>`` is escaped."""
     doc = inspect.cleandoc(_own_doc(obj))
+    doc = re.sub(r"(?m)^(\s*)>", r"\1\\>", doc)
     first, _, rest = doc.partition("\n")
     return rst_roles_to_myst(f"{first}\n{rest}").strip()
 
@@ -648,15 +651,117 @@ def api_pages(out: Path) -> list[Path]:
                 options = "   :no-value:\n"  # an install path: the builder's, not the reader's
             lines.append(f".. auto{e.kind}:: {e.target}\n{options}")
         lines += ["```", ""]
+        lines += documented_elsewhere(module, items)
+        lines += submodule_table(module)
         _write(out / f"{module}.md", "\n".join(lines), written)
     _write(out / "index.md", "\n".join(index), written)
     return written
+
+
+def _summary(obj: Any, module: str = "", name: str = "") -> str:
+    """The first sentence of an object's docstring (of a constant's ``#:`` comment), as the
+    Markdown of one table cell."""
+    if _is_code(obj) or inspect.ismodule(obj):
+        text = _own_doc(obj)
+    else:
+        text = _constant_comment(module, name)
+    para = " ".join(inspect.cleandoc(text).split("\n\n")[0].split())
+    m = re.match(r"(.+?[.!?])(\s+[A-Z(`]|$)", para)  # not at "e.g. each"
+    first = m.group(1) if m else para
+    return md_escape(rst_roles_to_myst(first.replace("``", "`")))
+
+
+def _constant_comment(module: str, name: str) -> str:
+    """The ``#:`` comment above a module-level constant (empty when it has none)."""
+    try:
+        source = inspect.getsource(importlib.import_module(module))
+    except (OSError, TypeError):
+        return ""
+    lines = source.splitlines()
+    for node in ast.parse(source).body:
+        targets = node.targets if isinstance(node, ast.Assign) else []
+        if isinstance(node, ast.AnnAssign):
+            targets = [node.target]
+        if any(isinstance(t, ast.Name) and t.id == name for t in targets):
+            comment = []
+            i = node.lineno - 2
+            while i >= 0 and lines[i].strip().startswith("#:"):
+                comment.insert(0, lines[i].strip()[2:].strip())
+                i -= 1
+            return " ".join(comment)
+    return ""
+
+
+def documented_elsewhere(module: str, items: list[Entry]) -> list[str]:
+    """The Markdown section of a module page that names, with a link and a summary, the public
+    names of the module documented on another page (the one of the module users import them
+    from), so that no module page leaves its names unaccounted for."""
+    here = {e.name for e in items}
+    mod = importlib.import_module(module)
+    rows = []
+    for name in public_names(module):
+        if name in here or f"{module}.{name}" in public_modules():
+            continue
+        obj = getattr(mod, name, None)
+        target = canonical_target(f"{module}.{name}")
+        if target is None or target == f"{module}.{name}":
+            continue
+        role = "class" if inspect.isclass(obj) else "func" if _is_code(obj) else "data"
+        where = target.rpartition(".")[0]
+        origin = data_origin(module, name) if role == "data" else (module, name)
+        rows.append(
+            f"| {{py:{role}}}`{name} <{target}>` | {{py:mod}}`{where}` | {_summary(obj, *origin)} |"
+        )
+    if not rows:
+        return []
+    return [
+        "## Documented on another page\n",
+        f"These public names of `{module}` are documented once, on the page of the module "
+        "you import them from:\n",
+        "| name | documented in | summary |",
+        "|---|---|---|",
+        *rows,
+        "",
+    ]
+
+
+def submodule_table(module: str) -> list[str]:
+    """The Markdown table of a package page listing its public submodules with a summary."""
+    children = [
+        m
+        for m in public_modules()
+        if m.startswith(module + ".") and "." not in m[len(module) + 1 :]
+    ]
+    if not children:
+        return []
+    rows = [f"| {{py:mod}}`{m}` | {_summary(importlib.import_module(m))} |" for m in children]
+    return ["## Modules\n", "| module | summary |", "|---|---|", *rows, ""]
 
 
 def _named(target: str) -> Any:
     """The object ``module.name`` names."""
     module, _, name = target.rpartition(".")
     return getattr(importlib.import_module(module), name)
+
+
+#: The tutorials in the order of their topics (sphinx-gallery's ``within_subsection_order``):
+#: the model (run it, your own scenario, the collective cases), then learning (train,
+#: compare, your own learner). A tutorial not listed comes last, by file name.
+TUTORIAL_ORDER = (
+    "tutorial_01_simulate.py",
+    "tutorial_05_scenario.py",
+    "tutorial_03_collective.py",
+    "tutorial_02_train.py",
+    "tutorial_04_compare.py",
+    "clients_sb3_torchrl.py",
+)
+
+
+def tutorial_order(filename: str) -> tuple[int, str]:
+    """The sort key of a tutorial file: its place in :data:`TUTORIAL_ORDER`."""
+    name = Path(filename).name
+    rank = TUTORIAL_ORDER.index(name) if name in TUTORIAL_ORDER else len(TUTORIAL_ORDER)
+    return rank, name
 
 
 def generate(out: Path) -> list[Path]:
@@ -701,6 +806,59 @@ def unkept_links(text: str, folder: Path) -> str:
         return f"{m.group(1)} (not kept in the repository)"
 
     return re.sub(r"(?<!!)\[([^\]]+)\]\(([^)\s]+)\)", replace, text)
+
+
+# An inline literal glued to the text around it, as budget_study's ``m`` followed by "x" or
+# mapping's "..``high``": reST starts a literal only after a space or an opening mark and ends it
+# only before a space or a punctuation mark, so the page would show the backticks as typed.
+_LITERAL = re.compile(r"``[^`\s](?:[^`]*?[^`\s])?``")
+_MAY_PRECEDE = set(" \t-:/'\"<([{")
+_MAY_FOLLOW = set(" \t-.,:;!?\\/'\")]}>")
+
+
+def glued_literals(line: str) -> str:
+    """Inline literals glued to the text before or after them, set off by an escaped space
+    (which reST reads as nothing), so they are shown as literals and no backtick is left."""
+    out, last = [], 0
+    for m in _LITERAL.finditer(line):
+        a, b = m.span()
+        before = line[a - 1] if a else " "
+        after = line[b] if b < len(line) else " "
+        out.append(line[last:a])
+        out.append(("\\ " if before not in _MAY_PRECEDE else "") + m.group(0))
+        out.append("\\ " if after not in _MAY_FOLLOW else "")
+        last = b
+    out.append(line[last:])
+    return "".join(out)
+
+
+# A colon napoleon would split an attribute's first line on (outside ``literals`` and roles).
+_CODE_OR_ROLE = re.compile(
+    r"((?::(?:[a-zA-Z0-9]+[\-_+:.])*[a-zA-Z0-9]+:`.+?`)|(?:``.+?``)|(?::meta .+:.*)|(?:`.+?`))"
+)
+_SINGLE_COLON = re.compile(r"(?<!:):(?!:)")
+#: Stands for those colons while napoleon reads the docstring (a private-use character).
+PROSE_COLON = "\ue000"
+
+
+def keep_inline_prose(what: str, lines: list[str]) -> None:
+    """Hide from napoleon the colons of an attribute's or constant's first line, in place.
+
+    Napoleon reads the first line of such a docstring as ``type: description`` (Google style),
+    so ``#: The training runs behind it: "seed{i}"`` would show "Type: The training runs
+    behind it". crestrl never gives an attribute's type that way (the annotation gives it):
+    the colons become :data:`PROSE_COLON` until :func:`restore_colons`, after napoleon."""
+    if what not in ("attribute", "data", "property") or not lines:
+        return
+    parts = _CODE_OR_ROLE.split(lines[0])
+    lines[0] = "".join(
+        p if i % 2 else _SINGLE_COLON.sub(PROSE_COLON, p) for i, p in enumerate(parts)
+    )
+
+
+def restore_colons(lines: list[str]) -> None:
+    """The colons :func:`keep_inline_prose` hid, back in place."""
+    lines[:] = [line.replace(PROSE_COLON, ":") for line in lines]
 
 
 def _markdown_docstring(lines: list[str]) -> None:
@@ -761,7 +919,14 @@ def setup(app: Any) -> dict[str, Any]:
         for what in missing_docstrings():
             logger.warning("missing docstring: %s", what, type="crestrl", subtype="docstring")
 
+    def before_napoleon(
+        app: Any, what: str, name: str, obj: Any, options: Any, lines: list[str]
+    ) -> None:
+        lines[:] = [glued_literals(line) for line in lines]
+        keep_inline_prose(what, lines)
+
     def on_docstring(app: Any, what: str, name: str, obj: Any, options: Any, lines: list[str]):
+        restore_colons(lines)
         lines[:] = [escape_bars(line) for line in lines]
         _markdown_docstring(lines)
         _config_fields(obj, lines)
@@ -822,6 +987,8 @@ def setup(app: Any) -> dict[str, Any]:
 
     app.connect("builder-inited", on_init)
     app.connect("source-read", on_source)
+    # napoleon (Google docstrings) listens at the default priority, 500
+    app.connect("autodoc-process-docstring", before_napoleon, priority=400)
     app.connect("autodoc-process-docstring", on_docstring)
     app.connect("missing-reference", on_missing)
     return {"parallel_read_safe": True, "parallel_write_safe": True}
