@@ -187,3 +187,14 @@ def test_force_replaces_only_a_page_crestrl_wrote(sim, tmp_path):
     assert main(["view", str(sim), "--out", str(out)]) == 2
     assert main(["view", str(sim), "--out", str(out), "--force"]) == 0
     assert page_data(out)["title"].endswith("episode 0")
+
+
+def test_the_page_names_its_run_relative_to_itself(sim: Path, tmp_path: Path) -> None:
+    """Given absolute paths, the page still names no path of this machine: the trajectory is
+    named as seen from the page's folder, so a page kept in the docs reads the same anywhere."""
+    out = tmp_path / "pages" / "lf.html"
+    assert main(["view", str(sim.resolve()), "--out", str(out.resolve())]) == 0
+    source = page_data(out)["source"]
+    assert not Path(source).is_absolute(), source
+    assert (out.parent / source).resolve() == (sim / "trajectories" / "episode_0000.npz").resolve()
+    assert str(tmp_path.resolve()) not in out.read_text(encoding="utf-8")

@@ -157,6 +157,7 @@ def run(args: argparse.Namespace) -> int:
     from crestrl.commands.runs import load_trajectory_input
     from crestrl.drawing.viewer import frame_indices, viewer_html
     from crestrl.io.atomic import write_text
+    from crestrl.reproduce.planning import relative
 
     _check_out(args.out, args.force)
     path, title = find_trajectory(args.run, episode=args.episode, video=args.video)
@@ -166,7 +167,7 @@ def run(args: argparse.Namespace) -> int:
         config=_config_of(path),
         stride=args.stride,
         title=args.title if args.title is not None else title,
-        source=str(path),
+        source=relative(path, args.out.parent),  # the run as seen from the page, no machine path
     )
     args.out.parent.mkdir(parents=True, exist_ok=True)
     write_text(args.out, page)
