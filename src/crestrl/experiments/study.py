@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 import time
+import tomllib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,6 +26,7 @@ from crestrl.io import atomic
 __all__ = [
     "StudyRun",
     "StudySpec",
+    "config_differences",
     "csv_cell",
     "flat",
     "prepare_study_out",
@@ -64,6 +66,18 @@ def flat(table: dict[str, Any], prefix: str = "") -> dict[str, Any]:
         else:
             out[f"{prefix}{k}"] = v
     return out
+
+
+def config_differences(there: str, now: str) -> list[str]:
+    """How the base config ``there`` (TOML text, as a study's spec keeps it) differs from
+    ``now``, in words: one entry naming up to three keys, or none when they are the same."""
+    if there == now:
+        return []
+    mine, theirs = flat(tomllib.loads(there)), flat(tomllib.loads(now))
+    keys = [k for k in sorted(mine.keys() | theirs.keys()) if mine.get(k) != theirs.get(k)]
+    return [
+        "config " + ", ".join(f"{k} = {mine.get(k)} there, {theirs.get(k)} now" for k in keys[:3])
+    ]
 
 
 def value_at(config: Config, key: str) -> Any:

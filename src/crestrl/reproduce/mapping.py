@@ -47,8 +47,8 @@ from crestrl.config import Config, check_memory, resolve_config, with_paper_fiel
 from crestrl.errors import ConfigError, CrestrlError, StartError, escaped
 from crestrl.experiments.executors import Executor, Job, JobResult, current_job
 from crestrl.experiments.study import (
+    config_differences,
     csv_cell,
-    flat,
     prepare_study_out,
     resolve_with,
     run_study,
@@ -427,14 +427,7 @@ class MapSpec:
         for name in ("points", "starts", "design", "control_steps"):
             if getattr(self, name) != getattr(other, name):
                 out.append(f"{name} {getattr(self, name)} there, {getattr(other, name)} now")
-        if self.base_toml != other.base_toml:
-            mine, theirs = flat(tomllib.loads(self.base_toml)), flat(tomllib.loads(other.base_toml))
-            keys = [k for k in sorted(mine.keys() | theirs.keys()) if mine.get(k) != theirs.get(k)]
-            out.append(
-                "config "
-                + ", ".join(f"{k} = {mine.get(k)} there, {theirs.get(k)} now" for k in keys[:3])
-            )
-        return out
+        return out + config_differences(self.base_toml, other.base_toml)
 
 
 @dataclass(frozen=True)
