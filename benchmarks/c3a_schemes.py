@@ -21,7 +21,6 @@ Prints one JSON object. Usage::
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import sys
 import time
@@ -43,6 +42,7 @@ from crestrl.reproduce.cases import (
     rule_factory,
 )
 from crestrl.reproduce.planning import START_KINDS
+from crestrl.reproduce.report import read_rows
 
 #: The schemes compared with the paper's fields: name -> c3a overrides.
 SCHEMES: dict[str, list[str]] = {
@@ -151,20 +151,7 @@ def claims32(episodes: int, fields: list[str]) -> dict[str, Any]:
 def _csv_rows(path: Path) -> list[dict[str, Any]]:
     """The agent-based, paper's-rule rows of a reproduce CSV, with numbers as numbers."""
 
-    def value(v: str) -> Any:
-        if v in ("", "None"):
-            return None
-        if v in ("True", "False"):
-            return v == "True"
-        for kind in (int, float):
-            try:
-                return kind(v)
-            except ValueError:
-                pass
-        return v
-
-    with path.open() as f:
-        rows = [{k: value(v) for k, v in r.items()} for r in csv.DictReader(f)]
+    rows = read_rows(path)
     return [r for r in rows if r["policy"] == "rule" and r["rule"] == "paper"]
 
 

@@ -22,7 +22,6 @@ Prints one JSON object. Usage::
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import sys
 import time
@@ -42,6 +41,7 @@ from crestrl.reproduce.cases import (
     run_cases,
 )
 from crestrl.reproduce.planning import BUDGETS, START_KINDS
+from crestrl.reproduce.report import read_rows
 from crestrl.reproduce.run import verdicts_33
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -50,19 +50,6 @@ SEED = 2024  # the report's root seed (docs/results/README.md)
 SCENARIO = "leaders_followers"  # the paper's follower rule
 #: The placode centres' height in leaders_followers (top row, box 10, placode diameter 0.5).
 ROW_Y = 9.75
-
-
-def _value(v: str) -> Any:
-    if v in ("", "None"):
-        return None
-    if v in ("True", "False"):
-        return v == "True"
-    for kind in (int, float):
-        try:
-            return kind(v)
-        except ValueError:
-            pass
-    return v
 
 
 def _close(a: Any, b: Any) -> bool:
@@ -81,8 +68,7 @@ def _mean_of(rows: list[dict[str, Any]], kind: str, key: str) -> float:
 
 def kept_rows(name: str, per_kind: int) -> list[dict[str, Any]]:
     """The report's agent-based, paper's-rule rows of ``fig6/<name>``, episodes < per_kind."""
-    with (KEPT / name).open(newline="") as f:
-        rows = [{k: _value(v) for k, v in r.items()} for r in csv.DictReader(f)]
+    rows = read_rows(KEPT / name)
     return [
         r
         for r in rows
