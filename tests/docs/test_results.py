@@ -101,7 +101,14 @@ def test_the_kept_report_gives_the_training_runs_verdicts_again():
     check = compare_verdicts(verdicts(report), verdicts(trained))
     assert check["compared"] == len(verdicts(trained)) > 100
     assert check["same_verdict"] == check["same_numbers"] == check["compared"]
-    assert report["source_check"] == check
+    kept = dict(report["source_check"])
+    source = kept.pop("source")
+    assert kept == check
+    assert source == {
+        "budget": trained["budget"],
+        "seed": trained["seed"],
+        "verdicts": len(verdicts(trained)),
+    }
 
 
 def test_the_kept_3_3_rows_give_the_reports_agent_based_verdicts_again():
@@ -126,26 +133,21 @@ def test_the_kept_3_3_rows_give_the_reports_agent_based_verdicts_again():
         assert (mine.test, mine.holds, mine.summary) == (c["test"], c["holds"], c["summary"])
 
 
-def test_the_kept_reports_table_is_what_report_md_writes_and_3_3_links_the_page():
-    """The main table of report.md, rebuilt from report.json by report_md, is the kept one;
-    its 3.3 rows (and only those) link to the page on where the claims hold, which exists."""
-    from crestrl.reproduce.report import CLAIMS_PAGE, Claim, report_md
+def test_the_kept_report_is_what_report_md_writes_and_links_what_exists():
+    """report.md is report_md of the kept report.json, every word (so it cannot drift); every
+    failing 3.3 claim links the page on where the claims hold, and every model section it
+    links is a heading of the model page."""
+    from crestrl.reproduce.report_page import _MODEL, _MODEL_HEADINGS, CLAIMS_PAGE, report_md
 
     report = json.loads((RESULTS / "report.json").read_text())
-    meta = {k: report[k] for k in ("budget", "seed", "train_seeds", "targets", "pretrained")}
-    claims = [Claim(**c) for c in report["claims"]]  # over all seeds already
-    text = report_md(claims, [], RESULTS, {**meta, "wall_minutes": report["wall_minutes"]})
-    header = "| claim | section | policy | test | ours | holds |"
-
-    def table(md):
-        lines = md.splitlines()
-        start = lines.index(header) + 2
-        end = next(i for i in range(start, len(lines)) if not lines[i].startswith("|"))
-        return lines[start:end]
-
-    kept = table((RESULTS / "report.md").read_text())
-    assert kept == table(text) and len(kept) == len(claims)
-    link = f"[where it holds]({CLAIMS_PAGE})"
-    for row, c in zip(kept, claims, strict=True):
-        assert (link in row) == c.section.startswith("3.3"), row
+    md = (RESULTS / "report.md").read_text()
+    assert md == report_md(report)
+    for c in report["claims"]:
+        if c["section"].startswith("3.3") and c["holds"] is False:
+            start = md.index(f"### {c['id']}:")
+            end = md.find("\n### ", start + 1)
+            assert f"]({CLAIMS_PAGE})" in md[start:end], c["id"]
     assert (RESULTS / CLAIMS_PAGE).is_file()
+    model = (RESULTS / _MODEL).resolve().read_text()
+    for heading in _MODEL_HEADINGS.values():
+        assert f"\n### {heading}\n" in model, heading

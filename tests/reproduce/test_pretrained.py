@@ -223,7 +223,7 @@ def test_reproduce_pretrained_evaluates_without_training(tmp_path, monkeypatch, 
     assert check["same_numbers"] == len(ours)
     assert [d["verdict"] for d in check["differ"]] == [key]
     md = (out / "report.md").read_text()
-    assert md.count("## Against the report") == 1 and "## Figures" in md
+    assert md.count("## Against the report") == 1 and "## Summary" in md
     assert f"| {key} |" in md and "numbers are not expected to match" in md
     assert json.loads((out / "report.json").read_text())["source_check"] == check
     # the set holds two seeds: asking for another number is refused

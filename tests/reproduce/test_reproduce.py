@@ -91,7 +91,7 @@ def test_reproduce_all_tiny_writes_report_figures_and_videos(tmp_path):
     assert learned and len(by_seed) == 2 * len(learned)
     for c in learned:
         assert c["numbers"]["seeds"] == 2 and "of 2 seeds" in c["summary"]
-    assert "## Each learned claim per training seed" in md and "| seed1 (seed " in md
+    assert "| all 2 training seeds |" in md and "| | seed1 |" in md
     # the budget study: every learned 3.2 / 3.3 claim at 1x, 2x and 4x
     study = report["budget_study"]
     assert {r["claim"] for r in study} == {
@@ -104,7 +104,8 @@ def test_reproduce_all_tiny_writes_report_figures_and_videos(tmp_path):
         "3.3-all-arrive",
     }
     assert all(r["moves"] for r in study)
-    assert "## Budget study" in md and "| 1x | 2x | 4x | training more |" in md
+    assert "## Does training longer move" in md and "| 1x | 2x | 4x | training more |" in md
+    assert "| | seed0 at 2x budget |" in md
     assert "100,000 episodes" in md
     for key in ("seed1/leaders_coa", "budget2x/leaders_coa", "budget4x/leaders_followers"):
         assert report["runs"][key] == f"runs/{key}"

@@ -8,9 +8,12 @@ import pytest
 from crestrl.config import load_config
 from crestrl.reproduce import planning
 from crestrl.reproduce.claims import Verdict
-from crestrl.reproduce.report import across, budget_study, claim, report_md, trend
+from crestrl.reproduce.report import across, budget_study, claim, report_json, trend
+from crestrl.reproduce.report_page import report_md
 from crestrl.reproduce.run import _learned_runs
 from crestrl.seeding import training_seeds
+
+YES, NO = "✓\u00a0holds", "✗\u00a0**fails**"  # the marks, with a no-break space
 
 
 def test_training_seeds_are_distinct_reproducible_and_prefix_stable():
@@ -137,11 +140,16 @@ def test_report_shows_per_seed_rows_the_budget_table_and_the_paper_budget(tmp_pa
             }
         ],
     }
-    md = report_md(claims, [], tmp_path, meta, budget_study(claims, (1, 2, 4)))
-    assert "| 3.2-cluster | learned | seed1 (seed 12) | seed1: False | **no** |" in md
-    assert "holds for 1 of 2 seeds (fails for 1)" in md
-    assert "| yes -> yes -> no |" in md
-    assert "| seed0/leaders_coa | 360,000 | 812 | 100,000 episodes |" in md
+    md = report_md(report_json(claims, meta, budget_study(claims, (1, 2, 4))))
+    # the summary: the learned claim fails (one seed fails), the rule's holds
+    assert "| [3.2-cluster](#32-cluster-" in md and f"| {YES} | {NO}, 1 of 2 seeds |" in md
+    assert "Of the 2 verdicts, **1 hold**: 1 of 1 for the agent-based model, 0 of 1" in md
+    # the claim's section: each seed and each budget below its policy
+    assert f"| learned | all 2 training seeds | 1 of 2 hold | {NO} |" in md
+    assert f"| | seed1 | seed1: False | {NO} |" in md
+    assert f"| | seed0 at 4x budget | budget4x: False | {NO} |" in md
+    assert f"| 3.2-cluster | learned | {YES} | {YES} | {NO} | yes -> yes -> no |" in md
+    assert "| leaders_coa | 360,000 | 812 | 100,000 episodes |" in md
 
 
 class _InProcess:

@@ -47,9 +47,10 @@ def add_parser(sub: Any) -> None:
     rep.add_argument(
         "targets",
         nargs="+",
-        choices=(*TARGETS, "all"),
+        choices=(*TARGETS, "all", "report"),
         metavar="TARGET",
-        help=f"{', '.join(TARGETS)} or all",
+        help=f"{', '.join(TARGETS)} or all; report alone writes DIR/report.md again from "
+        "DIR/report.json (after an upgrade of crestrl), running nothing",
     )
     rep.add_argument("--out", type=Path, required=True, help="output directory")
     rep.add_argument(
@@ -109,9 +110,11 @@ def run(args: argparse.Namespace) -> int:
     from crestrl.io.rundir import check_writable
     from crestrl.reproduce import parse_runs, reproduce
 
+    targets = list(args.targets)
+    if "report" in targets:
+        return _report_only(args)
     runs = parse_runs(args.runs)
     check_writable(args.out)
-    targets = list(args.targets)
     if args.rule_only and any(t in ("fig4", "figS1", "all") for t in targets):
         raise ConfigError("--rule-only has nothing to show for fig4/figS1 (they are learned)")
     if args.quick and args.budget not in (None, "quick"):
@@ -151,4 +154,34 @@ def run(args: argparse.Namespace) -> int:
         f"{len(report['claims'])} claims measured, {len(failed)} do not hold; report: "
         f"{args.out / 'report.md'}"
     )
+    return 0
+
+
+def _report_only(args: argparse.Namespace) -> int:
+    """``crestrl reproduce report --out DIR``: DIR/report.md written again from its JSON."""
+    from crestrl.reproduce.report import write_report
+
+    if args.targets != ["report"]:
+        raise ConfigError("target report runs alone: it rewrites DIR/report.md and runs nothing")
+    others = [
+        flag
+        for flag, value in (
+            ("--runs", args.runs),
+            ("--rule-only", args.rule_only),
+            ("--quick", args.quick),
+            ("--budget", args.budget),
+            ("--train-seeds", args.train_seeds),
+            ("--executor", args.executor),
+            ("--pretrained", args.pretrained or args.pretrained_dir is not None),
+        )
+        if value
+    ]
+    if others:
+        raise ConfigError(f"target report reads DIR/report.json and takes no {others[0]}")
+    source = args.out / "report.json"
+    if not source.is_file():
+        raise ConfigError(
+            f"{source} does not exist: target report rewrites the page of a finished reproduce run"
+        )
+    print(f"report: {write_report(args.out)}")
     return 0

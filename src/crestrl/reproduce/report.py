@@ -15,7 +15,6 @@ from crestrl.io import atomic
 from crestrl.reproduce.claims import STATEMENTS, Verdict, across_seeds
 
 __all__ = [
-    "CLAIMS_PAGE",
     "Claim",
     "across",
     "append_source_check",
@@ -24,10 +23,10 @@ __all__ = [
     "compare_verdicts",
     "jsonable",
     "read_rows",
-    "report_md",
-    "section_cell",
+    "report_json",
     "trend",
     "verdicts",
+    "write_report",
     "write_rows",
 ]
 
@@ -196,134 +195,24 @@ def read_rows(path: Path) -> list[dict[str, Any]]:
         return [{k: _cell(v) for k, v in r.items()} for r in csv.DictReader(fh)]
 
 
-def _mark(holds: bool | None) -> str:
-    return "n/a" if holds is None else ("yes" if holds else "**no**")
-
-
-def _count(v: Any) -> str:
-    return "-" if v is None else f"{v:,}"
-
-
-#: The page on where the claims hold over the open choices (``crestrl map --page``), beside
-#: the kept report in docs/results; the report's 3.3 rows link to it.
-CLAIMS_PAGE = "where_claims_hold.md"
-
-
-def section_cell(c: Claim) -> str:
-    """The section cell of a claim's row in the report: its section, and for 3.3 a link to
-    :data:`CLAIMS_PAGE`, which says where in the space of the open choices the claim holds."""
-    if c.section.startswith("3.3"):
-        return f"{c.section}, [where it holds]({CLAIMS_PAGE})"
-    return c.section
-
-
-def report_md(
-    claims: list[Claim],
-    figures: list[Path],
-    out: Path,
-    meta: dict[str, Any],
+def report_json(
+    claims: Sequence[Claim],
+    meta: Mapping[str, Any],
     budget_rows: Sequence[Mapping[str, Any]] = (),
-) -> str:
-    """The Markdown report: every claim (learned ones over all training seeds), each learned
-    claim per seed, the budget study, training budgets beside the paper's, and the figures."""
-    seeds = meta["train_seeds"]
-    source = (
-        f"the pretrained set `{meta['pretrained']['set']}` (trained at budget "
-        f"`{meta['pretrained']['budget']}`), evaluated without training"
-        if meta.get("pretrained")
-        else "runs trained here"
+    figures: Sequence[str] = (),
+) -> dict[str, Any]:
+    """The content of ``report.json``: ``meta``, the main entries (:func:`across`), every
+    learned claim per training run (``claims_by_seed``), the budget study and the figures'
+    paths relative to the report."""
+    return jsonable(
+        {
+            **meta,
+            "claims": [c.as_json() for c in across(claims)],
+            "claims_by_seed": [c.as_json() for c in claims if c.train],
+            "budget_study": list(budget_rows),
+            "figures": list(figures),
+        }
     )
-    lines = [
-        "# crestrl reproduce: the paper's claims beside our numbers",
-        "",
-        f"Evaluation budget `{meta['budget']}`, seed {meta['seed']} (the starts), targets "
-        f"{', '.join(meta['targets'])}; {meta['wall_minutes']:.1f} min on this machine. "
-        f"Learned agents: {source}; {len(seeds)} training seed(s) ({', '.join(map(str, seeds))}).",
-        "",
-        "Every case compared starts from the same initial configurations (episode k of the "
-        "seed). 'learned' is the DDPG policy; 'rule' is the agent-based model (gradient "
-        "following) on the same cases. A learned claim holds only when it holds for every "
-        "training seed (it fails when one seed fails; n/a when no seed fails but some have too "
-        "little data); each seed's verdict is listed below. A claim that does not hold is "
-        "reported as not holding; n/a: too little data to decide.",
-        "",
-        "| claim | section | policy | test | ours | holds |",
-        "|---|---|---|---|---|---|",
-    ]
-    for c in across(claims):
-        lines.append(
-            f"| {c.claim} | {section_cell(c)} | {c.policy} | {c.test} | {c.summary} | "
-            f"{_mark(c.holds)} |"
-        )
-    per_seed = [c for c in claims if c.train.startswith("seed")]
-    if per_seed:
-        lines += [
-            "",
-            "## Each learned claim per training seed",
-            "",
-            "| claim | policy | training seed | ours | holds |",
-            "|---|---|---|---|---|",
-        ]
-        order = sorted(per_seed, key=lambda c: (per_seed.index(_first(per_seed, c)), c.train))
-        for c in order:
-            i = int(c.train.removeprefix("seed"))
-            lines.append(
-                f"| {c.id} | {c.policy} | {c.train} (seed {seeds[i]}) | {c.summary} | "
-                f"{_mark(c.holds)} |"
-            )
-    if budget_rows:
-        scales = [k.removeprefix("holds_") for k in budget_rows[0] if k.startswith("holds_")]
-        lines += [
-            "",
-            "## Budget study: does training longer move the collective claims?",
-            "",
-            "Each collective stage trained again with the first training seed at "
-            + ", ".join(scales)
-            + " its training budget (1x: the runs above); the same starts.",
-            "",
-            "| claim | policy | " + " | ".join(scales) + " | training more |",
-            "|---|---|" + "---|" * len(scales) + "---|",
-        ]
-        for r in budget_rows:
-            cells = [f"{_mark(r[f'holds_{m}'])}: {r[f'summary_{m}']}" for m in scales]
-            lines.append(
-                f"| {r['claim']} | {r['policy']} | " + " | ".join(cells) + f" | {r['moves']} |"
-            )
-    if meta.get("training"):
-        lines += [
-            "",
-            "## Training budgets: ours beside the paper's",
-            "",
-            "World steps and training episodes each run trained (summed over its parallel "
-            "worlds), and the paper's budget of the same stage.",
-            "",
-            "| run | world steps | episodes | paper | where |",
-            "|---|---|---|---|---|",
-        ]
-        for t in meta["training"]:
-            lines.append(
-                f"| {t['run']} | {_count(t['world_steps'])} | {_count(t['episodes'])} | "
-                f"{t['paper']} | `{t['path']}` |"
-            )
-    lines += ["", "## Figures", ""]
-    for f in figures:
-        rel = f.relative_to(out)
-        if f.suffix == ".png":
-            lines += [f"![{rel}]({rel})", ""]
-        else:
-            lines += [f"- [{rel}]({rel})"]
-    lines += [
-        "",
-        "The numbers behind each figure are in the CSV and JSON files beside it; "
-        "`report.json` holds every claim with its numbers and `holds` (`claims_by_seed`: per "
-        "training seed; `budget_study`; `training`).",
-        "",
-    ]
-    return "\n".join(lines)
-
-
-def _first(claims: Sequence[Claim], c: Claim) -> Claim:
-    return next(x for x in claims if (x.id, x.policy) == (c.id, c.policy))
 
 
 def verdicts(report: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
@@ -373,48 +262,38 @@ def compare_verdicts(
     }
 
 
-_SOURCE_HEADING = "\n## Against the report this pretrained set was exported from\n"
-
-
-def _source_check_md(
-    check: Mapping[str, Any], source: Mapping[str, Any], report: Mapping[str, Any]
-) -> str:
-    lines = [
-        "",
-        _SOURCE_HEADING.strip(),
-        "",
-        f"That report (evaluation budget `{source['budget']}`, seed {source['seed']}) decided "
-        f"{len(source['verdicts'])} verdicts (claims over all seeds, per seed and in the budget "
-        f"study). Of the {check['compared']} that both reports decide, "
-        f"**{check['same_verdict']} have the same verdict** and {check['same_numbers']} the "
-        "same numbers to the reported digits; "
-        f"{check['not_evaluated_here']} of that report's verdicts were not evaluated here.",
-    ]
-    if (source["budget"], source["seed"]) != (report["budget"], report["seed"]):
-        lines += [
-            "",
-            f"This run used evaluation budget `{report['budget']}` and seed {report['seed']}, so "
-            "its starts differ and the numbers are not expected to match.",
-        ]
-    if check["differ"]:
-        lines += ["", "| verdict | here | there |", "|---|---|---|"]
-        for d in check["differ"]:
-            lines.append(
-                f"| {d['verdict']} | {_mark(d['holds'])}: {d['summary']} | "
-                f"{_mark(d['reference_holds'])}: {d['reference_summary']} |"
-            )
-    return "\n".join(lines) + "\n"
-
-
 def append_source_check(out: Path, source: Mapping[str, Any]) -> dict[str, Any]:
     """Compare the report in ``out`` with ``source`` (a pretrained set's record of the report it
     was exported from: ``budget``, ``seed``, ``verdicts``), add the comparison to
-    ``report.json`` (``source_check``) and its section to the end of ``report.md`` (replacing
-    the section of an earlier comparison)."""
+    ``report.json`` (``source_check``, with ``source``: that report's budget, seed and number
+    of verdicts) and write ``report.md`` again, which then ends with its section."""
+    from crestrl.reproduce.report_page import report_md
+
     report = json.loads((out / "report.json").read_text())
     check = compare_verdicts(verdicts(report), source["verdicts"])
+    check["source"] = {
+        "budget": source["budget"],
+        "seed": source["seed"],
+        "verdicts": len(source["verdicts"]),
+    }
     report["source_check"] = check
-    md = (out / "report.md").read_text().split(_SOURCE_HEADING)[0].rstrip("\n") + "\n"
     atomic.write_json(out / "report.json", jsonable(report))
-    atomic.write_text(out / "report.md", md + _source_check_md(check, source, report))
+    atomic.write_text(out / "report.md", report_md(jsonable(report)))
     return check
+
+
+def write_report(out: Path) -> Path:
+    """Write ``out/report.md`` again from ``out/report.json`` (``crestrl reproduce report``)."""
+    from crestrl.errors import CrestrlError
+    from crestrl.reproduce.report_page import report_md
+
+    path = out / "report.json"
+    try:
+        text = report_md(json.loads(path.read_text(encoding="utf-8")))
+    except (ValueError, KeyError, TypeError, AttributeError, IndexError) as e:
+        raise CrestrlError(
+            f"{path} is not the report.json of a crestrl reproduce run ({type(e).__name__}: "
+            f"{e}); nothing was written"
+        ) from None
+    atomic.write_text(out / "report.md", text)
+    return out / "report.md"

@@ -57,14 +57,13 @@ from crestrl.reproduce.planning import (
 from crestrl.reproduce.pretrained import PACKAGE_SET, PretrainedSet, training_info
 from crestrl.reproduce.report import (
     Claim,
-    across,
     append_source_check,
     budget_study,
     claim,
-    jsonable,
-    report_md,
+    report_json,
     write_rows,
 )
+from crestrl.reproduce.report_page import report_md
 from crestrl.reproduce.videos import videos
 from crestrl.seeding import training_seeds
 
@@ -558,15 +557,9 @@ def reproduce(
         "wall_minutes": (time.perf_counter() - t0) / 60,
         "log": notes,
     }
-    report = {
-        **meta,
-        "claims": [c.as_json() for c in across(claims)],
-        "claims_by_seed": [c.as_json() for c in claims if c.train],
-        "budget_study": budget_rows,
-        "figures": [str(p.relative_to(out)) for p in figures],
-    }
-    atomic.write_json(out / "report.json", jsonable(report))
-    atomic.write_text(out / "report.md", report_md(claims, figures, out, meta, budget_rows))
+    report = report_json(claims, meta, budget_rows, [str(p.relative_to(out)) for p in figures])
+    atomic.write_json(out / "report.json", report)
+    atomic.write_text(out / "report.md", report_md(report))
     if pset is not None and pset.source is not None:
         check = append_source_check(out, pset.source)
         report["source_check"] = check
