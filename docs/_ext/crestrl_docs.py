@@ -801,7 +801,8 @@ def unkept_links(text: str, folder: Path) -> str:
 
     def replace(m: re.Match[str]) -> str:
         target = m.group(2)
-        if re.match(r"^[a-z]+:", target) or target.startswith("#") or (folder / target).exists():
+        file = target.partition("#")[0]
+        if re.match(r"^[a-z]+:", target) or target.startswith("#") or (folder / file).exists():
             return m.group(0)
         return f"{m.group(1)} (not kept in the repository)"
 
