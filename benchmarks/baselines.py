@@ -429,7 +429,8 @@ def render_markdown(result: dict[str, Any]) -> str:
         "",
         "The DDPG rows are quoted from `crestrl reproduce` (docs/results/report.md: its own "
         "starts, a decision every world step at evaluation, training budgets in "
-        "docs/model.md), not re-run here; every other row comes from this one run.",
+        "[docs/model/collective.md 2.12](../model/collective.md#model-2.12)), not re-run here; "
+        "every other row comes from this one run.",
         "",
     ]
     return "\n".join(lines)

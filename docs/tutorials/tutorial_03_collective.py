@@ -83,7 +83,7 @@ for v in verdicts:
 # model on the same starts. Read each row as: *the paper says* (claim), *we test it so* (test),
 # *we measured* (ours), *the test passes* (holds). A claim that fails is reported as failing:
 # for instance the agent-based model with the paper's follower rule does not bring every
-# follower to the placodes in 3.3 (docs :doc:`/model`, 2.16), while with the declared option
+# follower to the placodes in 3.3 (docs/model/measured.md 2.16), while with the declared option
 # ``c3a.follower_sources = "leaders"`` it does. The same run wrote Fig. 5 and 6:
 #
 # .. image:: /results/fig5/fig5_metrics.png

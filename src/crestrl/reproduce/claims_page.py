@@ -447,7 +447,8 @@ def page_text(views: Sequence[MapView], folder: str, arrival: Path | None = None
         "The [reproduction report](report.md) decides each claim at one setting of the "
         "choices the paper leaves open. This page says where in the space of those choices "
         "each agent-based claim of 3.2 and 3.3 holds, from the kept maps ([the map "
-        "guide](../guide/map.md); [the open choices](../model.md), 2.19). It is written by "
+        "guide](../guide/map.md); [the open choices, "
+        "docs/model/open-choices.md 2.19](../model/open-choices.md#model-2.19)). It is written by "
         "`crestrl map --page` from the maps' directories, so it cannot drift from them.",
         "",
     ]
