@@ -15,6 +15,11 @@ function, method or constant without a docstring; a reference into ``crestrl`` t
 nothing. References to the long path of a re-exported name (``crestrl.world.world.World``)
 resolve to where it is documented (``crestrl.world.World``).
 
+References to the model pages, written as text (``docs/model/PAGE.md N.M`` in a docstring, a
+comment of a scenario file or a config field's doc, so that a reader of a terminal finds the
+section), become links to that section on every page (:class:`ModelReferences`); one to a page
+or section that does not exist fails the build.
+
 :func:`generate` needs no Sphinx; the tests call it to compare the pages with the code.
 """
 
@@ -270,6 +275,38 @@ def _public_members(cls: type) -> Iterator[tuple[str, Any]]:
             yield name, member
 
 
+# ----------------------------------------------------------------------------- model references
+
+#: A reference to the model pages as text: ``docs/model/PAGE.md`` and, usually, the number of
+#: one of its sections (``docs/model/physics.md 2.5``; ``docs/model/index.md 1`` for part 1).
+#: Each numbered section carries the label ``model-N.M`` (:func:`model_label`).
+MODEL_REF = re.compile(
+    r"docs/model/(?P<page>[a-z0-9][a-z0-9-]*)\.md"
+    r"(?:(?:[ \t]+|[ \t]*\n[ \t]*)(?P<section>\d+(?:\.\d+)?)(?!\d))?"
+)
+
+
+def model_label(section: str) -> str:
+    """The label of a numbered section of the model pages, as ``(model-2.5)=`` sets it."""
+    return f"model-{section}"
+
+
+def model_references(text: str) -> list[tuple[str, str | None]]:
+    """The ``(page, section)`` of every model reference in ``text``, in order, each once
+    (``section`` None for a bare page)."""
+    out: list[tuple[str, str | None]] = []
+    for m in MODEL_REF.finditer(text):
+        ref = (m.group("page"), m.group("section"))
+        if ref not in out:
+            out.append(ref)
+    return out
+
+
+def model_reference_text(page: str, section: str | None) -> str:
+    """A model reference written out, ``docs/model/PAGE.md N.M``."""
+    return f"docs/model/{page}.md" + (f" {section}" if section else "")
+
+
 # ----------------------------------------------------------------------------- markdown helpers
 
 
@@ -390,6 +427,15 @@ def scenario_pages(out: Path) -> list[Path]:
             "```toml",
             text.rstrip(),
             "```\n",
+        ]
+        cited = model_references(text)
+        if cited:
+            lines.append(
+                "The file cites "
+                + ", ".join(model_reference_text(*ref) for ref in cited)
+                + " (the sections of the model that give the reasons).\n"
+            )
+        lines += [
             "## Every key\n",
             "Bold: set by the file (values differing from the default only by the file's "
             "choice of another section default are also bold).\n",
@@ -909,8 +955,162 @@ def _config_fields(obj: Any, lines: list[str]) -> None:
     lines.append("")
 
 
+def model_reference_node(text: str, page: str, section: str | None, docname: str) -> Any:
+    """A cross-reference to a model section (its label, :func:`model_label`) or, for a bare
+    page, to the page, shown as ``text``. Sphinx resolves it when it writes the page and warns
+    where the label or page does not exist (``-W``: the build fails)."""
+    from docutils import nodes
+    from sphinx import addnodes
+
+    if section is None:
+        reftype, target = "doc", f"/model/{page}"
+    else:
+        reftype, target = "ref", model_label(section)
+    ref = addnodes.pending_xref(
+        "",
+        refdomain="std",
+        reftype=reftype,
+        reftarget=target,
+        refexplicit=True,
+        refwarn=True,
+        refdoc=docname,
+    )
+    ref += nodes.Text(text)
+    return ref
+
+
+def _model_transform() -> type:
+    """The transform :class:`ModelReferences` (built here, so that importing this module needs
+    no Sphinx)."""
+    from docutils import nodes
+    from sphinx import addnodes
+    from sphinx.transforms import SphinxTransform
+
+    # where text is shown as written or is already a link (or a heading, a signature)
+    skip = (
+        nodes.FixedTextElement,
+        nodes.literal,
+        nodes.math,
+        nodes.raw,
+        nodes.comment,
+        nodes.title,
+        nodes.target,
+        addnodes.desc_signature,
+        addnodes.toctree,
+    )
+
+    class ModelReferences(SphinxTransform):
+        """Every text ``docs/model/PAGE.md N.M`` (:data:`MODEL_REF`) outside code, headings
+        and links becomes a link to that section, on every page: the generated ones (scenario
+        files' comments, config field docs, docstrings through autodoc) and the hand-written
+        ones alike. An inline literal that is one whole reference becomes a link too."""
+
+        default_priority = 700
+
+        def apply(self, **kwargs: Any) -> None:
+            docname = self.env.docname
+            found = _model_refs(self.env)
+
+            def link(text: str, m: re.Match[str], where: Any) -> Any:
+                found.append((docname, where.line, m.group("page"), m.group("section")))
+                return model_reference_node(text, m.group("page"), m.group("section"), docname)
+
+            for node in list(self.document.findall(nodes.Text)):
+                parent = node.parent
+                if parent is None or not MODEL_REF.search(node.astext()):
+                    continue
+                if isinstance(parent, nodes.literal):
+                    m = MODEL_REF.fullmatch(node.astext().strip())
+                    if m and not _inside(parent.parent, skip):
+                        parent.replace_self(link(m.group(0), m, parent))
+                    continue
+                if _inside(parent, skip):
+                    continue
+                text, new, last = node.astext(), [], 0
+                for m in MODEL_REF.finditer(text):
+                    new.append(nodes.Text(text[last : m.start()]))
+                    new.append(link(" ".join(m.group(0).split()), m, parent))
+                    last = m.end()
+                new.append(nodes.Text(text[last:]))
+                parent.replace(node, [n for n in new if not isinstance(n, nodes.Text) or n])
+
+    return ModelReferences
+
+
+def _model_refs(env: Any) -> list[tuple[str, int | None, str, str | None]]:
+    """The model references linked so far, ``(docname, line, page, section)``, kept in the
+    build environment (so that they are checked once every page is read)."""
+    if not hasattr(env, "crestrl_model_refs"):
+        env.crestrl_model_refs = []
+    return env.crestrl_model_refs
+
+
+def model_reference_problems(
+    refs: list[tuple[str, int | None, str, str | None]],
+    labels: dict[str, tuple[str, ...]],
+    docs: set[str],
+) -> list[tuple[str, int | None, str]]:
+    """``(docname, line, message)`` for each reference naming a page that does not exist or
+    a section that is not on the page it names (``labels``: label -> (docname, ...))."""
+    out = []
+    for docname, line, page, section in refs:
+        shown = model_reference_text(page, section)
+        if section is None:
+            if f"model/{page}" not in docs:
+                out.append((docname, line, f"{shown}: there is no such model page"))
+            continue
+        where = labels.get(model_label(section))
+        if where is None:
+            out.append((docname, line, f"{shown}: the model pages have no section {section}"))
+        elif where[0] != f"model/{page}":
+            out.append(
+                (docname, line, f"{shown}: section {section} is on docs/{where[0]}.md, not {page}")
+            )
+    return out
+
+
+def _inside(node: Any, kinds: tuple[type, ...]) -> bool:
+    """Whether ``node`` or one of its ancestors is of one of ``kinds`` (a link, code, ...)."""
+    from docutils import nodes
+    from sphinx import addnodes
+
+    while node is not None:
+        if isinstance(node, (*kinds, nodes.reference, addnodes.pending_xref)):
+            return True
+        node = node.parent
+    return False
+
+
+def setup_model_references(app: Any) -> None:
+    """Link the model references of every page (:class:`ModelReferences`) and, once every page
+    is read, warn for each that names no such page or section (a Sphinx app's set-up; the
+    tests build a small site with it alone)."""
+    from sphinx.util import logging
+
+    logger = logging.getLogger(__name__)
+
+    def on_purge(app: Any, env: Any, docname: str) -> None:
+        env.crestrl_model_refs = [r for r in _model_refs(env) if r[0] != docname]
+
+    def on_merge(app: Any, env: Any, docnames: set[str], other: Any) -> None:
+        _model_refs(env).extend(r for r in _model_refs(other) if r[0] in docnames)
+
+    def on_consistency(app: Any, env: Any) -> None:
+        labels = env.get_domain("std").labels
+        for docname, line, message in model_reference_problems(
+            _model_refs(env), labels, set(env.found_docs)
+        ):
+            logger.warning(message, location=(docname, line), type="crestrl", subtype="model")
+
+    app.add_transform(_model_transform())
+    app.connect("env-purge-doc", on_purge)
+    app.connect("env-merge-info", on_merge)
+    app.connect("env-check-consistency", on_consistency)
+
+
 def setup(app: Any) -> dict[str, Any]:
-    """Sphinx entry point: generate the pages, check docstrings, resolve re-exported names."""
+    """Sphinx entry point: generate the pages, check docstrings, resolve re-exported names,
+    link the model references."""
     from sphinx.util import logging
 
     logger = logging.getLogger(__name__)
@@ -991,7 +1191,9 @@ def setup(app: Any) -> dict[str, Any]:
     # napoleon (Google docstrings) listens at the default priority, 500
     app.connect("autodoc-process-docstring", before_napoleon, priority=400)
     app.connect("autodoc-process-docstring", on_docstring)
+
     app.connect("missing-reference", on_missing)
+    setup_model_references(app)
     return {"parallel_read_safe": True, "parallel_write_safe": True}
 
 
