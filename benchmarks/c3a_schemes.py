@@ -1,4 +1,4 @@
-"""The cheap C3a schemes against the paper's fields (docs/model.md 2.18).
+"""The cheap C3a schemes against the paper's fields (docs/model/cheap-fields.md 2.18).
 
 * ``directions``: agent-based 3.2 (leaders_coa) and 3.3 (leaders_followers) episodes recorded
   on the paper's fields and replayed on each scheme: the angle between the sensed C3a

@@ -2,7 +2,7 @@
 
 Sphinx with MyST rather than MkDocs: the docstrings are written in reStructuredText roles
 (``:class:``, ``:func:``, ``:mod:``), which Sphinx resolves and, with ``nitpicky``, checks;
-MyST keeps the hand-written pages (this guide, docs/model.md, docs/results) in Markdown; and
+MyST keeps the hand-written pages (this guide, docs/model/, docs/results) in Markdown; and
 sphinx-gallery runs the tutorial scripts at build time and shows their figures, as py-pde does.
 """
 

@@ -2,7 +2,7 @@
 and the policies.
 
 A cell's action is an angle value a in [-1, 1] with force angle psi = pi (a + 1) (paper section
-2.3, :func:`angle_to_psi`) or a 2-D vector u with direction u / |u| (docs/model.md 2.9). The
+2.3, :func:`angle_to_psi`) or a 2-D vector u with direction u / |u| (docs/model/agents.md 2.9). The
 zero-vector rule: a vector no longer than :data:`UNIT_EPS` (an exact zero included) has no
 direction, (0, 0), and so no self-driven force (:func:`unit`); the sensed gradients follow it
 too. The learners' torch and numba twins of these rules compute in float32 and are tested equal
@@ -30,7 +30,7 @@ __all__ = [
 ]
 
 F64 = npt.NDArray[np.float64]
-#: What an action is: one angle value or a 2-D direction (docs/model.md 2.9).
+#: What an action is: one angle value or a 2-D direction (docs/model/agents.md 2.9).
 ActionMode = Literal["angle", "direction"]
 
 #: Vectors no longer than this have no direction (``unit`` returns (0, 0) for them).
@@ -72,7 +72,7 @@ def angle_to_psi(a: Any) -> Any:
 
 
 def action_to_direction(actions: npt.NDArray[np.floating], mode: ActionMode | str) -> F64:
-    """Force directions (..., 2) from actions (..., A) (docs/model.md 2.9).
+    """Force directions (..., 2) from actions (..., A) (docs/model/agents.md 2.9).
 
     ``'angle'``: a is clipped to [-1, 1] and psi = :func:`angle_to_psi` (a), direction
     (cos psi, sin psi). ``'direction'``: a / |a| (:func:`unit`), not clipped (the length carries

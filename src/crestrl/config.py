@@ -1,7 +1,7 @@
 """Scenario configuration: typed, frozen dataclasses loaded from TOML and validated on load.
 
 A config file has one table per section below; every key is optional and falls back to the
-documented default (the defaults are those of ``docs/model.md``, which lists the paper's value
+documented default (the defaults are those of ``docs/model/index.md``, which lists the paper's value
 beside each). Loading refuses, with one line naming the key, the value and what is allowed:
 an unknown section or key, a value of the wrong type, a value out of range, overlapping explicit
 positions and an unstable diffusion setting.
@@ -138,13 +138,15 @@ class CellTypeConfig:
     force_law: Literal["physics", "constant", "proportional"] = _f(
         "physics",
         "Self-driven force magnitude of this type: 'physics' follows physics.force_law; "
-        "'constant' or 'proportional' set it for this type alone (docs/model.md 2.19).",
+        "'constant' or 'proportional' set it for this type alone "
+        "(docs/model/open-choices.md 2.19).",
     )
     cue_mix: Literal["unit", "raw"] = _f(
         "unit",
         "How the agent-based rule mixes the two cues: 'unit' weighs the unit gradient "
         "directions, unit((1 - w) u_sdf1 + w u_c3a); 'raw' the raw gradients, unit((1 - w) "
-        "grad Sdf1 + w grad C3a) (docs/model.md 2.19). Learned policies and rewards ignore it.",
+        "grad Sdf1 + w grad C3a) (docs/model/open-choices.md 2.19). Learned policies and rewards "
+        "ignore it.",
     )
 
 
@@ -155,7 +157,8 @@ class FollowerTypeConfig(CellTypeConfig):
     per_leader: float = _f(
         0.0,
         "Followers per leader: when > 0, followers.count = per_leader leaders.count rounded "
-        "half up, overriding followers.count; 0 keeps followers.count (docs/model.md 2.19).",
+        "half up, overriding followers.count; 0 keeps followers.count "
+        "(docs/model/open-choices.md 2.19).",
         min=0.0,
         max=1000.0,
     )
@@ -193,7 +196,8 @@ class StartConfig:
     region_height: float = _f(
         0.0,
         "When > 0, the height of `region`: its ymax becomes ymin + region_height (the leader "
-        "and follower regions are kept); 0 keeps `region` as given (docs/model.md 2.19).",
+        "and follower regions are kept); 0 keeps `region` as given "
+        "(docs/model/open-choices.md 2.19).",
         min=0.0,
     )
     placode_clearance: float = _f(
@@ -242,8 +246,9 @@ class PhysicsConfig:
     tau: float = _f(0.5, "Damping relaxation time; drag force -(m/tau) v (paper: 0.5).", gt=0.0)
     force_law: Literal["constant", "proportional"] = _f(
         "constant",
-        "Self-driven force magnitude: 'constant' = force_gain (authors' code; docs/model.md 2.1) "
-        "or 'proportional' = force_gain |grad C| (paper eq. 1 literally).",
+        "Self-driven force magnitude: 'constant' = force_gain (authors' code; "
+        "docs/model/physics.md 2.1) or 'proportional' = force_gain |grad C| (paper eq. 1 "
+        "literally).",
     )
     force_gain: float = _f(0.4, "A0 in eq. 1 (paper: 0.4).", min=0.0)
     repulsion_strength: float = _f(100.0, "B in eq. 2 (paper: 100).", min=0.0)
@@ -252,7 +257,7 @@ class PhysicsConfig:
         80.0,
         "Inertia that contact forces act on: acceleration = F_contact / contact_mass. The paper's "
         "m = 1 makes a first contact throw cells apart at speed ~10; the authors' code uses 80 "
-        "(docs/model.md 2.2). Set 1.0 for the literal paper.",
+        "(docs/model/physics.md 2.2). Set 1.0 for the literal paper.",
         gt=0.0,
     )
     neighbors: Literal["cell_list", "dense"] = _f(
@@ -264,7 +269,7 @@ class PhysicsConfig:
         "|grad C3a| = 0, e.g. a follower deep inside a group, where the C3a of the others is "
         "held all around it) has no self-driven force, whatever direction its policy gave, as "
         "under the agent-based rule and the proportional force law. false: it pushes with "
-        "force_gain in the direction given (docs/model.md 2.15).",
+        "force_gain in the direction given (docs/model/measured.md 2.15).",
     )
 
 
@@ -288,8 +293,8 @@ class Sdf1Config:
     source_value: float = _f(1.0, "Value held on the nodes a placode covers (paper: 1).", gt=0.0)
     warmup_time: float = _f(
         1.0,
-        "Diffusion time before the field is frozen (docs/model.md 2.3; the code used 1). At "
-        "most 100 box.size^2 / diffusivity (1e4 for the default box): by then the field has "
+        "Diffusion time before the field is frozen (docs/model/physics.md 2.3; the code used 1). "
+        "At most 100 box.size^2 / diffusivity (1e4 for the default box): by then the field has "
         "reached its steady state, so a longer warm-up changes nothing and only costs time "
         "(warmup_time / dt grid passes before the first step).",
         gt=0.0,
@@ -310,7 +315,7 @@ class C3aConfig:
         1.0,
         "A leader holds the nodes it covers at leader_source_factor source_value; 0 = leaders "
         "secrete nothing (they hold no node: not a sink at 0). Where two cells' disks share a "
-        "node, the larger value is held (docs/model.md 2.19).",
+        "node, the larger value is held (docs/model/open-choices.md 2.19).",
         min=0.0,
         max=1.0,
     )
@@ -322,29 +327,29 @@ class C3aConfig:
     )
     sensing: Literal["others", "ring"] = _f(
         "others",
-        "How a cell reads C3a without its own secretion (docs/model.md 2.4): 'others' keeps one "
-        "field per cell made by all other cells (exact, N fields); 'ring' averages the shared "
-        "field on a ring around the cell (cheap, biased by the cell's own trail).",
+        "How a cell reads C3a without its own secretion (docs/model/physics.md 2.4): 'others' "
+        "keeps one field per cell made by all other cells (exact, N fields); 'ring' averages the "
+        "shared field on a ring around the cell (cheap, biased by the cell's own trail).",
     )
     ring_radius: float = _f(0.5, "Radius of the sensing ring for sensing = 'ring'.", gt=0.0)
     leader_sources: Literal["all", "leaders"] = _f(
         "all",
-        "Whose C3a a leader senses (docs/model.md 2.8): 'all' other NC cells (paper 2.4: "
-        "follower C3a attracts 'the other followers and the leaders') or the other 'leaders' "
+        "Whose C3a a leader senses (docs/model/collective.md 2.10): 'all' other NC cells (paper "
+        "2.4: follower C3a attracts 'the other followers and the leaders') or the other 'leaders' "
         "only (paper 3.3: leaders are driven by Sdf1 'and the C3a secreted by other leader "
         "cells').",
     )
     follower_sources: Literal["all", "leaders"] = _f(
         "all",
-        "Whose C3a a follower senses (docs/model.md 2.8): 'all' other NC cells (the paper's "
-        "rule), or 'leaders' only (one leader-made field per world; an option outside the "
+        "Whose C3a a follower senses (docs/model/collective.md 2.10): 'all' other NC cells (the "
+        "paper's rule), or 'leaders' only (one leader-made field per world; an option outside the "
         "paper for studying why followers do or do not follow).",
     )
     scheme: Literal["paper", "coarse", "window"] = _f(
         "paper",
-        "How the per-cell fields are solved (docs/model.md 2.18). 'paper': eq. 9 on the grid, "
-        "the reference, always used by evaluation and reproduce. 'coarse': a coarser grid "
-        "(coarse_spacing, coarse_substeps), disks held in proportion to the area they cover. "
+        "How the per-cell fields are solved (docs/model/cheap-fields.md 2.18). 'paper': eq. 9 on "
+        "the grid, the reference, always used by evaluation and reproduce. 'coarse': a coarser "
+        "grid (coarse_spacing, coarse_substeps), disks held in proportion to the area they cover. "
         "'window': that coarse far field plus a window of the paper's grid around each sensing "
         "cell (window_half_width, window_substeps) with the other disks held exactly. The "
         "cheap schemes are for training (train.paper_fields_fraction).",
@@ -380,8 +385,8 @@ class ArrivalConfig:
 
     rule: Literal["remove", "stay", "chain"] = _f(
         "remove",
-        "What an arrived cell does (docs/model.md 2.5): 'remove' leaves the box; 'stay' is frozen "
-        "where it touched; 'chain' is frozen and counts as a target for later cells.",
+        "What an arrived cell does (docs/model/physics.md 2.5): 'remove' leaves the box; 'stay' is "
+        "frozen where it touched; 'chain' is frozen and counts as a target for later cells.",
     )
     required: Literal["all", "leaders"] = _f(
         "all", "Which NC cells must arrive for the episode to end early."
@@ -390,7 +395,7 @@ class ArrivalConfig:
         0.0,
         "Rule 'chain': touching an arrived cell counts as arriving only for a cell whose centre "
         "lies within this distance of the nearest placode centre (touching a placode always "
-        "counts); 0 = any distance, as before (docs/model.md 2.19).",
+        "counts); 0 = any distance, as before (docs/model/open-choices.md 2.19).",
         min=0.0,
     )
 
@@ -419,7 +424,7 @@ class DDPGConfig:
         "angle",
         "Action parameterisation. 'angle' (paper): one tanh output a in [-1, 1], force angle "
         "psi = pi (a + 1); it wraps at psi = 0 / 2 pi, which a continuous actor cannot follow "
-        "(docs/model.md 2.9). 'direction': two unbounded outputs u, the force points along "
+        "(docs/model/agents.md 2.9). 'direction': two unbounded outputs u, the force points along "
         "u / |u|; the critic sees that unit vector.",
     )
     direction_norm_penalty: float = _f(
@@ -443,7 +448,8 @@ class DDPGConfig:
     gamma: float = _f(
         1.0,
         "Discount factor (paper: 1.0 for leaders, 0.0 for followers). gamma = 1 has no finite "
-        "value for states that never terminate (the trials of docs/model.md 2.16 used 0.99-0.995).",
+        "value for states that never terminate (the trials of docs/model/measured.md 2.16 used "
+        "0.99-0.995).",
         min=0.0,
         max=1.0,
     )
@@ -494,7 +500,7 @@ class DDPGConfig:
     angle_sigma: float = _f(
         0.5,
         "Standard deviation in radians of the rotation drawn by noise 'gaussian_angle' "
-        "(the trials of docs/model.md 2.16 decayed it 0.5 -> 0.05).",
+        "(the trials of docs/model/measured.md 2.16 decayed it 0.5 -> 0.05).",
         min=0.0,
     )
     sigma_final: float = _f(
@@ -561,16 +567,16 @@ class TrainConfig:
 
     n_worlds: int = _f(
         1,
-        "Worlds stepped together to collect transitions (paper: 1; docs/model.md 2.16: 32 worlds "
-        "through the compiled simulator gave far more data per minute).",
+        "Worlds stepped together to collect transitions (paper: 1; docs/model/measured.md 2.16: 32 "
+        "worlds through the compiled simulator gave far more data per minute).",
         min=1,
         max=4096,
     )
     action_repeat: int = _f(
         1,
         "Env steps each training decision is held for; its reward is the discounted sum over "
-        "those steps and it bootstraps with gamma^k (docs/model.md 2.16: the decisive change). "
-        "Evaluation always decides every step.",
+        "those steps and it bootstraps with gamma^k (docs/model/measured.md 2.16: the decisive "
+        "change). Evaluation always decides every step.",
         min=1,
         max=1000,
     )
@@ -599,7 +605,7 @@ class TrainConfig:
     finetune_fraction: float = _f(
         0.0,
         "Final fraction of total_env_steps trained with learning rates times "
-        "finetune_lr_factor (the trials of docs/model.md 2.16 cut them 5x).",
+        "finetune_lr_factor (the trials of docs/model/measured.md 2.16 cut them 5x).",
         min=0.0,
         max=1.0,
     )
@@ -608,7 +614,8 @@ class TrainConfig:
         0.0,
         "Multi-fidelity training: the final fraction of total_env_steps trained on the paper's "
         "C3a fields when c3a.scheme is a cheap one (the fields are carried over); 0 trains on "
-        "c3a.scheme throughout. Evaluation always uses the paper's fields (docs/model.md 2.18).",
+        "c3a.scheme throughout. Evaluation always uses the paper's fields "
+        "(docs/model/cheap-fields.md 2.18).",
         min=0.0,
         max=1.0,
     )
@@ -660,8 +667,8 @@ class EnvConfig:
 
     observation: tuple[Literal["position", "sdf1", "c3a"], ...] = _flist(
         (),
-        "Observed features, in this order (docs/model.md 2.6): 'position' (x, y rescaled to "
-        "(-0.5, 0.5)), 'sdf1' and 'c3a' (unit gradient directions). Empty = per cell type: "
+        "Observed features, in this order (docs/model/physics.md 2.6): 'position' (x, y rescaled "
+        "to (-0.5, 0.5)), 'sdf1' and 'c3a' (unit gradient directions). Empty = per cell type: "
         "position, then sdf1 unless w_local = 1, then c3a when w_local > 0 (what the reward "
         "needs).",
     )
@@ -671,7 +678,7 @@ class EnvConfig:
         "one value a in [-1, 1] mapped to psi = pi (a + 1) (paper); 'direction': a 2-D vector "
         "whose direction is the force direction (no wrap, no saturation). crestrl train does "
         "not read it: each learner's [*_agent].action sets its actor's output, and the trainer "
-        "hands the worlds the unit directions that output maps to (docs/model.md 2.9).",
+        "hands the worlds the unit directions that output maps to (docs/model/agents.md 2.9).",
     )
     step_reward: float = _f(-0.1, "R_step for every step that does not arrive (paper: -0.1).")
     arrival_reward: float = _f(0.0, "R_step on the step a cell arrives (paper: 0).")
@@ -1072,7 +1079,8 @@ def _validate(cfg: Config) -> None:
 
 
 def _validate_open_choices(cfg: Config) -> None:
-    """The keys that derive other values (docs/model.md 2.19): refuse what they would make."""
+    """The keys that derive other values (docs/model/open-choices.md 2.19): refuse what they would
+    make."""
     f, most = cfg.followers, _field_meta(CellTypeConfig, "count")["max"]
     if f.per_leader > 0 and f.count > most:
         raise ConfigError(

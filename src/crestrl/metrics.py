@@ -1,4 +1,4 @@
-"""Collective-migration metrics: pure functions over trajectories (docs/model.md 2.13).
+"""Collective-migration metrics: pure functions over trajectories (docs/model/collective.md 2.13).
 
 Every function takes either a :class:`~crestrl.io.trajectory.Trajectory` or plain arrays and
 returns NumPy arrays or numbers; nothing is drawn, written or cached. Shapes: ``T`` frames,
@@ -520,7 +520,7 @@ def leader_front_index(
     because every progress is 0 there by definition. In frame ``t`` the leaders lead when the
     mean :func:`cell_progress` of the leaders is strictly greater than that of the followers
     (every cell is still moving before the first arrival, so all of them are averaged). 1
-    means the leaders were ahead in every such frame, 0 in none (docs/model.md 2.16 gives
+    means the leaders were ahead in every such frame, 0 in none (docs/model/measured.md 2.16 gives
     0.91-0.95 for 3.3). NaN when there are no such frames, no leaders or no followers.
 
     Parameters

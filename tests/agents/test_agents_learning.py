@@ -10,9 +10,10 @@ Measured on the development machine (1,500 updates, about 5 s each; mean error, 
 error of the worst 30-degree sector of target directions):
 - action "direction", seeds 0-3: 4.0-5.6 degrees; worst sector 9.5-13.6 degrees.
 - action "angle", seeds 0-3: 11.1-17.2 degrees; worst sector 23.7-49.9 degrees. The learned
-  a(g) must jump from +1 to -1 somewhere on the circle (psi = pi (a + 1) wraps, docs/model.md 2.9
-  and 2.16); the actor puts that jump at a seed-dependent place, saturates tanh on a plateau beside
-  it (one psi for a whole range of targets) and errs most there.
+  a(g) must jump from +1 to -1 somewhere on the circle (psi = pi (a + 1) wraps,
+  docs/model/agents.md 2.9 and docs/model/measured.md 2.16); the actor puts that jump at a
+  seed-dependent place, saturates tanh on a plateau beside it (one psi for a whole range of
+  targets) and errs most there.
 """
 
 import numpy as np

@@ -67,5 +67,5 @@ def test_critic_takes_state_and_action():
     obs, act = torch.zeros(5, 4), torch.zeros(5, 2)
     q = critic(obs, act)
     assert q.shape == (5,)
-    # The action changes Q: the critic really reads the replayed action (docs/model.md 2.9).
+    # The action changes Q: the critic really reads the replayed action (docs/model/agents.md 2.9).
     assert not torch.equal(critic(obs, act + 1.0), q)

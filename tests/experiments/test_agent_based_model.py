@@ -13,7 +13,8 @@ def test_gradient_rule_single_leader_mean_arrival_matches_the_paper():
     steps = np.array([e[0] for e in res.arrival_steps], dtype=float)
     assert not np.isnan(steps).any()  # every episode arrives
     mean = steps.mean()
-    # paper: 160.03 for the "theoretical solution"; docs/model.md 2.16: 163.8 (10,000 starts)
+    # paper: 160.03 for the "theoretical solution";
+    # docs/model/measured.md 2.16: 163.8 (10,000 starts)
     assert 150.0 <= mean <= 170.0, mean
     # a constant-speed straight path gives ~158; the gradient detour adds only a few steps
     assert 55.0 < steps.std() < 80.0

@@ -1,6 +1,6 @@
-"""The paper's open choices as config keys (docs/model.md 2.19): C3a source strength per kind on
-every scheme (compiled = reference), the force law and cue mix per kind, chain arrival within a
-distance of the placodes and the height each cell arrived at."""
+"""The paper's open choices as config keys (docs/model/open-choices.md 2.19): C3a source strength
+per kind on every scheme (compiled = reference), the force law and cue mix per kind, chain arrival
+within a distance of the placodes and the height each cell arrived at."""
 
 from __future__ import annotations
 

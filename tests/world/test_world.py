@@ -218,7 +218,7 @@ def test_batched_worlds_equal_single_worlds():
 
 
 def test_ring_sensing_self_bias_of_a_lone_moving_cell_is_as_documented():
-    """docs/model.md 2.4: the ring reads the cell's own trail, pointing backwards."""
+    """docs/model/physics.md 2.4: the ring reads the cell's own trail, pointing backwards."""
     w = _world(
         "leaders_coa",
         "leaders.count=1",

@@ -23,7 +23,7 @@ from crestrl.actions import UNIT_EPS, angle_to_psi
 
 __all__ = ["ActionKind", "Actor", "Critic", "mlp"]
 
-#: What an actor outputs: one angle value or a 2-D direction (docs/model.md 2.9).
+#: What an actor outputs: one angle value or a 2-D direction (docs/model/agents.md 2.9).
 ActionKind = Literal["angle", "direction"]
 
 # Output layers start small (uniform +-3e-3, Lillicrap et al. 2016, the DDPG paper): the tanh of
@@ -126,7 +126,7 @@ class Critic(nn.Module):
     """Action-value Q(s, a) on the concatenated input [s, a]; returns shape (B,).
 
     Trained on the *replayed* actions (standard DDPG); the authors' code built it on the actor's
-    own output instead, so it never saw the stored actions (docs/model.md 2.9).
+    own output instead, so it never saw the stored actions (docs/model/agents.md 2.9).
     """
 
     def __init__(

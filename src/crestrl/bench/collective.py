@@ -1,9 +1,9 @@
 """``crestrl bench`` section ``collective``: world steps per second of ``leaders_coa`` and
 ``leaders_followers`` training (the scenario's DDPG set-up, updates included, one torch thread)
-on the paper's C3a fields against each cheap scheme (``c3a.scheme``, docs/model.md 2.18), on one
-numba thread and the declared training set-up also on every numba thread, set-ups alternating;
-and the angle between the C3a directions sensed on each cheap scheme and on the paper's fields
-along recorded agent-based trajectories.
+on the paper's C3a fields against each cheap scheme (``c3a.scheme``,
+docs/model/cheap-fields.md 2.18), on one numba thread and the declared training set-up also on every
+numba thread, set-ups alternating; and the angle between the C3a directions sensed on each cheap
+scheme and on the paper's fields along recorded agent-based trajectories.
 
 ``collective_train_speedup`` is leaders_followers, paper fields on one thread / the declared
 training set-up (``TRAINING_SETUP``, every numba thread), ``collective_train_speedup_one_thread``
@@ -38,7 +38,7 @@ __all__ = [
 COLLECTIVE_SCENARIOS = ("leaders_coa", "leaders_followers")
 
 #: The C3a set-ups timed side by side: the paper's fields and each cheap scheme
-#: (docs/model.md 2.18), as config overrides.
+#: (docs/model/cheap-fields.md 2.18), as config overrides.
 C3A_SETUPS: dict[str, tuple[str, ...]] = {
     "paper fields": (),
     "coarse fields": ("c3a.scheme=coarse",),

@@ -19,8 +19,8 @@ from crestrl.errors import CrestrlError
 
 __all__ = ["add_parser", "run"]
 
-#: What simulate never honours: it runs on the paper's C3a fields (docs/model.md 2.18), so the
-#: cheap schemes and their settings are refused rather than dropped.
+#: What simulate never honours: it runs on the paper's C3a fields (docs/model/cheap-fields.md 2.18),
+#: so the cheap schemes and their settings are refused rather than dropped.
 _CHEAP_FIELD_KEYS = frozenset(
     {
         "c3a.scheme",

@@ -151,7 +151,7 @@ class FrameRenderer:
         self.kind, field_data, spacing = _choose_field(traj, field, config)
         self._bar = round(0.075 * pixels) if title is not None else 0
         # The status line sits in a bar below the box, not over it: followers gather at the
-        # bottom wall (docs/model.md 2.16) and text there would hide them.
+        # bottom wall (docs/model/measured.md 2.16) and text there would hide them.
         self._status_height = max(14, round(0.055 * pixels))
         self.height = self._bar + pixels + self._status_height
         self.width = pixels
@@ -544,7 +544,7 @@ def _write_mp4(path: Path, frames: Any, size: tuple[int, int], fps: float, bar: 
         # The temporary name ends in .tmp, so the container is named explicitly; faststart
         # puts the index first so that a browser can start playing before the end arrives.
         # crf 20 keeps the thin outlines sharp; preset "veryfast" is the fastest at no larger
-        # files (docs/model.md 2.16).
+        # files (docs/model/measured.md 2.16).
         output_params=[
             *("-crf", "20", "-preset", "veryfast"),
             *("-f", "mp4", "-movflags", "+faststart"),
@@ -565,7 +565,7 @@ def _write_gif(path: Path, frames: Any, fps: float, bar: Any) -> None:
     images = []
     for frame in frames:
         # An adaptive palette per frame (the heat map needs more than a fixed one); fast octree
-        # is much faster than median cut and looks the same (docs/model.md 2.16).
+        # is much faster than median cut and looks the same (docs/model/measured.md 2.16).
         images.append(Image.fromarray(frame).quantize(colors=255, method=Image.Quantize.FASTOCTREE))
         bar.update(1)
     with open(path, "wb") as fh:

@@ -93,9 +93,10 @@ MAX_PAGE_BYTES = 256 * 2**20
 _FORMAT, _VERSION = "crestrl.viewer", 1
 
 #: Cells count as touching for the page's clusters when their centres are closer than this many
-#: mean diameters, as in the report (``crestrl.reproduce.cases.CONTACT_FACTOR``, docs/model.md
-#: 2.13): the contact force ends at exactly one diameter, and cells pressed together sit at
-#: 0.48-0.52, so a factor of 1 would split a group of touching cells into many "clusters".
+#: mean diameters, as in the report (``crestrl.reproduce.cases.CONTACT_FACTOR``,
+#: docs/model/collective.md 2.13): the contact force ends at exactly one diameter, and cells pressed
+#: together sit at 0.48-0.52, so a factor of 1 would split a group of touching cells into many
+#: "clusters".
 CONTACT_FACTOR = 1.1
 
 #: The tag in the head of every page (``crestrl view --force`` replaces only such a page).

@@ -33,7 +33,7 @@ class CellsParallelEnv(ParallelEnv[str, ObsType, ActType]):
     ``possible_agents`` is fixed by the scenario; ``agents`` holds the cells still acting. A
     cell that arrives gets ``terminations[agent] = True`` on its arrival step (with its final
     observation and reward) and leaves ``agents``; what its body does afterwards is the
-    world's arrival rule (docs/model.md 2.5): under ``'remove'`` it has left the box, under
+    world's arrival rule (docs/model/physics.md 2.5): under ``'remove'`` it has left the box, under
     ``'stay'`` and ``'chain'`` it remains where it touched, as an obstacle (and, for
     ``'chain'``, a target) for the others, but acts no more. When ``episode.max_steps`` is
     reached every remaining agent gets ``truncations[agent] = True``. When the episode

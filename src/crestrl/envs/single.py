@@ -53,7 +53,7 @@ class SingleLeaderEnv(gymnasium.Env[ObsType, ActType]):
 
     ``env.action = 'angle'`` (paper): ``Box(-1, 1, (1,), float32)``; a is clipped to [-1, 1]
     and the force points at psi = pi (a + 1). Note psi = 0 and 2 pi meet at the two ends of
-    the range (docs/model.md 2.9). ``'direction'``: ``Box(-1, 1, (2,), float32)``; the force
+    the range (docs/model/agents.md 2.9). ``'direction'``: ``Box(-1, 1, (2,), float32)``; the force
     points along a / |a| (not clipped: only the direction matters), an all-zero action means no
     self-driven force.
 

@@ -7,9 +7,9 @@ definition of what a cell observes, how an action becomes a force direction (the
 observation features, A action dimensions.
 
 Paper references (Zhang et al. 2020): the state (x, y, c_x, c_y) with the position rescaled to
-(-0.5, 0.5) (section 2.3, docs/model.md 2.6), the action psi = pi (a + 1) (docs/model.md 2.9), the
-step reward -0.1 / 0 on arrival, the local reward R_local = exp(-beta^2) - 1 and the mixture
-R = w_l R_local + (1 - w_l) R_step (sections 2.3 and 3.2).
+(-0.5, 0.5) (section 2.3, docs/model/physics.md 2.6), the action psi = pi (a + 1)
+(docs/model/agents.md 2.9), the step reward -0.1 / 0 on arrival, the local reward R_local =
+exp(-beta^2) - 1 and the mixture R = w_l R_local + (1 - w_l) R_step (sections 2.3 and 3.2).
 """
 
 from __future__ import annotations
@@ -70,7 +70,7 @@ def _type_features(w_local: float, c3a_enabled: bool) -> tuple[str, ...]:
 
 
 def features_for(config: Config) -> list[tuple[str, ...]]:
-    """Observed features of every NC cell, (N,) tuples, leaders first (docs/model.md 2.6).
+    """Observed features of every NC cell, (N,) tuples, leaders first (docs/model/physics.md 2.6).
 
     ``config.env.observation`` when non-empty (the same for every cell), else per cell type:
     ``'position'``, then ``'sdf1'`` unless the type's ``w_local == 1``, then ``'c3a'`` when

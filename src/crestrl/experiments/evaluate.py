@@ -2,9 +2,9 @@
 
 Two measures: the learned force directions on a 20 x 20 grid of positions against the Sdf1
 gradient directions (and against the straight line to the nearest placode, interior and
-near-wall points apart: docs/model.md 2.16), and the arrival steps of the learned policy and of the
-agent-based model from the same random starts (episode k of the seed for both), compared with
-a two-sided Mann-Whitney U test.
+near-wall points apart: docs/model/measured.md 2.16), and the arrival steps of the learned policy
+and of the agent-based model from the same random starts (episode k of the seed for both), compared
+with a two-sided Mann-Whitney U test.
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 The paper's C3a of one sensing cell is eq. 9 on the 101 x 101 grid with every *other* cell's disk
 held at C0 (:func:`crestrl.fields.diffusion.diffuse_reference`), 100 substeps per particle step.
-Two declared approximations (config ``c3a.scheme``, docs/model.md 2.18) do less work:
+Two declared approximations (config ``c3a.scheme``, docs/model/cheap-fields.md 2.18) do less work:
 
 ``"coarse"``
     the field on a coarser grid (``c3a.coarse_spacing``, e.g. 0.2: 51 x 51 nodes) with fewer,

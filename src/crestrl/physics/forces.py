@@ -2,7 +2,8 @@
 
 Every function is a pure function of arrays. Shapes: N particles, positions (N, 2),
 velocities (N, 2), diameters (N,). Contact laws return *accelerations*: the force of eq. 2
-divided by the contact inertia (``contact_mass``; docs/model.md 2.2 explains why it is not m).
+divided by the contact inertia (``contact_mass``; docs/model/physics.md 2.2 explains why it
+is not m).
 """
 
 from __future__ import annotations

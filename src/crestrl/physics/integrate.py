@@ -10,7 +10,7 @@ the velocity-independent part,
     v(t+dt)  = (v_half + f(t+dt) dt / 2) / (1 + dt / (2 tau))          (eq. 7, solved for v)
 
 This keeps the scheme second order and explicit in positions, and has the exact terminal
-speed |f| tau (a free cell under the constant force A0 reaches A0 tau / m; docs/model.md 2.7
+speed |f| tau (a free cell under the constant force A0 reaches A0 tau / m; docs/model/physics.md 2.7
 documents the choice). The damping alone is stable for any dt / tau (the velocity factor
 (1 - dt / 2 tau) / (1 + dt / 2 tau) has modulus below one), but the contact forces in f are
 explicit, and the stiff exponential repulsion of eq. 2 needs a step short against a collision:

@@ -59,7 +59,7 @@ class GradientPolicy:
     its sensed C3a, a CoA leader (paper w_l = 0.3) the weighted sum of the two unit cues,
     renormalised. Weighting unit vectors rather than raw gradients mirrors the reward, which
     scores directions only; a kind with ``cue_mix = 'raw'`` weighs the raw gradients instead
-    (docs/model.md 2.19). Where the combination vanishes the cell has no drive.
+    (docs/model/open-choices.md 2.19). Where the combination vanishes the cell has no drive.
 
     Args:
         w_local: per-cell weights (N,), usually ``World.w_local``.

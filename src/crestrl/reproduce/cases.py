@@ -44,7 +44,8 @@ __all__ = [
 ]
 
 #: Two cells are in contact for the cluster counts when their centres are closer than this
-#: many mean diameters: a little above one, as pressed cells sit just apart (docs/model.md 2.13).
+#: many mean diameters: a little above one, as pressed cells sit just apart
+#: (docs/model/collective.md 2.13).
 CONTACT_FACTOR = 1.1
 
 #: Builds a policy for a world (as :func:`crestrl.experiments.simulate` takes it).

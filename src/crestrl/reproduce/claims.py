@@ -4,8 +4,8 @@ A row is a dict as written to the CSV files beside each figure (``episode``, ``k
 metrics of :mod:`crestrl.metrics`). A verdict holds True or False when the rows decide the
 claim, and None when there are too few of them to decide it (fewer than
 :data:`MIN_SAMPLES` episodes, pairs or grid points: below 7 pairs a one-sided signed-rank test
-cannot reach p < 0.01 whatever the data). docs/model.md ("How the claims are decided") states
-each test and margin.
+cannot reach p < 0.01 whatever the data). docs/model/measured.md 2.17 ("How the claims are
+decided") states each test and margin.
 """
 
 from __future__ import annotations
@@ -83,7 +83,7 @@ CLUSTER_DROP = 0.08
 ARRIVE_32_WITHIN = 1500
 #: 3.3: "group early" allows at most this many clusters of all NC cells at step 100 ...
 GROUP_MAX_AT_100 = 4.0
-#: ... and at most this many at step 500 (docs/model.md 2.19 derives both).
+#: ... and at most this many at step 500 (docs/model/open-choices.md 2.19 derives both).
 GROUP_MAX_AT_500 = 3.0
 #: 3.3: "the leaders reach the placodes": every leader arrives in this fraction of episodes.
 LEADERS_ARRIVE_AT_LEAST = 0.95
@@ -409,7 +409,8 @@ def group_early(
 ) -> Verdict:
     """3.3: clusters of all NC cells (``nc_clusters_at_100`` / ``_500``), mean over episodes,
     at most ``max_at_100`` at step 100 and at most ``max_at_500`` at step 500 (Fig. 6B: one
-    leader and one follower group, and a straggler of each early; docs/model.md 2.19)."""
+    leader and one follower group, and a straggler of each early;
+    docs/model/open-choices.md 2.19)."""
     test = (
         f"clusters of all NC cells (contact within {contact_factor} diameters) at most "
         f"{max_at_100:g} at step 100 and at most {max_at_500:g} at step 500, mean over episodes"

@@ -172,7 +172,7 @@ class Budget:
 
 #: The collective stages with per-cell C3a fields, and how the full budget trains them: on
 #: the window fields with the compiled learners, the last 5 % on the paper's fields
-#: (docs/model.md 2.18); every evaluation uses the paper's fields.
+#: (docs/model/cheap-fields.md 2.18); every evaluation uses the paper's fields.
 _C3A_STAGES = ("leaders_coa", "leaders_followers_leaders", "leaders_followers")
 _NUMBA_LEARNERS = ("leader_agent.backend=numba", "follower_agent.backend=numba")
 _CHEAP_C3A = ("c3a.scheme=window", "train.paper_fields_fraction=0.05", *_NUMBA_LEARNERS)

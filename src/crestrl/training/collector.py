@@ -96,7 +96,7 @@ class Collector:
         self.config = config
         self.k = tc.action_repeat
         # Both cores for the C3a fields, one thread for C3a-free worlds or under a spinning
-        # threading layer (crestrl._numba_setup.simulator_threads; docs/model.md 2.9).
+        # threading layer (crestrl._numba_setup.simulator_threads; docs/model/agents.md 2.9).
         self.sim_threads = simulator_threads_here(tc.sim_threads, c3a=config.c3a.enabled)
         numba.set_num_threads(self.sim_threads)
         self.env = BatchEnv(

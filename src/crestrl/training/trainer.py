@@ -1,4 +1,4 @@
-"""Training DDPG agents on the batched environment (paper Fig. 3; docs/model.md 2.9).
+"""Training DDPG agents on the batched environment (paper Fig. 3; docs/model/agents.md 2.9).
 
 A :class:`Trainer` is the loop of one run, :meth:`Trainer.run`: its
 :class:`~crestrl.training.collector.Collector` steps ``train.n_worlds`` worlds with one DDPG
@@ -211,7 +211,7 @@ class Trainer:
 
     def _apply_fidelity(self, env_steps: int) -> None:
         """Multi-fidelity: from the last ``train.paper_fields_fraction`` of the budget on, the
-        worlds run the paper's C3a fields (docs/model.md 2.18)."""
+        worlds run the paper's C3a fields (docs/model/cheap-fields.md 2.18)."""
         tc = self.config.train
         start = (1.0 - tc.paper_fields_fraction) * tc.total_env_steps
         if tc.paper_fields_fraction > 0 and env_steps >= start:

@@ -100,7 +100,8 @@ def cell_weights(cfg: Config) -> Array:
 
 def c3a_source_values(cfg: Config) -> Array:
     """The value each NC cell holds its C3a nodes at (N,), leaders first: ``c3a.source_value``
-    times the kind's ``c3a.*_source_factor``; 0 = the cell holds no node (docs/model.md 2.19)."""
+    times the kind's ``c3a.*_source_factor``; 0 = the cell holds no node
+    (docs/model/open-choices.md 2.19)."""
     c = cfg.c3a
     leader = np.arange(cfg.n_cells) < cfg.leaders.count
     factor = np.where(leader, c.leader_source_factor, c.follower_source_factor)
@@ -108,7 +109,7 @@ def c3a_source_values(cfg: Config) -> Array:
 
 
 def sdf1_field(cfg: Config) -> Array:
-    """The stationary Sdf1 field (docs/model.md 2.3), computed once per scenario and cached.
+    """The stationary Sdf1 field (docs/model/physics.md 2.3), computed once per scenario and cached.
 
     FTCS from zero with the placode nodes held at ``sdf1.source_value`` for
     ``sdf1.warmup_time``, then frozen; shape (n, n), read-only.
@@ -158,7 +159,7 @@ class World:
         self.diameters[nc:] = cfg.placodes.diameter
         self.w_local = cell_weights(cfg)
         # Per cell: the force law (True = proportional) and the agent-based cue mix (True =
-        # raw gradients), each from its kind's keys (docs/model.md 2.19).
+        # raw gradients), each from its kind's keys (docs/model/open-choices.md 2.19).
         leader = np.arange(nc) < cfg.leaders.count
         laws = [
             t.force_law if t.force_law != "physics" else cfg.physics.force_law
@@ -211,8 +212,8 @@ class World:
             self._own_groups.append((slice(0, nl), lead_stop))
         if self.n_own_c3a > nl:
             self._own_groups.append((slice(nl, nc), nc))
-        # The cheap schemes (c3a.scheme, docs/model.md 2.18): the shared field and one coarse
-        # field per sensing cell on the coarse grid, and for 'window' one window of the grid
+        # The cheap schemes (c3a.scheme, docs/model/cheap-fields.md 2.18): the shared field and one
+        # coarse field per sensing cell on the coarse grid, and for 'window' one window of the grid
         # per sensing cell with its lower-left node (-1 before its first step).
         self.c3a_scheme = cfg.c3a.scheme if cfg.c3a.enabled else "paper"
         cheap = self.c3a_scheme != "paper"
@@ -360,7 +361,8 @@ class World:
         """Switch a cheap C3a scheme to the paper's fields, carrying the fields over.
 
         Each coarse field is interpolated onto the grid and its window pasted in; from the next
-        step on the world runs eq. 9 on the grid (multi-fidelity training, docs/model.md 2.18).
+        step on the world runs eq. 9 on the grid (multi-fidelity training,
+        docs/model/cheap-fields.md 2.18).
         """
         if self.c3a_scheme == "paper":
             return

@@ -5,7 +5,7 @@ arithmetic of the torch reference (``TorchBackend`` in
 :mod:`crestrl.agents.backends.torch_backend`): one whole update (critic step, actor step, both
 Adam steps, soft target updates) in one numba call, :func:`ddpg_update`, and the actor's forward
 pass for acting, on float32 buffers. A torch update at these sizes is mostly per-op overhead,
-not arithmetic; here that overhead is gone (docs/model.md, "Learner backends", has the
+not arithmetic; here that overhead is gone (docs/model/agents.md 2.9, "Learner backends", has the
 measurements).
 
 Layout. A network is an MLP ``sizes[0] -> sizes[1] -> ... -> sizes[L]`` (ReLU between layers,
