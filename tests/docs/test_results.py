@@ -137,7 +137,7 @@ def test_the_kept_report_is_what_report_md_writes_and_links_what_exists():
     """report.md is report_md of the kept report.json, every word (so it cannot drift); every
     failing 3.3 claim links the page on where the claims hold, and every model section it
     links is a heading of the model page."""
-    from crestrl.reproduce.report_page import _MODEL, _MODEL_HEADINGS, CLAIMS_PAGE, report_md
+    from crestrl.reproduce.report_page import _MODEL_PAGES, CLAIMS_PAGE, report_md
 
     report = json.loads((RESULTS / "report.json").read_text())
     md = (RESULTS / "report.md").read_text()
@@ -148,6 +148,11 @@ def test_the_kept_report_is_what_report_md_writes_and_links_what_exists():
             end = md.find("\n### ", start + 1)
             assert f"]({CLAIMS_PAGE})" in md[start:end], c["id"]
     assert (RESULTS / CLAIMS_PAGE).is_file()
-    model = (RESULTS / _MODEL).resolve().read_text()
-    for heading in _MODEL_HEADINGS.values():
-        assert f"\n### {heading}\n" in model, heading
+    for section, page in _MODEL_PAGES.items():
+        text = (ROOT / "docs" / "model" / f"{page}.md").read_text()
+        assert re.search(
+            rf"(?:^|\n)\(model-{re.escape(section)}\)=\n#+ {re.escape(section)} ", text
+        ), (
+            section,
+            page,
+        )

@@ -8,7 +8,7 @@ import pytest
 from crestrl import cli
 from crestrl.reproduce.claims import Verdict
 from crestrl.reproduce.report import claim, report_json, write_report
-from crestrl.reproduce.report_page import _MODEL_HEADINGS, WHY, report_md, slug
+from crestrl.reproduce.report_page import _MODEL_PAGES, WHY, report_md, slug
 
 META = {
     "budget": "tiny",
@@ -59,7 +59,7 @@ def test_why_is_given_only_where_a_claim_fails_and_links_its_explanation():
     assert failing.count("**Why it fails**") == 1
     assert f"**Why it fails** ({PAPER}; learned, paper's follower rule):" in failing
     assert "fifteen followers attract each other" in failing
-    assert "(where_claims_hold.md)" in failing and "#210-whose-c3a-a-cell-senses" in failing
+    assert "(where_claims_hold.md)" in failing and "(../model/collective.md#model-2.10)" in failing
     # reversed: the option fails, the paper's rule holds; no reason is written for the option
     reversed_ = _section(report_md(_report(lead_paper=True, lead_option=False)), "3.3-lead")
     assert f"**Why it fails** ({OPTION}): not analysed on these pages" in reversed_
@@ -86,7 +86,7 @@ def test_every_reason_names_model_sections_the_page_links():
     for cid, entries in WHY.items():
         for _, text in entries:
             for section in __import__("re").findall(r"\{model:([\d.]+)\}", text):
-                assert section in _MODEL_HEADINGS, (cid, section)
+                assert section in _MODEL_PAGES, (cid, section)
 
 
 def test_reproduce_report_writes_the_page_again_from_the_json(tmp_path, capsys):

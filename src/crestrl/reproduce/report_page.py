@@ -21,8 +21,6 @@ __all__ = ["CAPTIONS", "CLAIMS_PAGE", "WHY", "report_md", "slug"]
 #: the kept report in docs/results; the report's 3.3 claims link to it.
 CLAIMS_PAGE = "where_claims_hold.md"
 
-#: The model's sections this page cites, each written as a link relative to docs/results.
-_MODEL = "../model.md"
 
 # The paper's sections as the report groups them: heading and what the section studies.
 _PARTS = {
@@ -51,20 +49,20 @@ _PARTS = {
 
 
 def _model(section: str) -> str:
-    return f"[model {section}]({_MODEL}#{slug(_MODEL_HEADINGS[section])})"
+    return f"[model {section}](../model/{_MODEL_PAGES[section]}.md#model-{section})"
 
 
-# The model page's headings this page links to, so that a link names an anchor that exists
-# (tests/docs compare them with docs/model.md).
-_MODEL_HEADINGS = {
-    "2.10": "2.10 Whose C3a a cell senses (`c3a.leader_sources`, `c3a.follower_sources`)",
-    "2.11": "2.11 The four kinds of start of 3.3 (Videos S4-S7)",
-    "2.12": "2.12 Training the collective cases (3.2, 3.3)",
-    "2.13": "2.13 Collective metrics (`crestrl.metrics`)",
-    "2.14": "2.14 Measured: the collective claims (`crestrl reproduce`)",
-    "2.16": "2.16 Measurements that set the defaults",
-    "2.17": "2.17 How the claims are decided (`crestrl.reproduce.claims`)",
-    "2.19": "2.19 Open choices the map varies",
+# The model pages (docs/model/) holding the sections this page links, each section under its
+# label ``model-N.M``; links are relative to docs/results (tests/docs check that they resolve).
+_MODEL_PAGES = {
+    "2.10": "collective",
+    "2.11": "collective",
+    "2.12": "collective",
+    "2.13": "collective",
+    "2.14": "measured",
+    "2.16": "measured",
+    "2.17": "measured",
+    "2.19": "open-choices",
 }
 
 #: Why a claim fails where it does: claim id -> ((words of the policy, or "" for any), reason).
