@@ -32,6 +32,7 @@ import importlib
 import inspect
 import pkgutil
 import re
+import shutil
 import tomllib
 import typing
 from collections.abc import Iterator
@@ -1186,7 +1187,18 @@ def setup(app: Any) -> dict[str, Any]:
         if docname.startswith("results/"):
             source[0] = unkept_links(source[0], Path(app.srcdir) / Path(docname).parent)
 
+    def copy_viewers(app: Any, exception: Exception | None) -> None:
+        # The kept `crestrl view` pages, which results/viewers.md embeds, beside it in the site
+        # (Sphinx copies images and downloads, not pages an iframe loads).
+        if exception is not None or app.builder.format != "html":
+            return
+        for page in sorted((Path(app.srcdir) / "results" / "viewers").glob("*.html")):
+            dest = Path(app.outdir) / "results" / "viewers" / page.name
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(page, dest)
+
     app.connect("builder-inited", on_init)
+    app.connect("build-finished", copy_viewers)
     app.connect("source-read", on_source)
     # napoleon (Google docstrings) listens at the default priority, 500
     app.connect("autodoc-process-docstring", before_napoleon, priority=400)

@@ -18,7 +18,12 @@ ROOT = Path(__file__).resolve().parents[2]
 SITE = Path(os.environ.get("CRESTRL_DOCS_HTML", ROOT / "docs" / "_build" / "html"))
 
 #: The pages checked: the first a new user reads and the widest.
-PAGES = ("getting-started.html", "results/report.html", "results/where_claims_hold.html")
+PAGES = (
+    "getting-started.html",
+    "results/report.html",
+    "results/where_claims_hold.html",
+    "results/viewers.html",
+)
 WIDTHS = (1280, 820)
 
 #: For every table and code block of the article: its own box (a table's scrolling wrapper),

@@ -114,3 +114,23 @@ def test_play_pause_and_a_missing_field(browser, pages):
     assert "stores no C3a frames" in message
     assert "stores no C3a frames" in browser.run("return document.body.innerText")
     assert browser.errors() == []
+
+
+KEPT = Path(__file__).resolve().parents[2] / "docs" / "results" / "viewers"
+
+
+@pytest.mark.parametrize("page", sorted(p.name for p in KEPT.glob("*.html")))
+def test_the_kept_viewers_the_docs_embed_play(browser, page):
+    """The pages docs/results/viewers.md embeds open without a script error, hold their
+    frames and draw them; the positions they draw are finite and inside the box."""
+    assert browser.open((KEPT / page).as_uri()) == []
+    viewer = "window.crestrlViewer"
+    assert browser.run(f"return {viewer}.errors") == []
+    n = browser.run(f"return {viewer}.nFrames")
+    assert n > 100
+    for k in (0, n // 2, n - 1):
+        browser.run(f"{viewer}.goto({k})")
+        drawn = [p for p in browser.run(f"return {viewer}.positions()") if p is not None]
+        assert drawn and all(0 <= x <= 10 and 0 <= y <= 10 for x, y in drawn), (page, k)
+        assert _drawn_ink(browser) > 100
+    assert browser.errors() == []

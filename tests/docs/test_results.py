@@ -14,7 +14,7 @@ from crestrl.reproduce.report import compare_verdicts, verdicts
 
 ROOT = Path(__file__).resolve().parents[2]
 RESULTS = ROOT / "docs" / "results"
-TEXT = (".md", ".json", ".csv", ".toml", ".txt")
+TEXT = (".md", ".json", ".csv", ".toml", ".txt", ".html")
 # an absolute path of a POSIX or Windows machine
 ABSOLUTE = re.compile(r"(?<![\w.:/])(/(home|work|tmp|root|Users|usr|var|opt|mnt)/|[A-Z]:\\)")
 
