@@ -2,6 +2,8 @@
 #   make demo   -- creates .venv, installs crestrl with its 'train' extra, runs the main job
 #                  into runs/demo (which it owns: a second run replaces it once it has finished)
 #   make test   -- creates .venv, installs the dev extras, runs lint, type checks and tests
+#   make test-marl -- creates .venv-marl, installs the dev and benchmarl extras, runs the
+#                  BenchMARL tests (skipped by make test)
 #   make docs   -- creates .venv, installs the docs extra, builds the site into docs/_build/html
 #                  (warnings are errors; the tutorials run with small budgets while it builds)
 #   make docs-check -- builds the site, then opens it and `crestrl view` pages in headless
@@ -12,7 +14,7 @@ BIN    := $(VENV)/bin
 PIP    := $(BIN)/python -m pip
 export OMP_NUM_THREADS ?= 1
 
-.PHONY: demo test test-ray docs docs-fast docs-check chromium lint typecheck pytest bench bench-quick clean
+.PHONY: demo test test-ray test-marl docs docs-fast docs-check chromium lint typecheck pytest bench bench-quick clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -59,6 +61,24 @@ $(VENV)/.installed-ray: $(VENV)/.installed-dev
 
 test-ray: $(VENV)/.installed-ray
 	$(BIN)/pytest -q -m ray
+
+# The optional 'benchmarl' extra (crestrl's tasks in BenchMARL, crestrl.integrations.benchmarl;
+# `python benchmarks/baselines.py --marl`) and the tests that need it, which `make test` skips
+# without it. BenchMARL 1.5 needs torchrl < 0.12, older than the 'clients' extra's, so the
+# extra has a virtualenv of its own, MARL_VENV (same Python, same constraints).
+MARL_VENV ?= .venv-marl
+MARL_BIN  := $(MARL_VENV)/bin
+
+$(MARL_BIN)/python:
+	$(PYTHON) -m venv $(MARL_VENV)
+	$(MARL_BIN)/python -m pip install -q --upgrade pip
+
+$(MARL_VENV)/.installed-marl: $(MARL_BIN)/python pyproject.toml constraints.txt
+	$(MARL_BIN)/python -m pip install -q -c constraints.txt -e '.[dev,benchmarl]'
+	touch $@
+
+test-marl: $(MARL_VENV)/.installed-marl
+	$(MARL_BIN)/pytest -q -m benchmarl
 
 # -W: any warning fails (broken cross-references, bad docstring markup, a public name without
 # a docstring); -n: every reference into crestrl is checked; -E: every page is read again, so
@@ -116,4 +136,4 @@ bench-quick: $(VENV)/.installed-dev
 	$(BIN)/crestrl bench --quick --out runs/bench-quick --force
 
 clean:
-	rm -rf $(VENV) build dist src/*.egg-info .pytest_cache .mypy_cache .ruff_cache docs/_build docs/generated
+	rm -rf $(VENV) $(MARL_VENV) build dist src/*.egg-info .pytest_cache .mypy_cache .ruff_cache docs/_build docs/generated
