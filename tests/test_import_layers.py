@@ -19,6 +19,7 @@ LAYERS = [
     ("world",),
     ("drawing",),
     ("envs",),
+    ("integrations",),  # third-party frameworks over the envs; nothing in crestrl imports them
     ("agents",),
     ("policies",),
     ("training",),
