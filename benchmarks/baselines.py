@@ -14,11 +14,31 @@ direction_errors`). Our own DDPG is quoted from docs/results/report.json (``cres
     python benchmarks/baselines.py --budget smoke --out runs/bl  # every path, in a minute
 
 Needs the ``clients`` extra: ``pip install -c constraints.txt -e '.[clients]'``.
+
+``--marl`` runs BenchMARL's MAPPO, IPPO and MADDPG on crestrl's ``leaders_coa`` task
+(:mod:`crestrl.integrations.benchmarl`: ten leaders, ``action_repeat=10``, 600-step training
+episodes) instead, 3 seeds each at the ``full`` budget (12,000 decisions of the ten leaders =
+120,000 agent decisions and 120,000 world steps, the parameter-shared PPO's budget above;
+BenchMARL evaluates 10 episodes every 3,000), and writes the marl-eval JSON of every run,
+merged, to ``OUT/baselines_marl.json`` and a table of its last evaluation to
+``OUT/baselines_marl.md``; BenchMARL's own run folders go to ``--work``::
+
+    python benchmarks/baselines.py --marl --out docs/results           # 9 runs, about 6 h
+    python benchmarks/baselines.py --marl --budget smoke --out runs/bl-marl   # 3 runs, 30 s
+
+A decision of the ten leaders took 150 ms on a shared 2-core machine, nearly all of it the C3a
+diffusion of its ten world steps (TorchRL's wrapper adds about nothing), so a full run of
+12,000 frames and its 3,000 evaluation decisions takes about 40 min.
+
+It needs the ``benchmarl`` extra, in a virtualenv of its own (its TorchRL conflicts with the
+``clients`` one): ``pip install -c constraints.txt -e '.[benchmarl]'`` (``make test-marl``
+makes ``.venv-marl``).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import importlib.metadata
 import importlib.util
 import json
@@ -435,6 +455,212 @@ def render_markdown(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+# ------------------------------------------------------------------------------ BenchMARL
+
+MARL_TASK = "leaders_coa"
+MARL_ALGORITHMS = ("mappo", "ippo", "maddpg")
+
+
+@dataclass(frozen=True)
+class MarlBudget:
+    frames: int  # decisions of every live agent (BenchMARL frames), per run
+    frames_per_batch: int  # per iteration, over n_envs serial envs
+    n_envs: int
+    eval_interval: int  # frames between evaluations (also after the first iteration)
+    eval_episodes: int
+    seeds: int
+    task_keys: dict[str, Any]  # over the task's YAML keys
+    on_policy: dict[str, int]  # minibatch passes and size of MAPPO / IPPO
+    off_policy: dict[str, int]  # MADDPG's optimiser steps, batch, memory, random frames
+
+
+MARL_BUDGETS = {
+    # 12,000 decisions x 10 leaders = 120,000 agent decisions, 120,000 world steps: the
+    # parameter-shared PPO's budget; 600 frames a batch = 10 envs x one 60-decision episode.
+    "full": MarlBudget(
+        frames=12_000,
+        frames_per_batch=600,
+        n_envs=10,
+        eval_interval=3_000,
+        eval_episodes=10,
+        seeds=3,
+        task_keys={},
+        on_policy={"on_policy_n_minibatch_iters": 10, "on_policy_minibatch_size": 200},
+        off_policy={
+            "off_policy_n_optimizer_steps": 100,
+            "off_policy_train_batch_size": 256,
+            "off_policy_memory_size": 100_000,
+            "off_policy_init_random_frames": 600,
+        },
+    ),
+    # Every path: two iterations of 8 frames (2 envs x one 4-decision, 40-step episode).
+    "smoke": MarlBudget(
+        frames=16,
+        frames_per_batch=8,
+        n_envs=2,
+        eval_interval=8,
+        eval_episodes=1,
+        seeds=1,
+        task_keys={"max_steps": 40},
+        on_policy={"on_policy_n_minibatch_iters": 1, "on_policy_minibatch_size": 8},
+        off_policy={
+            "off_policy_n_optimizer_steps": 2,
+            "off_policy_train_batch_size": 8,
+            "off_policy_memory_size": 1_000,
+            "off_policy_init_random_frames": 0,
+        },
+    ),
+}
+
+
+def marl_experiment_keys(budget: MarlBudget, work: Path) -> dict[str, Any]:
+    """BenchMARL experiment keys of a budget (the on- and off-policy ones both set; each
+    algorithm reads its own)."""
+    return {
+        "max_n_frames": budget.frames,
+        "max_n_iters": None,
+        "on_policy_collected_frames_per_batch": budget.frames_per_batch,
+        "on_policy_n_envs_per_worker": budget.n_envs,
+        "off_policy_collected_frames_per_batch": budget.frames_per_batch,
+        "off_policy_n_envs_per_worker": budget.n_envs,
+        **budget.on_policy,
+        **budget.off_policy,
+        "evaluation": True,
+        "evaluation_interval": budget.eval_interval,
+        "evaluation_episodes": budget.eval_episodes,
+        "loggers": ["csv"],
+        "create_json": True,
+        "save_folder": str(work),
+        "checkpoint_interval": 0,
+        "checkpoint_at_end": False,
+    }
+
+
+def run_marl(
+    budget: MarlBudget, algorithms: tuple[str, ...], seeds: list[int], work: Path
+) -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """Every (algorithm, seed) of BenchMARL on leaders_coa: the merged marl-eval dict and
+    one row per run (wall time, frames, last evaluation)."""
+    from benchmarl.eval_results import load_and_merge_json_dicts
+
+    from crestrl.integrations.benchmarl import make_experiment
+
+    rows, files = [], []
+    for algorithm in algorithms:
+        for seed in seeds:
+            _say(f"BenchMARL {algorithm} on {MARL_TASK}, seed {seed}: {budget.frames} frames")
+            t0 = time.perf_counter()
+            exp = make_experiment(
+                MARL_TASK,
+                algorithm,
+                seed,
+                task_keys=budget.task_keys,
+                **marl_experiment_keys(budget, work),
+            )
+            exp.run()
+            wall = time.perf_counter() - t0
+            (path,) = Path(exp.folder_name).glob("*.json")
+            files.append(str(path))
+            run = json.loads(path.read_text(encoding="utf-8"))
+            steps = run["crestrl"][MARL_TASK][algorithm][f"seed_{seed}"]
+            last = steps[max((k for k in steps if k.startswith("step_")), key=_step_index)]
+            rows.append(
+                {
+                    "algorithm": algorithm,
+                    "seed": seed,
+                    "frames": exp.total_frames,
+                    "iterations": exp.n_iters_performed,
+                    "wall_seconds": wall,
+                    "eval_return": float(np.mean(last["return"])),
+                    "eval_arrived_fraction": float(np.mean(last["arrived_fraction"])),
+                    "eval_episodes": len(last["return"]),
+                    "folder": str(exp.folder_name),
+                }
+            )
+            _say(
+                f"{algorithm} seed {seed}: {wall:.0f} s, return {rows[-1]['eval_return']:.3g}, "
+                f"arrived {rows[-1]['eval_arrived_fraction']:.0%}"
+            )
+    return load_and_merge_json_dicts(files), rows
+
+
+def _step_index(key: str) -> int:
+    return int(key.split("_")[1])
+
+
+def render_marl_markdown(result: dict[str, Any]) -> str:
+    env = result["environment"]
+    b = result["budget_settings"]
+    lines = [
+        "# BenchMARL on crestrl's leaders_coa",
+        "",
+        f"Written by `{result['command']}` in {result['wall_minutes']:.1f} min on "
+        f"{env['cpu']} ({env['cpus']} CPUs, one torch thread); crestrl {env['crestrl']}, "
+        f"BenchMARL {env['benchmarl']}, TorchRL {env['torchrl']}, TensorDict "
+        f"{env['tensordict']}, torch {env['torch']}, PettingZoo {env['pettingzoo']}; budget "
+        f"`{result['budget']}`: {b['frames']:,} frames a run ({b['n_envs']} envs x "
+        f"{b['frames_per_batch'] // b['n_envs']} decisions a batch), evaluated on "
+        f"{b['eval_episodes']} episodes every {b['eval_interval']:,} frames. The marl-eval "
+        "JSON of every run is `baselines_marl.json`.",
+        "",
+        "| algorithm | seed | frames | wall time | eval return (last) | arrived (last) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in result["rows"]:
+        lines.append(
+            f"| {r['algorithm']} | {r['seed']} | {r['frames']:,} | "
+            f"{r['wall_seconds'] / 60:.1f} min | {_fmt(r['eval_return'])} | "
+            f"{r['eval_arrived_fraction']:.3f} ({r['eval_episodes']} episodes) |"
+        )
+    lines.append("")
+    return "\n".join(lines)
+
+
+def main_marl(args: argparse.Namespace, argv: list[str] | None) -> int:
+    import numba
+    import torch
+
+    torch.set_num_threads(1)
+    numba.set_num_threads(1)
+    budget = MARL_BUDGETS[args.budget]
+    seeds = list(range(args.seed, args.seed + (args.seeds or budget.seeds)))
+    algorithms = tuple(args.algorithms.split(",")) if args.algorithms else MARL_ALGORITHMS
+    work = (args.work or Path("runs") / f"baselines-marl-{args.budget}").resolve()
+    started = time.perf_counter()
+    marl_eval, rows = run_marl(budget, algorithms, seeds, work)
+    result = {
+        "command": "python benchmarks/baselines.py " + " ".join(argv or sys.argv[1:]),
+        "budget": args.budget,
+        "budget_settings": dataclasses.asdict(budget),
+        "seeds": seeds,
+        "rows": rows,
+        "wall_minutes": (time.perf_counter() - started) / 60,
+        "environment": {
+            "python": platform.python_version(),
+            "cpu": platform.processor() or platform.machine(),
+            "cpus": os.cpu_count(),
+            **{
+                name: _version(name)
+                for name in (
+                    "crestrl",
+                    "benchmarl",
+                    "torchrl",
+                    "tensordict",
+                    "torch",
+                    "pettingzoo",
+                    "numba",
+                )
+            },
+        },
+    }
+    args.out.mkdir(parents=True, exist_ok=True)
+    atomic.write_text(args.out / "baselines_marl.json", json.dumps(marl_eval, indent=2) + "\n")
+    atomic.write_text(args.out / "baselines_marl.md", render_marl_markdown(result))
+    atomic.write_text(work / "summary.json", json.dumps(result, indent=2) + "\n")
+    _say(f"wrote {args.out / 'baselines_marl.json'} in {result['wall_minutes']:.1f} min")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=Path("docs/results"))
@@ -444,7 +670,30 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--render", type=Path, metavar="JSON", help="only rewrite the table of a baselines.json"
     )
+    parser.add_argument(
+        "--marl",
+        action="store_true",
+        help="BenchMARL's MAPPO, IPPO and MADDPG on leaders_coa (the 'benchmarl' extra)",
+    )
+    parser.add_argument(
+        "--seeds", type=int, help="--marl: seeds per algorithm, from --seed (budget's: 3 / 1)"
+    )
+    parser.add_argument(
+        "--algorithms", help=f"--marl: comma-separated (default {','.join(MARL_ALGORITHMS)})"
+    )
+    parser.add_argument(
+        "--work", type=Path, help="--marl: BenchMARL's run folders (runs/baselines-marl-BUDGET)"
+    )
     args = parser.parse_args(argv)
+    if args.marl:
+        if importlib.util.find_spec("benchmarl") is None:
+            print(
+                "error: benchmarl not installed; pip install -c constraints.txt -e "
+                "'.[benchmarl]' (a virtualenv of its own: make test-marl makes .venv-marl)",
+                file=sys.stderr,
+            )
+            return 2
+        return main_marl(args, argv)
     if args.render is not None:
         result = json.loads(args.render.read_text(encoding="utf-8"))
         atomic.write_text(args.render.with_suffix(".md"), render_markdown(result))

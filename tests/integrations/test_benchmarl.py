@@ -8,6 +8,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import sys
 import warnings
 
 import numpy as np
@@ -245,3 +246,29 @@ def test_each_task_trains_a_few_iterations_of_mappo(name, tmp_path):
     assert {f"{g}_return" for g in GROUPS[name]} <= set(last)
     assert {f"{g}_arrived_fraction" for g in GROUPS[name]} <= set(last)
     assert 0.0 <= last["arrived_fraction"][0] <= 1.0
+
+
+@pytest.mark.benchmarl
+def test_the_marl_baselines_entry_point_writes_marl_eval_json(tmp_path, monkeypatch):
+    """`benchmarks/baselines.py --marl --budget smoke` with MADDPG, the off-policy path."""
+    _extra()
+    import importlib.util
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[2] / "benchmarks" / "baselines.py"
+    spec = importlib.util.spec_from_file_location("baselines_marl_test", script)
+    assert spec is not None and spec.loader is not None
+    baselines = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, spec.name, baselines)  # its dataclasses look it up
+    spec.loader.exec_module(baselines)
+    out, work = tmp_path / "out", tmp_path / "work"
+    argv = ["--marl", "--budget", "smoke", "--algorithms", "maddpg"]
+    assert baselines.main([*argv, "--out", str(out), "--work", str(work)]) == 0
+    merged = json.loads((out / "baselines_marl.json").read_text())
+    (seed,) = merged["crestrl"]["leaders_coa"]["maddpg"].values()
+    assert seed["step_2"]["step_count"] == 16 and len(seed["step_2"]["arrived_fraction"]) == 1
+    summary = json.loads((work / "summary.json").read_text())
+    assert [(r["algorithm"], r["seed"], r["frames"]) for r in summary["rows"]] == [
+        ("maddpg", 0, 16)
+    ]
+    assert "| maddpg | 0 | 16 |" in (out / "baselines_marl.md").read_text()
