@@ -1,5 +1,5 @@
 # crestrl's leaders_followers_leader_c3a: paper 3.3 with followers sensing leader-made C3a
-# only (a declared option outside the paper, docs/model.md 2.8). Groups 'leader' and 'follower'.
+# only (a declared option outside the paper, docs/model/collective.md 2.10). Groups 'leader' and 'follower'.
 # The keys are crestrl.integrations.benchmarl.TaskConfig; the rewards are the env's own
 # (R = w_l R_local + (1 - w_l) R_step, summed over the held world steps).
 defaults:
