@@ -196,7 +196,8 @@ class StartConfig:
     region_height: float = _f(
         0.0,
         "When > 0, the height of `region`: its ymax becomes ymin + region_height (the leader "
-        "and follower regions are kept); 0 keeps `region` as given "
+        "and follower regions are kept); 0 keeps `region` as given. Layout 'region' only: "
+        "another layout ignores `region`, so a height there is refused "
         "(docs/model/open-choices.md 2.19).",
         min=0.0,
     )
@@ -1088,6 +1089,12 @@ def _validate_open_choices(cfg: Config) -> None:
             f"followers.count = {f.count} for {cfg.leaders.count} leaders; at most {most}"
         )
     st = cfg.start
+    if st.region_height > 0 and st.layout != "region":
+        raise ConfigError(
+            f"start.region_height = {st.region_height:g} acts only with start.layout = "
+            f"'region', and this config's layout is {st.layout!r}: leave it 0 or set "
+            "start.layout = 'region'"
+        )
     if st.region_height > 0 and len(st.region) == 4 and st.region[3] > cfg.box.size:
         raise ConfigError(
             f"start.region_height = {st.region_height:g} is out of range; it must be <= "

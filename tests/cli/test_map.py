@@ -181,6 +181,16 @@ def test_bad_params_are_refused_in_one_line_before_anything(tmp_path, capsys, pa
     assert not out.exists()
 
 
+def test_a_map_over_an_axis_its_scenario_ignores_is_refused(tmp_path, capsys):
+    """leaders_coa's cells start uniformly: a map of start.region_height would vary nothing."""
+    out = tmp_path / "m"
+    args = ["map", "leaders_coa", "--param", "start.region_height=2:6", "--out", str(out)]
+    assert main([*args, "--points", "4", "--starts", "2"]) == 2
+    err = capsys.readouterr().err
+    assert "acts only with start.layout = 'region'" in err and err.count("\n") == 1
+    assert not out.exists()
+
+
 def test_without_salib_the_command_says_how_to_install_it(tmp_path, capsys, monkeypatch):
     monkeypatch.setitem(sys.modules, "SALib", None)
     assert main(map_args(tmp_path / "m")) == 2

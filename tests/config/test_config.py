@@ -142,3 +142,15 @@ def test_open_choice_keys_refuse_bad_values(item, message):
 
     with pytest.raises(ConfigError, match=message.replace("(", r"\(")):
         load_config("leaders_followers", [item])
+
+
+def test_region_height_is_refused_where_the_layout_ignores_it():
+    """leaders_coa starts its cells uniformly over the box, so a region height would do
+    nothing: refused in one line, as a map over it would vary a dead axis."""
+    from crestrl.config import load_config
+
+    with pytest.raises(ConfigError, match=r"acts only with start\.layout = 'region'.*'uniform'"):
+        load_config("leaders_coa", ["start.region_height=3"])
+    assert load_config("leaders_coa", ["start.region_height=0"]).start.region_height == 0
+    region = load_config("leaders_coa", ["start.layout=region", "start.region_height=3"])
+    assert region.start.region == (0.0, 10.0, 0.0, 3.0)
