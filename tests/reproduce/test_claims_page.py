@@ -177,3 +177,27 @@ def test_from_without_summarize_or_page_is_refused_in_one_line(tmp_path, capsys,
     assert len(err.strip().splitlines()) == 1 and "goes with --summarize or --page" in err
     assert main(["map", "leaders_coa", "--param", "c3a.decay=0.01:1", "--quiet"]) == 2
     assert "map needs --out DIR" in capsys.readouterr().err
+
+
+def test_early_grouping_is_mapped_over_its_thresholds(tmp_path, fake_map):
+    """The table of early grouping under other thresholds: the claim's own cell is the share
+    of the main table, and a looser threshold never holds at fewer points."""
+    src = tmp_path / "lf"
+    fake_map(src, total=32, done=set(range(24)), every_at=8)
+    view = cp.load_map(src)
+    shares = cp.grouping_shares(view)
+    own = shares[(cl.GROUP_MAX_AT_100, cl.GROUP_MAX_AT_500)]
+    assert own == (12, 24)  # group holds at the even points, as the main table says
+    # the odd points have 6 clusters at step 100 and 5 at 500: they group under 6 and 6 only
+    assert shares[(2.0, 2.0)] == (12, 24) and shares[(6.0, 6.0)] == (24, 24)
+    assert shares[(8.0, 4.0)] == (12, 24)
+    for (a, b), (k, n) in shares.items():
+        assert n == 24
+        for (a2, b2), (k2, _) in shares.items():
+            if a2 >= a and b2 >= b:
+                assert k2 >= k, ((a, b), (a2, b2))
+    page = tmp_path / "where.md"
+    cp.write_page(page, [src])
+    text = page.read_text()
+    assert "### Early grouping under other thresholds (`lf`)" in text
+    assert "| 4 | " in text and "**50 % (12 of 24)**" in text

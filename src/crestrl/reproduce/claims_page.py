@@ -65,6 +65,11 @@ ARRIVAL_FILE = "chain_arrival.json"
 STUDY_CLAIMS = {"3.2": CLAIMS[:3], "3.3": CLAIMS[3:]}
 #: How many influential choices a claim's cell names.
 TOP = 3
+#: The thresholds of early grouping the page maps (clusters of all NC cells at step 100 and
+#: at step 500, mean over episodes); the claim's own are 4 and 3 (Fig. 6B: one leader and one
+#: follower group with a straggler each), the strict reading without stragglers 2 and 2.
+GROUP_AT_100 = (2.0, 3.0, 4.0, 5.0, 6.0, 8.0)
+GROUP_AT_500 = (2.0, 3.0, 4.0, 6.0)
 
 
 @dataclass(frozen=True)
@@ -197,6 +202,56 @@ def redecide(view: MapView, point: Point) -> dict[str, cl.Verdict]:
     else:
         found = verdicts_32(by_case.get("cil", []), by_case.get("coa", []), cap)
     return {v.claim: v for v in found}
+
+
+def _with_leaders(view: MapView, point: Point) -> list[dict[str, Any]]:
+    from crestrl.reproduce.report import read_rows
+
+    rows = read_rows(view.directory / "points" / point.name / "episodes.csv")
+    return [r for r in rows if r["case"] == "with_leaders"]
+
+
+def grouping_shares(view: MapView) -> dict[tuple[float, float], tuple[int, int]]:
+    """For each pair of thresholds of :data:`GROUP_AT_100` x :data:`GROUP_AT_500`: at how
+    many of the map's feasible points early grouping holds, and of how many it decides,
+    decided again by :func:`crestrl.reproduce.claims.group_early` from each point's rows."""
+    from crestrl.reproduce.cases import CONTACT_FACTOR
+
+    rows = [_with_leaders(view, p) for p in view.points if not view.infos[p.name].get("infeasible")]
+    out = {}
+    for a in GROUP_AT_100:
+        for b in GROUP_AT_500:
+            found = [cl.group_early(r, CONTACT_FACTOR, max_at_100=a, max_at_500=b) for r in rows]
+            decided = [v for v in found if v.holds is not None]
+            out[(a, b)] = (sum(v.holds is True for v in decided), len(decided))
+    return out
+
+
+def _grouping(view: MapView) -> list[str]:
+    shares = grouping_shares(view)
+    lines = [
+        f"### Early grouping under other thresholds (`{view.name}`)",
+        "",
+        "The claim asks for at most 4 clusters of all NC cells at step 100 and at most 3 at "
+        "step 500, mean over a point's episodes: Fig. 6B's two groups, one per kind, with a "
+        "straggler each ([docs/model/open-choices.md 2.19](../model/open-choices.md#model-2.19)"
+        "). The share of the mapped points where it holds under other thresholds, decided "
+        "again from each point's rows; bold: the claim's own, 2 and 2 the strict reading "
+        "without stragglers.",
+        "",
+        "| at most, step 100 | " + " | ".join(f"step 500: {b:g}" for b in GROUP_AT_500) + " |",
+        "|---|" + "---|" * len(GROUP_AT_500),
+    ]
+    for a in GROUP_AT_100:
+        cells = []
+        for b in GROUP_AT_500:
+            k, n = shares[(a, b)]
+            cell = f"{100 * k / n:.0f} % ({k} of {n})" if n else "-"
+            if (a, b) == (cl.GROUP_MAX_AT_100, cl.GROUP_MAX_AT_500):
+                cell = f"**{cell}**"
+            cells.append(cell)
+        lines.append(f"| {a:g} | " + " | ".join(cells) + " |")
+    return lines
 
 
 def closest_points(view: MapView) -> list[dict[str, Any]]:
@@ -502,6 +557,9 @@ def page_text(views: Sequence[MapView], folder: str, arrival: Path | None = None
         for note, measures in sorted(by_note.items()):
             names = ", ".join(f"`{m}`" for m in measures)
             lines += ["", f"Sensitivity of `{view.name}`, no indices for {names}: {note}."]
+    for view in views:
+        if view.study == "3.3":
+            lines += ["", *_grouping(view)]
     lines += [""]
     lines += _decision(views)
     lines += ["", "## Phase diagrams", ""]
