@@ -220,6 +220,7 @@ def setup(app):
 def test_a_reference_to_a_missing_section_fails_the_build(docgen, tmp_path, page, section, fails):
     pytest.importorskip("myst_parser")
     from sphinx.application import Sphinx
+    from sphinx.util.docutils import docutils_namespace
 
     reference = docgen.model_reference_text(page, section)
 
@@ -239,9 +240,10 @@ def test_a_reference_to_a_missing_section_fails_the_build(docgen, tmp_path, page
         "(model-2.9)=\n# 2.9 The agents\n\nText.\n", encoding="utf-8"
     )
     warnings = io.StringIO()
-    app = Sphinx(src, src, tmp_path / "html", tmp_path / "doctrees", "html",
-                 status=None, warning=warnings, freshenv=True)  # fmt: skip
-    app.build()
+    with docutils_namespace():  # docutils' registries as they were after, for other builds
+        app = Sphinx(src, src, tmp_path / "html", tmp_path / "doctrees", "html",
+                     status=None, warning=warnings, freshenv=True)  # fmt: skip
+        app.build()
     html = (tmp_path / "html" / "index.html").read_text(encoding="utf-8")
     if fails:
         assert fails in warnings.getvalue(), warnings.getvalue()
