@@ -20,6 +20,10 @@ comment of a scenario file or a config field's doc, so that a reader of a termin
 section), become links to that section on every page (:class:`ModelReferences`); one to a page
 or section that does not exist fails the build.
 
+The terms of the glossary (``docs/glossary.md``, the one list of them) become links to their
+entries where a page first uses each in its prose, as ``{term}`` links them
+(:class:`GlossaryLinks`; not on the glossary itself nor the API pages).
+
 :func:`generate` needs no Sphinx; the tests call it to compare the pages with the code.
 """
 
@@ -1109,6 +1113,242 @@ def setup_model_references(app: Any) -> None:
     app.connect("env-check-consistency", on_consistency)
 
 
+# ----------------------------------------------------------------------------- glossary links
+
+#: The glossary page (``docs/glossary.md``): its ``{glossary}`` block is the one list of terms.
+GLOSSARY_DOC = "glossary"
+
+#: Glossary terms the build does not link by itself: words of every paragraph ("the leaders",
+#: "each episode"), whose everyday meaning is the glossary's, so that a link on each page's
+#: first one would be noise. A page links them where it wants to, with ``{term}``.
+UNLINKED_TERMS = frozenset({"arrival", "episode", "follower", "leader"})
+
+#: Pages the build does not link terms on (a page, or a folder ending with "/"): the glossary
+#: itself, and the API pages, whose docstrings are written for a terminal and use some terms'
+#: words in other senses ("commands that work before they stage").
+UNLINKED_PAGES = (GLOSSARY_DOC, "generated/api/")
+
+
+def links_terms_on(docname: str) -> bool:
+    """Whether the build links glossary terms on the page ``docname`` (:data:`UNLINKED_PAGES`)."""
+    return not any(
+        docname == page or (page.endswith("/") and docname.startswith(page))
+        for page in UNLINKED_PAGES
+    )
+
+
+#: Quotation marks: text between two of them in a paragraph (most often the paper's words,
+#: which do not carry crestrl's definitions: "the early stage of migration") is not linked.
+_QUOTES = re.compile('["\u201c\u201d]')
+
+#: The class of the links :class:`GlossaryLinks` adds (the ``{term}`` role's are without it).
+GLOSSARY_LINK_CLASS = "crestrl-term"
+
+
+def glossary_terms(markdown: str) -> list[str]:
+    """The terms of the ``{glossary}`` block of a MyST page, in order: each line of the block
+    that starts at its left margin (the definitions are indented below their terms)."""
+    m = re.search(r"^(`{3,}|~{3,})\{glossary\}[^\n]*\n(.*?)^\1[ \t]*$", markdown, re.M | re.S)
+    if m is None:
+        return []
+    return [
+        line.strip()
+        for line in m.group(2).splitlines()
+        if line.strip() and not line[0].isspace() and not line.startswith(":")
+    ]
+
+
+def term_pattern(term: str) -> str:
+    """The regular expression of a term used in prose: whole words (not inside a longer word,
+    a hyphenated word, a dotted name or a path), its words apart by any white space (a line
+    break included), its first letter either case where the glossary writes it lower case
+    ("Stage"), and with a plural "s" where its last word is a plain lower-case noun ("NC
+    cells", "training seeds"; not "CILs", not an index or a plural already)."""
+    words = term.split()
+    parts = [re.escape(w) for w in words]
+    if term[0].islower():
+        parts[0] = f"[{term[0]}{term[0].upper()}]" + re.escape(words[0][1:])
+    last = words[-1]
+    if re.fullmatch(r"[a-z]+", last) and not last.endswith(("s", "x")):
+        parts[-1] += "s?"
+    return r"(?<![\w./-])" + r"\s+".join(parts) + r"(?![\w-]|[./]\w)"
+
+
+def linked_terms(terms: list[str]) -> list[str]:
+    """The terms the build links by itself: all but :data:`UNLINKED_TERMS`."""
+    return [t for t in terms if t not in UNLINKED_TERMS]
+
+
+def term_regex(terms: list[str]) -> re.Pattern[str]:
+    """One expression for all ``terms``, the longest first (so that a term inside another
+    gives way to it, a one-word term to a two-word one ending with it); group ``tN`` is
+    ``terms[N]``."""
+    order = sorted(range(len(terms)), key=lambda i: -len(terms[i]))
+    return re.compile("|".join(f"(?P<t{i}>{term_pattern(terms[i])})" for i in order))
+
+
+def term_reference_node(text: str, term: str, docname: str) -> Any:
+    """A link to a glossary entry shown as ``text``, the node the ``{term}`` role makes (Sphinx
+    resolves it to ``glossary.html#term-...`` and warns where there is no such term)."""
+    from docutils import nodes
+    from sphinx import addnodes
+
+    ref = addnodes.pending_xref(
+        "",
+        refdomain="std",
+        reftype="term",
+        reftarget=term.lower(),
+        refexplicit=True,
+        refwarn=True,
+        refdoc=docname,
+    )
+    ref += nodes.inline(text, text, classes=["xref", "std", "std-term", GLOSSARY_LINK_CLASS])
+    return ref
+
+
+def _glossary_skip() -> tuple[type, ...]:
+    """Where a term is not linked: text shown as written, headings and captions, the names of
+    lists and tables, text the page stresses (``*agent-based model*``: it names it there) and
+    links (:func:`_inside` adds those)."""
+    from docutils import nodes
+    from sphinx import addnodes
+
+    return (
+        nodes.FixedTextElement,
+        nodes.literal,
+        nodes.math,
+        nodes.raw,
+        nodes.comment,
+        nodes.title,
+        nodes.subtitle,
+        nodes.rubric,
+        nodes.caption,
+        nodes.thead,
+        nodes.term,
+        nodes.field_name,
+        nodes.emphasis,
+        nodes.strong,
+        nodes.target,
+        addnodes.desc_signature,
+        addnodes.toctree,
+    )
+
+
+def link_glossary_terms(document: Any, terms: list[str], docname: str) -> list[tuple[str, str]]:
+    """Link the first use of each of ``terms`` in the prose of ``document`` (a doctree) to its
+    glossary entry, in place; returns ``(term, text)`` of each link added.
+
+    A term the page links already with ``{term}`` before its first use here is not linked
+    again. Not prose, and not counted as a use: code, headings, captions, table headers,
+    stressed text, links and quoted text (:data:`_QUOTES`)."""
+    from docutils import nodes
+    from sphinx import addnodes
+
+    if not terms:
+        return []
+    regex, skip = term_regex(terms), _glossary_skip()
+    wanted = {t.lower() for t in terms}
+    # a line break of a paragraph is a Text node of its own: join the pieces, so that a term
+    # written over two lines is seen
+    for element in list(document.findall(nodes.Element)):
+        i = 0
+        while i < len(element.children) - 1:
+            a, b = element.children[i], element.children[i + 1]
+            if isinstance(a, nodes.Text) and isinstance(b, nodes.Text):
+                _replace_child(element, i, [nodes.Text(a.astext() + b.astext())])
+                del element.children[i + 1]
+            else:
+                i += 1
+    done: set[str] = set()
+    added: list[tuple[str, str]] = []
+    quoted: dict[int, bool] = {}  # per paragraph: whether a quotation is open
+    for node in list(document.findall()):
+        if isinstance(node, addnodes.pending_xref):
+            if node.get("refdomain") == "std" and node.get("reftype") == "term":
+                done.add(node.get("reftarget", "").lower())
+            continue
+        if not isinstance(node, nodes.Text) or node.parent is None:
+            continue
+        parent = node.parent
+        if isinstance(parent, nodes.literal) or _inside(parent, (nodes.FixedTextElement,)):
+            continue  # code: its quotation marks are no quotations either
+        block = parent
+        while isinstance(block, nodes.Inline) and block.parent is not None:
+            block = block.parent
+        text = node.astext()
+        pieces = _QUOTES.split(text)
+        opened = quoted.get(id(block), False)
+        quoted[id(block)] = opened ^ (len(pieces) % 2 == 0)
+        if _inside(parent, skip) or not (wanted - done):
+            continue
+        new, last, offset = [], 0, 0
+        for k, piece in enumerate(pieces):
+            if not (opened ^ (k % 2 == 1)):
+                for m in regex.finditer(piece):
+                    term = terms[int(str(m.lastgroup)[1:])]
+                    if term.lower() in done:
+                        continue
+                    done.add(term.lower())
+                    start, end = offset + m.start(), offset + m.end()
+                    shown = " ".join(m.group(0).split())
+                    new += [nodes.Text(text[last:start]), term_reference_node(shown, term, docname)]
+                    added.append((term, shown))
+                    last = end
+            offset += len(piece) + 1
+        if new:
+            new.append(nodes.Text(text[last:]))
+            index = next(i for i, child in enumerate(parent.children) if child is node)
+            _replace_child(parent, index, [n for n in new if not isinstance(n, nodes.Text) or n])
+    return added
+
+
+def _replace_child(parent: Any, index: int, new: list[Any]) -> None:
+    """``parent``'s child at ``index`` replaced by ``new`` (by position: Text nodes are
+    strings, and ``Element.replace`` finds the first child equal to the one replaced)."""
+    for child in new:
+        child.parent, child.document = parent, parent.document
+        if child.line is None:  # where a warning about it points
+            child.source, child.line = parent.source, parent.line
+    parent.children[index : index + 1] = new
+
+
+@functools.cache
+def _glossary_file(path: str, mtime: float) -> tuple[str, ...]:
+    return tuple(glossary_terms(Path(path).read_text(encoding="utf-8")))
+
+
+def _glossary_transform() -> type:
+    """The transform :class:`GlossaryLinks` (built here, so that importing this module needs
+    no Sphinx)."""
+    from sphinx.transforms import SphinxTransform
+
+    class GlossaryLinks(SphinxTransform):
+        """On every page but :data:`UNLINKED_PAGES`, the first use of each glossary term
+        (:func:`linked_terms` of the terms of ``glossary.md``) becomes a link to its entry,
+        as ``{term}`` makes (:func:`link_glossary_terms`)."""
+
+        default_priority = 710  # after ModelReferences, before the smart quotes (750)
+
+        def apply(self, **kwargs: Any) -> None:
+            docname = self.env.docname
+            if not links_terms_on(docname):
+                return
+            path = Path(self.env.srcdir) / f"{GLOSSARY_DOC}.md"
+            if not path.is_file():
+                return
+            self.env.note_dependency(str(path))
+            terms = linked_terms(list(_glossary_file(str(path), path.stat().st_mtime)))
+            link_glossary_terms(self.document, terms, docname)
+
+    return GlossaryLinks
+
+
+def setup_glossary_links(app: Any) -> None:
+    """Link the first use of each glossary term on every page (:class:`GlossaryLinks`; a Sphinx
+    app's set-up, which the tests give a small site alone)."""
+    app.add_transform(_glossary_transform())
+
+
 def setup(app: Any) -> dict[str, Any]:
     """Sphinx entry point: generate the pages, check docstrings, resolve re-exported names,
     link the model references."""
@@ -1206,6 +1446,7 @@ def setup(app: Any) -> dict[str, Any]:
 
     app.connect("missing-reference", on_missing)
     setup_model_references(app)
+    setup_glossary_links(app)
     return {"parallel_read_safe": True, "parallel_write_safe": True}
 
 
