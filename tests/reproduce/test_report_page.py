@@ -46,7 +46,7 @@ def test_the_summary_counts_and_marks_each_claim_for_each_policy():
     md = report_md(_report(lead_paper=False, lead_option=True))
     assert "Of the 4 verdicts, **1 hold**: 1 of 3 for the agent-based model, 0 of 1" in md
     rows = [line for line in md.splitlines() if line.startswith("| [3.3-")]
-    assert rows[0].endswith(f"| paper's follower rule | {NO} | {NO}, 1 of 2 seeds |")
+    assert rows[0].endswith(f"| paper's follower rule | {NO} | {NO}: 1 of 2 seeds hold |")
     assert rows[1].endswith(f"| followers sense leader C3a (option) | {YES} | - |")
     assert rows[2].endswith("| paper's follower rule | n/a | - |")  # too few to decide
     # each claim links to its section, whose heading gives that anchor

@@ -142,7 +142,7 @@ def test_report_shows_per_seed_rows_the_budget_table_and_the_paper_budget(tmp_pa
     }
     md = report_md(report_json(claims, meta, budget_study(claims, (1, 2, 4))))
     # the summary: the learned claim fails (one seed fails), the rule's holds
-    assert "| [3.2-cluster](#32-cluster-" in md and f"| {YES} | {NO}, 1 of 2 seeds |" in md
+    assert "| [3.2-cluster](#32-cluster-" in md and f"| {YES} | {NO}: 1 of 2 seeds hold |" in md
     assert "Of the 2 verdicts, **1 hold**: 1 of 1 for the agent-based model, 0 of 1" in md
     # the claim's section: each seed and each budget below its policy
     assert f"| learned | all 2 training seeds | 1 of 2 hold | {NO} |" in md

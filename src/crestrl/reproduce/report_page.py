@@ -182,7 +182,7 @@ def _seeds_cell(c: Mapping[str, Any]) -> str:
     n = c["numbers"]
     if not isinstance(n, Mapping) or "seeds" not in n:
         return _mark(c["holds"])
-    return f"{_mark(c['holds'])}, {n['held']} of {n['seeds']} seeds"
+    return f"{_mark(c['holds'])}: {n['held']} of {n['seeds']} seeds hold"
 
 
 def _count(v: Any) -> str:
