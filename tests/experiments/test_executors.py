@@ -291,3 +291,15 @@ def test_listen_elsewhere_binds_every_interface_as_documented(ray_procs, tmp_pat
     # the GCS, raylet and workers on every interface (Ray's runtime-env agent, which alone
     # binds ADDR, may not be up yet when the probe looks on a loaded machine)
     assert "::" in bound or "0.0.0.0" in bound, bound
+
+
+def test_a_study_names_its_executor_with_the_jobs_counted():
+    from crestrl.experiments.executors import LocalExecutor, describe
+
+    assert describe(LocalExecutor(2)) == "local, 2 jobs"
+    assert describe(LocalExecutor(1)) == "local, 1 job"
+
+    class Ray:
+        name = "ray"
+
+    assert describe(Ray()) == "ray"

@@ -287,11 +287,12 @@ def run(args: argparse.Namespace) -> int:
     check_confirm(spec, confirm)
     if isinstance(executor, LocalExecutor) and args.jobs is None:
         executor.jobs = max(1, available_cpus() // max(p.cpus for p in plan_map(spec)))
-    jobs = getattr(executor, "jobs", None)
     bar: list[Any] = []
 
     def start(total: int, skipped: int) -> None:
-        where = executor.name + (f", {jobs} jobs" if executor.name == "local" else "")
+        from crestrl.experiments.executors import describe
+
+        where = describe(executor)
         extra = f" + {len(set(confirm))} on the paper's fields" if confirm else ""
         print(
             f"map: {spec.total} points{extra} ({spec.design}, {len(spec.axes)} axes, "

@@ -457,7 +457,9 @@ def sweep_command(
     combos = math.prod(len(a.values) for a in spec.grid)
 
     def start(total: int, skipped: int) -> None:
-        where = executor.name + (f", {executor.jobs} jobs" if executor.name == "local" else "")
+        from crestrl.experiments.executors import describe
+
+        where = describe(executor)
         print(
             f"sweep: {total} runs ({combos} combinations x {spec.seeds} seeds); {skipped} "
             f"finished before (skipped), {total - skipped} to run ({where})"

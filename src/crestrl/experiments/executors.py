@@ -55,6 +55,7 @@ __all__ = [
     "available_cpus",
     "check_listen",
     "current_job",
+    "describe",
     "limit_threads",
     "make_executor",
     "ray_session",
@@ -113,6 +114,14 @@ def available_cpus() -> int:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # pragma: no cover - not Linux
         return os.cpu_count() or 1
+
+
+def describe(executor: Any) -> str:
+    """How a study's first line names its executor: "local, 2 jobs", "local, 1 job", "ray"."""
+    jobs = getattr(executor, "jobs", None)
+    if executor.name != "local" or jobs is None:
+        return str(executor.name)
+    return f"local, {jobs} job{'s' if jobs != 1 else ''}"
 
 
 def _local_node() -> str:
