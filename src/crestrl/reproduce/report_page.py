@@ -363,9 +363,12 @@ def _training(training: Sequence[Mapping[str, Any]], pretrained: bool) -> list[s
         episodes = ", ".join(_count(runs[p]["episodes"]) for p in seeds if p in runs)
         cells = []
         for p in scales:
-            t = runs.get(p)
-            reused = t is not None and t["path"] != f"pretrained:{t['run']}" and pretrained
-            cells.append("-" if t is None else ("=" if reused else _count(t["world_steps"])))
+            if p not in runs:
+                cells.append("-")
+                continue
+            t = runs[p]
+            reused = pretrained and t["path"] != f"pretrained:{t['run']}"
+            cells.append("=" if reused else _count(t["world_steps"]))
         paper = next(iter(runs.values()))["paper"]
         lines.append(
             f"| {stage} | {' / '.join(steps)} | {episodes} | "
