@@ -5,6 +5,13 @@
 row per finished training episode (:data:`EPISODE_KEYS`). Rows are appended as they come; a
 resume cuts both files back to the rows its checkpoint counted (:meth:`RunLog.truncate`), and
 TensorBoard drops the events written after it (``purge_step``).
+
+The losses, values and noise come per learning cell type (:data:`GROUP_KEYS` under
+:func:`group_key`: ``losses/follower/critic``, ``charts/leader/noise_sigma``, ...; a type that
+does not learn leaves its columns empty). The unprefixed ``losses/critic``, ...,
+``charts/noise_sigma`` are the first cell type's (the leaders when there are any), learning or
+not, as before the per-type columns came; they are kept so that older readers and runs read the
+same numbers.
 """
 
 from __future__ import annotations
@@ -18,10 +25,35 @@ import numpy as np
 from crestrl.io import atomic
 from crestrl.io.paths import write_path
 
-__all__ = ["EPISODE_KEYS", "PROGRESS_KEYS", "RunLog", "truncate_csv"]
+__all__ = [
+    "CELL_TYPES",
+    "EPISODE_KEYS",
+    "GROUP_KEYS",
+    "PROGRESS_KEYS",
+    "UPDATE_KEYS",
+    "RunLog",
+    "group_key",
+    "truncate_csv",
+]
 
-#: The columns of ``progress.csv``; TensorBoard gets those with a ``/``.
-PROGRESS_KEYS = (
+#: The cell types that may learn, in the order of their columns.
+CELL_TYPES = ("leader", "follower")
+#: The logs of one update (:data:`crestrl.agents.backends.protocol.LOG_KEYS`); a row holds
+#: their means over the updates since the row before.
+UPDATE_KEYS = ("losses/critic", "losses/actor", "values/q_mean", "values/target_mean")
+#: What each learning cell type logs: its exploration noise sigma and its :data:`UPDATE_KEYS`.
+GROUP_KEYS = ("charts/noise_sigma", *UPDATE_KEYS)
+
+
+def group_key(group: str, key: str) -> str:
+    """Cell type ``group``'s column of ``key``: ``losses/critic`` -> ``losses/leader/critic``."""
+    section, name = key.split("/", 1)
+    return f"{section}/{group}/{name}"
+
+
+#: The columns of ``progress.csv`` before the per-type ones (runs written before them have
+#: only these).
+_FIRST_KEYS = (
     "env_steps",
     "episodes",
     "updates",
@@ -43,6 +75,9 @@ PROGRESS_KEYS = (
     "eval/mannwhitney_p",
     "eval/arrived_fraction",
 )
+#: The columns of ``progress.csv``: the shared ones, then each cell type's :data:`GROUP_KEYS`
+#: (appended, so older columns keep their place); TensorBoard gets those with a ``/``.
+PROGRESS_KEYS = (*_FIRST_KEYS, *(group_key(g, k) for g in CELL_TYPES for k in GROUP_KEYS))
 #: The columns of ``episodes.csv``.
 EPISODE_KEYS = ("episode", "env_steps", "steps", "terminated", "return", "mean_arrival_step")
 

@@ -36,7 +36,7 @@ from crestrl.io.paths import refuse_links, write_path
 from crestrl.training.checkpoint import Checkpoints
 from crestrl.training.collector import Collector, Episode
 from crestrl.training.learners import agent_config
-from crestrl.training.logs import RunLog
+from crestrl.training.logs import UPDATE_KEYS, RunLog, group_key
 
 __all__ = ["Counters", "Trainer", "resume_config", "train_run"]
 
@@ -239,13 +239,19 @@ class Trainer:
             "charts/episodic_length": _mean(c.recent_length),
             "charts/arrival_steps": _mean(c.recent_arrival),
             "charts/arrived_fraction": _mean(c.recent_arrived),
-            "charts/noise_sigma": self._noise_sigma(),
+            "charts/noise_sigma": self._noise_sigma(self.groups[0].name),
             "charts/learning_rate_scale": self._lr_scale,
         }
+        # The unprefixed columns: the first cell type's, learning or not (as before the
+        # per-type columns; docs/guide/training.md); then each learning type's own.
         first = self.groups[0].name
-        for key in ("losses/critic", "losses/actor", "values/q_mean", "values/target_mean"):
-            vals = c.losses.get(f"{first}/{key}", [])
-            row[key] = float(np.mean(vals)) if vals else float("nan")
+        for key in UPDATE_KEYS:
+            row[key] = _loss_mean(c.losses, first, key)
+        for g in self.groups:
+            if g.name in self.learning:
+                row[group_key(g.name, "charts/noise_sigma")] = self._noise_sigma(g.name)
+                for key in UPDATE_KEYS:
+                    row[group_key(g.name, key)] = _loss_mean(c.losses, g.name, key)
         c.losses.clear()
         row.update(extra)
         self._last_logs = row
@@ -253,8 +259,8 @@ class Trainer:
         c.progress_rows += 1
         return now, c.env_steps
 
-    def _noise_sigma(self) -> float:
-        agent = self.agents[self.groups[0].name]
+    def _noise_sigma(self, group: str) -> float:
+        agent = self.agents[group]
         return agent.noise_scale() * agent.config.sigma
 
     @property
@@ -331,6 +337,12 @@ class Trainer:
 
 def _mean(values: deque[float]) -> float:
     return float(np.mean(values)) if values else float("nan")
+
+
+def _loss_mean(losses: dict[str, list[float]], group: str, key: str) -> float:
+    """The mean of ``group``'s ``key`` over the updates since the last row (NaN: none)."""
+    vals = losses.get(f"{group}/{key}", [])
+    return float(np.mean(vals)) if vals else float("nan")
 
 
 def resume_config(run_dir: Path) -> Config:
