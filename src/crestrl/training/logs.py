@@ -17,11 +17,13 @@ same numbers.
 from __future__ import annotations
 
 import csv
+import io
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from crestrl.errors import CrestrlError, shown
 from crestrl.io import atomic
 from crestrl.io.paths import write_path
 
@@ -32,8 +34,10 @@ __all__ = [
     "PROGRESS_KEYS",
     "UPDATE_KEYS",
     "RunLog",
+    "added_columns",
     "group_key",
     "truncate_csv",
+    "widen_csv",
 ]
 
 #: The cell types that may learn, in the order of their columns.
@@ -110,11 +114,22 @@ class RunLog:
         if self._writer is not None:
             self._writer.flush()
 
-    def truncate(self, progress_rows: int, episode_rows: int) -> None:
+    def truncate(self, progress_rows: int, episode_rows: int) -> tuple[str, ...]:
         """Cut both CSV files back to their first rows (a resume: drop what a killed run wrote
-        after its checkpoint)."""
-        truncate_csv(write_path(self.run_dir, "progress.csv"), progress_rows)
+        after its checkpoint).
+
+        A ``progress.csv`` written before some of :data:`PROGRESS_KEYS` existed (its header a
+        beginning of them) gets the header of today, its rows empty in the added columns, so
+        the rows appended next line up; returns the added columns. Any other header is refused
+        (:class:`~crestrl.errors.CrestrlError`) before a file is touched.
+        """
+        progress = write_path(self.run_dir, "progress.csv")
+        added = added_columns(progress, PROGRESS_KEYS)
+        truncate_csv(progress, progress_rows)
         truncate_csv(write_path(self.run_dir, "episodes.csv"), episode_rows)
+        if added:
+            widen_csv(progress, PROGRESS_KEYS)
+        return added
 
     def _tensorboard(self, env_steps: int) -> Any:
         if self._writer is None:
@@ -136,6 +151,59 @@ class RunLog:
             if new:
                 w.writerow(header)
             w.writerow(["" if isinstance(v, float) and np.isnan(v) else v for v in row])
+
+
+def _header_line(header: tuple[str, ...]) -> bytes:
+    """``header`` as :meth:`RunLog._append` writes it (the csv module's quoting and CRLF)."""
+    out = io.StringIO(newline="")
+    csv.writer(out).writerow(header)
+    return out.getvalue().encode()
+
+
+def _read_header(path: Path) -> tuple[str, ...] | None:
+    """The header of a CSV file; None when there is none yet (no file, or a header cut short,
+    which :func:`truncate_csv` removes)."""
+    if not path.exists():
+        return None
+    with path.open("rb") as fh:
+        first = fh.readline()
+    if not first.endswith(b"\n"):
+        return None
+    return tuple(next(csv.reader([first.decode("utf-8", errors="replace")])))
+
+
+def added_columns(path: Path, header: tuple[str, ...]) -> tuple[str, ...]:
+    """The columns of ``header`` that the CSV file ``path`` lacks at its end (an older run's
+    file); refuses a file whose header is not a beginning of ``header``."""
+    old = _read_header(path)
+    if old is None or old == header:
+        return ()
+    if old and header[: len(old)] == old:
+        return header[len(old) :]
+    unknown = [shown(c, 40, bare=True) for c in old if c not in header]
+    what = (
+        f"has columns this crestrl does not write ({', '.join(unknown[:3])})"
+        if unknown
+        else "does not begin with this crestrl's columns"
+    )
+    raise CrestrlError(
+        f"cannot append to {path}: its header {what}; resume it with the crestrl that wrote it"
+    )
+
+
+def widen_csv(path: Path, header: tuple[str, ...]) -> None:
+    """Give the CSV file ``path`` (its header a beginning of ``header``) the header ``header``,
+    each row empty in the added columns; line endings stay as written."""
+    old = _read_header(path)
+    if old is None or old == header:
+        return
+    pad = b"," * (len(header) - len(old))
+    lines = path.read_bytes().splitlines(keepends=True)
+    rows = []
+    for ln in lines[1:]:
+        body = ln.rstrip(b"\r\n")
+        rows.append(body + pad + ln[len(body) :])
+    atomic.write_stream(path, lambda fh: fh.write(_header_line(header) + b"".join(rows)))
 
 
 def truncate_csv(path: Path, rows: int) -> None:

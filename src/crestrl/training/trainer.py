@@ -300,14 +300,21 @@ class Trainer:
     def restore(self) -> None:
         """Continue from the newest checkpoint that verifies; the logs are cut back to match."""
         found = self.checkpoints.newest(list(self.agents))
+        if found is not None:
+            self.checkpoints.load(found, self.agents, self.load_state_dict)
+        # a progress.csv this version cannot append to is refused here, before any message
+        added = self.log.truncate(self.c.progress_rows, self.c.episode_rows)
         if found is None:  # killed before its first checkpoint: from the start is where it is
             print(
                 f"{self.run_dir} has no checkpoint yet; training it from the beginning",
                 file=sys.stderr,
             )
-        else:
-            self.checkpoints.load(found, self.agents, self.load_state_dict)
-        self.log.truncate(self.c.progress_rows, self.c.episode_rows)
+        if added:
+            print(
+                f"crestrl: {self.run_dir / 'progress.csv'} was written before its columns "
+                f"{added[0]} ... {added[-1]} existed; its earlier rows leave them empty",
+                file=sys.stderr,
+            )
         if found is not None and found.problems:  # only once it loaded: a refusal says no more
             print(
                 f"crestrl: {found.problems[0]}; resuming from {found.path} "
