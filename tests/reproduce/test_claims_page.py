@@ -128,12 +128,16 @@ def test_the_page_replaces_only_a_page_it_wrote(tmp_path, capsys, fake_map):
 
 
 def test_the_kept_page_is_the_one_the_kept_map_gives():
-    """The page cannot drift: written again from docs/results/map it is the kept one (after
-    more points of the kept map are kept, run `crestrl map --page` again)."""
-    view = cp.load_map(KEPT_MAP)
+    """The page cannot drift: written again from every map in docs/results/map it is the kept
+    one (after more points of a kept map are kept, run `crestrl map --page` again)."""
+    maps = sorted(p for p in KEPT_MAP.parent.iterdir() if (p / "map.json").is_file())
+    assert [m.name for m in maps] == ["leaders_coa", "leaders_followers"]
+    views = [cp.load_map(m) for m in maps]
     folder = KEPT_PAGE.with_suffix("")
-    text = cp.page_text([view], folder.name, folder / cp.ARRIVAL_FILE)
+    text = cp.page_text(views, folder.name, folder / cp.ARRIVAL_FILE)
     assert text == KEPT_PAGE.read_text()
+    for c in CLAIMS[:3]:
+        assert (folder / f"leaders_coa-{c}.png").is_file()
     for c in CLAIMS[3:]:
         assert (folder / f"leaders_followers-{c}.png").is_file()
 
