@@ -100,6 +100,7 @@ def test_a_term_is_matched_as_whole_words(docgen, term, text, found):
 
 
 def _doctree(rst: str):
+    pytest.importorskip("sphinx", reason="needs the 'docs' extra (make docs installs it)")
     from docutils.core import publish_doctree
 
     return publish_doctree(rst, settings_overrides={"report_level": 5})
@@ -168,6 +169,7 @@ def test_the_first_use_of_each_term_is_linked(docgen):
 
 
 def test_a_term_the_page_links_itself_is_not_linked_again(docgen):
+    pytest.importorskip("sphinx", reason="needs the 'docs' extra (make docs installs it)")
     from docutils import nodes
     from sphinx import addnodes
 
