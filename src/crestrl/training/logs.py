@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from crestrl.agents.backends.protocol import LOG_KEYS
 from crestrl.errors import CrestrlError, shown
 from crestrl.io import atomic
 from crestrl.io.paths import write_path
@@ -42,9 +43,9 @@ __all__ = [
 
 #: The cell types that may learn, in the order of their columns.
 CELL_TYPES = ("leader", "follower")
-#: The logs of one update (:data:`crestrl.agents.backends.protocol.LOG_KEYS`); a row holds
-#: their means over the updates since the row before.
-UPDATE_KEYS = ("losses/critic", "losses/actor", "values/q_mean", "values/target_mean")
+#: The logs of one update (the backends' :data:`~crestrl.agents.backends.protocol.LOG_KEYS`);
+#: a row holds their means over the updates since the row before.
+UPDATE_KEYS = LOG_KEYS
 #: What each learning cell type logs: its exploration noise sigma and its :data:`UPDATE_KEYS`.
 GROUP_KEYS = ("charts/noise_sigma", *UPDATE_KEYS)
 

@@ -22,13 +22,14 @@ from numpy.typing import NDArray
 from crestrl.agents.networks import Actor, Critic
 from crestrl.config import DDPGConfig
 
-__all__ = ["Backend", "Batch", "LearnerState", "Logs"]
+__all__ = ["LOG_KEYS", "Backend", "Batch", "LearnerState", "Logs"]
 
 F32 = NDArray[np.float32]
 F64 = NDArray[np.float64]
 
 #: Scalar logs of one update: losses/critic, losses/actor, values/q_mean, values/target_mean.
 Logs = dict[str, float]
+#: The keys of :data:`Logs`, in the order the training logs write them.
 LOG_KEYS = ("losses/critic", "losses/actor", "values/q_mean", "values/target_mean")
 #: The parts of a checkpoint that a :class:`LearnerState` writes and reads, in this order.
 STATE_KEYS = ("actor", "critic", "actor_target", "critic_target", "actor_opt", "critic_opt")
