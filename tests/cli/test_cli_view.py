@@ -189,12 +189,16 @@ def test_force_replaces_only_a_page_crestrl_wrote(sim, tmp_path):
     assert page_data(out)["title"].endswith("episode 0")
 
 
-def test_the_page_names_its_run_relative_to_itself(sim: Path, tmp_path: Path) -> None:
-    """Given absolute paths, the page still names no path of this machine: the trajectory is
-    named as seen from the page's folder, so a page kept in the docs reads the same anywhere."""
-    out = tmp_path / "pages" / "lf.html"
+def test_the_page_names_its_run_relative_to_the_output_directory(sim: Path, tmp_path: Path) -> None:
+    """Given absolute paths, and a page far from the run, the page names no folder of this
+    machine: the trajectory is named inside the run's output directory."""
+    out = tmp_path / "elsewhere" / "deep" / "lf.html"
     assert main(["view", str(sim.resolve()), "--out", str(out.resolve())]) == 0
-    source = page_data(out)["source"]
-    assert not Path(source).is_absolute(), source
-    assert (out.parent / source).resolve() == (sim / "trajectories" / "episode_0000.npz").resolve()
+    assert page_data(out)["source"] == "trajectories/episode_0000.npz"
     assert str(tmp_path.resolve()) not in out.read_text(encoding="utf-8")
+    # a trajectory file given alone is named by itself
+    npz = sim / "trajectories" / "episode_0000.npz"
+    alone = tmp_path / "alone.npz"
+    alone.write_bytes(npz.read_bytes())
+    assert main(["view", str(alone.resolve()), "--out", str(out.resolve()), "--force"]) == 0
+    assert page_data(out)["source"] == "alone.npz"

@@ -76,6 +76,17 @@ def _config_of(path: Path) -> Any:
     return None
 
 
+def _source(path: Path) -> str:
+    """How the page names its trajectory: relative to the output directory that holds it (the
+    run of ``trajectories/`` or the reproduce output of ``videos/``), so that no folder of
+    this machine, above that directory, is named; a file elsewhere by its own name."""
+    from crestrl.commands.runs import TRAJECTORY_DIR
+
+    folder = path.parent
+    root = folder.parent if folder.name in (TRAJECTORY_DIR, VIDEO_DIR) else folder
+    return path.resolve().relative_to(root.resolve()).as_posix()
+
+
 def _named(folder: Path) -> dict[str, Path]:
     return {p.stem: p for p in sorted(folder.glob("*.npz")) if p.is_file()}
 
@@ -157,7 +168,6 @@ def run(args: argparse.Namespace) -> int:
     from crestrl.commands.runs import load_trajectory_input
     from crestrl.drawing.viewer import frame_indices, viewer_html
     from crestrl.io.atomic import write_text
-    from crestrl.reproduce.planning import relative
 
     _check_out(args.out, args.force)
     path, title = find_trajectory(args.run, episode=args.episode, video=args.video)
@@ -167,7 +177,7 @@ def run(args: argparse.Namespace) -> int:
         config=_config_of(path),
         stride=args.stride,
         title=args.title if args.title is not None else title,
-        source=relative(path, args.out.parent),  # the run as seen from the page, no machine path
+        source=_source(path),
     )
     args.out.parent.mkdir(parents=True, exist_ok=True)
     write_text(args.out, page)
