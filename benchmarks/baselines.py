@@ -98,6 +98,16 @@ def _version(name: str) -> str:
         return "not installed"
 
 
+def _environment(*packages: str) -> dict[str, Any]:
+    """The machine and the versions of ``packages`` a baselines run records beside its rows."""
+    return {
+        "python": platform.python_version(),
+        "cpu": platform.processor() or platform.machine(),
+        "cpus": os.cpu_count(),
+        **{name: _version(name) for name in packages},
+    }
+
+
 def _say(msg: str) -> None:
     print(f"[baselines {time.strftime('%H:%M:%S')}] {msg}", file=sys.stderr, flush=True)
 
@@ -636,23 +646,9 @@ def main_marl(args: argparse.Namespace, argv: list[str] | None) -> int:
         "seeds": seeds,
         "rows": rows,
         "wall_minutes": (time.perf_counter() - started) / 60,
-        "environment": {
-            "python": platform.python_version(),
-            "cpu": platform.processor() or platform.machine(),
-            "cpus": os.cpu_count(),
-            **{
-                name: _version(name)
-                for name in (
-                    "crestrl",
-                    "benchmarl",
-                    "torchrl",
-                    "tensordict",
-                    "torch",
-                    "pettingzoo",
-                    "numba",
-                )
-            },
-        },
+        "environment": _environment(
+            "crestrl", "benchmarl", "torchrl", "tensordict", "torch", "pettingzoo", "numba"
+        ),
     }
     args.out.mkdir(parents=True, exist_ok=True)
     atomic.write_text(args.out / "baselines_marl.json", json.dumps(marl_eval, indent=2) + "\n")
@@ -722,23 +718,15 @@ def main(argv: list[str] | None = None) -> int:
             "budget": args.budget,
             "seed": args.seed,
             "wall_minutes": (time.perf_counter() - started) / 60,
-            "environment": {
-                "python": platform.python_version(),
-                "cpu": platform.processor() or platform.machine(),
-                "cpus": os.cpu_count(),
-                **{
-                    name: _version(name)
-                    for name in (
-                        "crestrl",
-                        "stable-baselines3",
-                        "supersuit",
-                        "torch",
-                        "gymnasium",
-                        "pettingzoo",
-                        "numba",
-                    )
-                },
-            },
+            "environment": _environment(
+                "crestrl",
+                "stable-baselines3",
+                "supersuit",
+                "torch",
+                "gymnasium",
+                "pettingzoo",
+                "numba",
+            ),
         }
     )
     args.out.mkdir(parents=True, exist_ok=True)
