@@ -5,10 +5,8 @@ public module, and a docstring on every public name (the docs build fails withou
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import inspect
 import re
-import sys
 from pathlib import Path
 
 import gymnasium
@@ -19,17 +17,6 @@ from crestrl.config import EnvConfig, bundled_scenarios, field_docs
 from crestrl.envs._common import SHORTCUTS
 
 EXT = Path(__file__).resolve().parents[2] / "docs" / "_ext" / "crestrl_docs.py"
-
-
-@pytest.fixture(scope="module")
-def docgen():
-    spec = importlib.util.spec_from_file_location("crestrl_docs", EXT)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["crestrl_docs"] = module
-    spec.loader.exec_module(module)
-    yield module
-    sys.modules.pop("crestrl_docs", None)
 
 
 @pytest.fixture(scope="module")

@@ -8,11 +8,8 @@ rule on small doctrees and a small site, and, on a built site, that the pages go
 
 from __future__ import annotations
 
-import importlib.util
 import io
-import os
 import re
-import sys
 from html.parser import HTMLParser
 from pathlib import Path
 
@@ -21,18 +18,6 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 DOCS = ROOT / "docs"
 EXT = DOCS / "_ext" / "crestrl_docs.py"
-SITE = Path(os.environ.get("CRESTRL_DOCS_HTML", DOCS / "_build" / "html"))
-
-
-@pytest.fixture(scope="module")
-def docgen():
-    spec = importlib.util.spec_from_file_location("crestrl_docs", EXT)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["crestrl_docs"] = module
-    spec.loader.exec_module(module)
-    yield module
-    sys.modules.pop("crestrl_docs", None)
 
 
 def _glossary() -> str:
@@ -312,15 +297,6 @@ def _prose(page: Path) -> _Prose:
     parser = _Prose()
     parser.feed(page.read_text(encoding="utf-8"))
     return parser
-
-
-@pytest.fixture(scope="module")
-def site() -> Path:
-    if not (SITE / "index.html").is_file():
-        if os.environ.get("CRESTRL_DOCS_CHECK") == "1":
-            pytest.fail(f"make docs-check: no built site in {SITE}")
-        pytest.skip(f"no built site in {SITE} (make docs or make docs-fast)")
-    return SITE
 
 
 @pytest.mark.parametrize(

@@ -10,12 +10,9 @@ section that does not exist fails the build, and, on a built site, that the refe
 
 from __future__ import annotations
 
-import importlib.util
 import io
-import os
 import re
 import subprocess
-import sys
 from html.parser import HTMLParser
 from pathlib import Path
 
@@ -25,7 +22,6 @@ ROOT = Path(__file__).resolve().parents[2]
 DOCS = ROOT / "docs"
 MODEL = DOCS / "model"
 EXT = DOCS / "_ext" / "crestrl_docs.py"
-SITE = Path(os.environ.get("CRESTRL_DOCS_HTML", DOCS / "_build" / "html"))
 
 #: Every numbered section of the model: part 1, part 2 and its sections, part 3.
 SECTIONS = {"1", "2", *(f"2.{i}" for i in range(1, 20)), "3"}
@@ -37,22 +33,6 @@ _LINK = re.compile(r"(?<!!)\[((?:[^\[\]]|\[[^\[\]]*\])*)\]\(([^)\s]+)\)")
 #: The one model page there was before the split, by file name or as a Sphinx document
 #: (written so that this file does not name it itself).
 _OLD_PAGE = re.compile(r"(?<![\w-])model" + r"\.md|[:}]`(?:/|\.\./)*model" + "`")
-
-
-def _load_docgen():
-    spec = importlib.util.spec_from_file_location("crestrl_docs", EXT)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["crestrl_docs"] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-@pytest.fixture(scope="module")
-def docgen():
-    module = _load_docgen()
-    yield module
-    sys.modules.pop("crestrl_docs", None)
 
 
 def _sections() -> dict[str, dict[str, str]]:
@@ -294,15 +274,6 @@ def _parsed(page: Path) -> _Links:
     parser = _Links()
     parser.feed(page.read_text(encoding="utf-8"))
     return parser
-
-
-@pytest.fixture(scope="module")
-def site() -> Path:
-    if not (SITE / "index.html").is_file():
-        if os.environ.get("CRESTRL_DOCS_CHECK") == "1":
-            pytest.fail(f"make docs-check: no built site in {SITE}")
-        pytest.skip(f"no built site in {SITE} (make docs or make docs-fast)")
-    return SITE
 
 
 def test_built_pages_link_every_model_reference(docgen, site):
