@@ -965,13 +965,22 @@ def model_reference_node(text: str, page: str, section: str | None, docname: str
     page, to the page, shown as ``text``. Sphinx resolves it when it writes the page and warns
     where the label or page does not exist (``-W``: the build fails)."""
     from docutils import nodes
-    from sphinx import addnodes
 
     if section is None:
         reftype, target = "doc", f"/model/{page}"
     else:
         reftype, target = "ref", model_label(section)
-    ref = addnodes.pending_xref(
+    ref = _std_reference(reftype, target, docname)
+    ref += nodes.Text(text)
+    return ref
+
+
+def _std_reference(reftype: str, target: str, docname: str) -> Any:
+    """An explicit cross-reference of Sphinx's std domain from ``docname``, which warns when it
+    resolves to nothing (the links the rules below add)."""
+    from sphinx import addnodes
+
+    return addnodes.pending_xref(
         "",
         refdomain="std",
         reftype=reftype,
@@ -980,19 +989,15 @@ def model_reference_node(text: str, page: str, section: str | None, docname: str
         refwarn=True,
         refdoc=docname,
     )
-    ref += nodes.Text(text)
-    return ref
 
 
-def _model_transform() -> type:
-    """The transform :class:`ModelReferences` (built here, so that importing this module needs
-    no Sphinx)."""
+def _as_written() -> tuple[type, ...]:
+    """Nodes whose text no rule here turns into a link: text shown as written (code, maths,
+    raw, comments), headings, targets, signatures and toctrees (:func:`_inside` adds links)."""
     from docutils import nodes
     from sphinx import addnodes
-    from sphinx.transforms import SphinxTransform
 
-    # where text is shown as written or is already a link (or a heading, a signature)
-    skip = (
+    return (
         nodes.FixedTextElement,
         nodes.literal,
         nodes.math,
@@ -1003,6 +1008,15 @@ def _model_transform() -> type:
         addnodes.desc_signature,
         addnodes.toctree,
     )
+
+
+def _model_transform() -> type:
+    """The transform :class:`ModelReferences` (built here, so that importing this module needs
+    no Sphinx)."""
+    from docutils import nodes
+    from sphinx.transforms import SphinxTransform
+
+    skip = _as_written()
 
     class ModelReferences(SphinxTransform):
         """Every text ``docs/model/PAGE.md N.M`` (:data:`MODEL_REF`) outside code, headings
@@ -1191,17 +1205,8 @@ def term_reference_node(text: str, term: str, docname: str) -> Any:
     """A link to a glossary entry shown as ``text``, the node the ``{term}`` role makes (Sphinx
     resolves it to ``glossary.html#term-...`` and warns where there is no such term)."""
     from docutils import nodes
-    from sphinx import addnodes
 
-    ref = addnodes.pending_xref(
-        "",
-        refdomain="std",
-        reftype="term",
-        reftarget=term.lower(),
-        refexplicit=True,
-        refwarn=True,
-        refdoc=docname,
-    )
+    ref = _std_reference("term", term.lower(), docname)
     ref += nodes.inline(text, text, classes=["xref", "std", "std-term", GLOSSARY_LINK_CLASS])
     return ref
 
@@ -1211,15 +1216,9 @@ def _glossary_skip() -> tuple[type, ...]:
     lists and tables, text the page stresses (``*agent-based model*``: it names it there) and
     links (:func:`_inside` adds those)."""
     from docutils import nodes
-    from sphinx import addnodes
 
     return (
-        nodes.FixedTextElement,
-        nodes.literal,
-        nodes.math,
-        nodes.raw,
-        nodes.comment,
-        nodes.title,
+        *_as_written(),
         nodes.subtitle,
         nodes.rubric,
         nodes.caption,
@@ -1228,9 +1227,6 @@ def _glossary_skip() -> tuple[type, ...]:
         nodes.field_name,
         nodes.emphasis,
         nodes.strong,
-        nodes.target,
-        addnodes.desc_signature,
-        addnodes.toctree,
     )
 
 
