@@ -82,9 +82,8 @@ def _source(path: Path) -> str:
     this machine, above that directory, is named; a file elsewhere by its own name."""
     from crestrl.commands.runs import TRAJECTORY_DIR
 
-    folder = path.parent
-    root = folder.parent if folder.name in (TRAJECTORY_DIR, VIDEO_DIR) else folder
-    return path.resolve().relative_to(root.resolve()).as_posix()
+    folder = path.parent.name
+    return f"{folder}/{path.name}" if folder in (TRAJECTORY_DIR, VIDEO_DIR) else path.name
 
 
 def _named(folder: Path) -> dict[str, Path]:
