@@ -223,6 +223,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     parser = build_parser()
     args = parser.parse_args(argv)
+    # Only the command line's own process may restart itself (crestrl.numerics.restart).
+    args.restartable = argv is None
     try:
         return int(_command(args.command).run(args))
     except CrestrlError as exc:

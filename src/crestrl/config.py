@@ -41,6 +41,7 @@ __all__ = [
     "EpisodeConfig",
     "FollowerTypeConfig",
     "GridConfig",
+    "NumericsConfig",
     "PhysicsConfig",
     "PlacodeConfig",
     "ScenarioInfo",
@@ -693,6 +694,19 @@ class EnvConfig:
 
 
 @dataclass(frozen=True)
+class NumericsConfig:
+    """The ``[numerics]`` table: which code paths the numerical libraries take."""
+
+    portable: bool = _f(
+        False,
+        "Portable numerics: every library held to code paths all x86-64 CPUs have, and the "
+        "field kernels compiled without FMA contraction, so that a seed gives the same bits on "
+        "any of them (crestrl.numerics; docs/model/seeds.md 3.1). The crestrl commands restart "
+        "themselves in this mode; false: each library takes the fastest path of this CPU.",
+    )
+
+
+@dataclass(frozen=True)
 class Config:
     """The whole scenario. Sections mirror the TOML tables."""
 
@@ -716,6 +730,7 @@ class Config:
     leader_agent: DDPGConfig = field(default_factory=DDPGConfig)
     follower_agent: DDPGConfig = field(default_factory=lambda: DDPGConfig(gamma=0.0))
     train: TrainConfig = field(default_factory=TrainConfig)
+    numerics: NumericsConfig = field(default_factory=NumericsConfig)
 
     def __post_init__(self) -> None:
         # followers.per_leader derives the count here, whatever built the config.

@@ -24,7 +24,7 @@ MODEL = DOCS / "model"
 EXT = DOCS / "_ext" / "crestrl_docs.py"
 
 #: Every numbered section of the model: part 1, part 2 and its sections, part 3.
-SECTIONS = {"1", "2", *(f"2.{i}" for i in range(1, 20)), "3"}
+SECTIONS = {"1", "2", *(f"2.{i}" for i in range(1, 20)), "3", "3.1"}
 #: The folders of build outputs, never committed.
 _BUILT = ("docs/_build/", "docs/generated/")
 _TEXT = {".py", ".md", ".toml", ".rst", ".txt", ".cfg", ".ini", ".yaml", ".yml", ".sh", ".css"}

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-__all__ = ["check_out", "command_line", "pretrained_set"]
+__all__ = ["check_out", "command_line", "pretrained_set", "use_numerics"]
 
 
 def check_out(out: Path, force: bool, *, hold: bool = False) -> None:
@@ -33,3 +33,17 @@ def pretrained_set(args: argparse.Namespace) -> Any:
 
     path = args.pretrained_dir if args.pretrained_dir is not None else PACKAGE_SET
     return load_set(path)
+
+
+def use_numerics(config: Any, args: argparse.Namespace, what: str = "this run") -> None:
+    """Run ``config`` in the numerics mode it declares (``numerics.portable``): a command
+    started from the command line restarts itself in that mode, before any work; called
+    in-process (``cli.main(argv)``) it is refused in one line instead."""
+    from crestrl import numerics
+
+    want = bool(config.numerics.portable)
+    if want == numerics.active():
+        return
+    if getattr(args, "restartable", False):
+        numerics.restart(want)
+    numerics.check(want, what)

@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from crestrl.cli import add_pretrained_args, episodes_type, shared_options
-from crestrl.commands.common import check_out, pretrained_set
+from crestrl.commands.common import check_out, pretrained_set, use_numerics
 from crestrl.errors import CrestrlError
 
 __all__ = ["add_parser", "run"]
@@ -62,9 +62,11 @@ def run(args: argparse.Namespace) -> int:
     out = args.out = args.out if args.out is not None else args.run / "eval"
     if not (args.run / "config.toml").is_file():
         raise CrestrlError(f"{args.run} is not a run directory (no config.toml)")
+    config = load_config(args.run / "config.toml")
+    use_numerics(config, args, f"evaluate {args.run}")
     # The learned policy and the agent-based model each run every episode.
     check_memory(
-        load_config(args.run / "config.toml"),
+        config,
         f"evaluate --episodes {args.episodes}",
         worlds=min(DEFAULT_BATCH, args.episodes),
         episodes=2 * args.episodes,

@@ -14,7 +14,7 @@ from crestrl.cli import (
     int_in,
     shared_options,
 )
-from crestrl.commands.common import check_out, command_line
+from crestrl.commands.common import check_out, command_line, use_numerics
 from crestrl.errors import CrestrlError
 
 __all__ = ["add_parser", "run"]
@@ -87,6 +87,7 @@ def run(args: argparse.Namespace) -> int:
     if args.seed is not None:
         overrides.append(f"seed={args.seed}")
     config = load_config(args.config, overrides)
+    use_numerics(config, args, f"simulate {args.config}")
     for text in args.overrides:
         key = text.partition("=")[0].strip()
         if key in _CHEAP_FIELD_KEYS and (key != "c3a.scheme" or config.c3a.scheme != "paper"):

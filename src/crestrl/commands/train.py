@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from crestrl.cli import CONFIG_SEED_HELP, add_ray_args, add_set_arg, jobs_type, shared_options
-from crestrl.commands.common import check_out, command_line
+from crestrl.commands.common import check_out, command_line, use_numerics
 from crestrl.errors import CrestrlError
 
 __all__ = ["add_parser", "run"]
@@ -69,6 +69,7 @@ def run(args: argparse.Namespace) -> int:
             raise CrestrlError(
                 "--resume continues a run in this process; --rollout-workers starts new runs only"
             )
+        _resume_numerics(args)
         return train_command(None, args.resume, resume=True, progress=not args.quiet)
     if distributed:
         from crestrl.experiments.executors import require_ray
@@ -82,6 +83,7 @@ def run(args: argparse.Namespace) -> int:
     if args.seed is not None:
         overrides.append(f"seed={args.seed}")
     config = load_config(args.config, overrides)
+    use_numerics(config, args, f"train {args.config}")
     check_memory(config, "train", worlds=config.train.n_worlds, training=True)
     check_out(args.out, args.force)
     if distributed:
@@ -100,3 +102,17 @@ def run(args: argparse.Namespace) -> int:
     return train_command(
         config, args.out, force=args.force, progress=not args.quiet, command=command_line()
     )
+
+
+def _resume_numerics(args: argparse.Namespace) -> None:
+    """The resumed run's numerics mode (its config.toml's); a run that cannot be read is left
+    to ``train_command``, which says why in its own words."""
+    from crestrl.config import load_config
+
+    path = args.resume / "config.toml"
+    try:
+        config = load_config(path) if path.is_file() and not path.is_symlink() else None
+    except CrestrlError:
+        return
+    if config is not None:
+        use_numerics(config, args, f"train --resume {args.resume}")

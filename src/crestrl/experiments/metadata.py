@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from crestrl import __version__
+from crestrl import __version__, numerics
 from crestrl.config import Config
 from crestrl.io import atomic
 
@@ -28,10 +28,11 @@ def cpu_name() -> str:
     return platform.processor() or platform.machine()
 
 
-def environment_info() -> dict[str, str]:
+def environment_info() -> dict[str, Any]:
     """Versions recorded beside every run, and the CPU: training is bit-exact only on the same
     instruction set (float32 products round differently on another; docs/results/README.md).
-    ``cpu_target`` is the CPU numba compiles for (LLVM's name, e.g. ``znver3``)."""
+    ``cpu_target`` is the CPU numba compiles for (LLVM's name, e.g. ``znver3``; ``generic`` in
+    portable mode), ``numerics`` the mode (:func:`crestrl.numerics.describe`)."""
     import llvmlite.binding
     import numba
 
@@ -42,7 +43,11 @@ def environment_info() -> dict[str, str]:
         "numba": numba.__version__,
         "platform": platform.platform(),
         "cpu": cpu_name(),
-        "cpu_target": str(llvmlite.binding.get_host_cpu_name()),
+        "cpu_target": str(
+            numba.config.CPU_NAME  # type: ignore[attr-defined]
+            or llvmlite.binding.get_host_cpu_name()
+        ),
+        "numerics": numerics.describe(),
     }
 
 

@@ -16,6 +16,8 @@ import numpy as np
 import numpy.typing as npt
 from numba import njit
 
+from crestrl.numerics import contract_flags
+
 __all__ = [
     "ALIGN",
     "FASTMATH",
@@ -36,8 +38,9 @@ __all__ = [
 Array = npt.NDArray[Any]
 
 #: numba's fastmath flags of the FTCS kernels: FMA contraction only, as every other flag
-#: could change results beyond rounding or break NaN handling.
-FASTMATH = {"contract"}
+#: could change results beyond rounding or break NaN handling; none in portable mode
+#: (:func:`crestrl.numerics.contract_flags`).
+FASTMATH = contract_flags()
 #: Bytes each scratch row is aligned to (one AVX2 register).
 ALIGN = 32
 #: Tolerance of a node on a source disk's edge, as :meth:`crestrl.fields.grid.Grid.disk_nodes`.

@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from crestrl import numerics
 from crestrl.config import Config, load_config
 from crestrl.errors import CrestrlError
 from crestrl.io import atomic
@@ -108,6 +109,8 @@ class Trainer:
         *,
         evaluate: Callable[[Trainer], dict[str, float]] | None = None,
     ) -> None:
+        # A run's bits depend on the process's numerics mode: it must be the config's.
+        numerics.check(config.numerics.portable, f"training {run_dir}")
         self.config = config
         self.run_dir = run_dir
         self.evaluate_cb = evaluate
