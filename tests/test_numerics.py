@@ -123,3 +123,31 @@ def test_portable_mode_trains_the_same_bits_under_other_instruction_sets(tmp_pat
     changed = [k for k in native[0] if native[0][k] != native[1].get(k)]
     assert changed, "the two instruction-set settings trained the same bits without the mode"
     assert any(k.endswith(".pt") for k in changed)
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["sweep", "single_leader", "--grid", "numerics.portable=true,false"], "--grid numerics"),
+        (["map", "leaders_coa", "--param", "numerics.portable=true,false"], "--param numerics"),
+        (
+            [
+                "sweep",
+                "single_leader",
+                "--grid",
+                "train.n_worlds=1,2",
+                "--set",
+                "numerics.portable=true",
+            ],
+            "",
+        ),
+        (["map", "leaders_coa", "--param", "c3a.decay=0.1:1", "--set", "numerics.portable=1"], ""),
+    ],
+)
+def test_studies_take_the_mode_for_the_whole_process(tmp_path, capsys, argv, message):
+    """A mode per point is refused; a study of the other mode, in-process, too (one line)."""
+    rc = cli.main([*argv, "--out", str(tmp_path / "out"), "--quiet"])
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert rc == 2 and len(lines) == 1, lines
+    assert message in lines[0] and "numerics" in lines[0]
+    assert not (tmp_path / "out").exists()

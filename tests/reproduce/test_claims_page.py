@@ -2,6 +2,7 @@
 mapped space, the closest point and its shortfalls, on maps written from rows made to decide
 each claim as wanted (``fake_map``), and the kept page against the kept map."""
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -205,3 +206,31 @@ def test_early_grouping_is_mapped_over_its_thresholds(tmp_path, fake_map):
     text = page.read_text()
     assert "### Early grouping under other thresholds (`lf`)" in text
     assert "| 4 | " in text and "**50 % (12 of 24)**" in text
+
+
+def test_points_confirmed_on_the_paper_fields_are_compared_with_their_rows(tmp_path, fake_map):
+    """The decision says how many verdicts of the rerun points stayed, names those that
+    flipped, and how many of the holding points still hold on the paper's fields."""
+    src = tmp_path / "lf"
+    fake_map(src, total=16, every_at=8)
+    view = cp.load_map(src)
+    rows = {int(r["point"]): r for r in view.rows}
+    assert "Not yet confirmed on the paper's fields" in "\n".join(cp._decision([view]))
+    flipped = {**rows[8], "3.3-all-arrive": "fails"}
+    text = "\n".join(
+        cp._decision([dataclasses.replace(view, confirmed=2, confirmed_rows=(rows[3], flipped))])
+    )
+    assert "2 points rerun (`crestrl map --confirm`); 7 of 8 of their verdicts are the same" in text
+    assert "(p0008 3.3-all-arrive holds -> fails)" in text
+    assert "Of the 1 of these points confirmed, every claim still holds at 0" in text
+    assert "The closest point on the paper's fields" not in text
+
+
+def test_no_scenario_is_shipped_when_one_study_holds_nowhere(tmp_path, fake_map):
+    held, never = tmp_path / "a", tmp_path / "b"
+    fake_map(held, total=16, every_at=8)
+    fake_map(never, total=16)
+    text = "\n".join(cp._decision([cp.load_map(never)]))
+    assert "**No scenario is shipped**: no point of the 3.3 map holds every 3.3 claim" in text
+    assert "it must be confirmed" not in text and "The closest is point" in text
+    assert "it must be confirmed" in "\n".join(cp._decision([cp.load_map(held)]))

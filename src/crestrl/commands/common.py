@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-__all__ = ["check_out", "command_line", "pretrained_set", "use_numerics"]
+__all__ = ["check_out", "command_line", "pretrained_set", "study_numerics", "use_numerics"]
 
 
 def check_out(out: Path, force: bool, *, hold: bool = False) -> None:
@@ -47,3 +47,29 @@ def use_numerics(config: Any, args: argparse.Namespace, what: str = "this run") 
     if getattr(args, "restartable", False):
         numerics.restart(want)
     numerics.check(want, what)
+
+
+def study_numerics(
+    spec: Any, out: Path, spec_file: str, args: argparse.Namespace, what: str
+) -> None:
+    """:func:`use_numerics` for a sweep or map: the mode of its base config (``spec``, or for
+    ``--resume`` without CONFIG the one of ``out/spec_file``; a DIR that cannot be read is left
+    to the study's own checks)."""
+    import json
+    import tomllib
+    from types import SimpleNamespace
+
+    text = spec.base_toml if spec is not None else None
+    if text is None:
+        try:
+            text = json.loads((out / spec_file).read_text(encoding="utf-8"))["base_config"]
+            if not isinstance(text, str):
+                return
+        except (OSError, ValueError, KeyError, TypeError):
+            return
+    try:
+        table = tomllib.loads(text).get("numerics", {})
+    except tomllib.TOMLDecodeError:
+        return
+    portable = isinstance(table, dict) and table.get("portable") is True
+    use_numerics(SimpleNamespace(numerics=SimpleNamespace(portable=portable)), args, what)

@@ -10,6 +10,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from crestrl.commands.common import study_numerics
 from crestrl.errors import CrestrlError
 
 __all__ = ["add_parser", "run"]
@@ -279,6 +280,7 @@ def run(args: argparse.Namespace) -> int:
         )
         plan_map(spec)  # every point validated before DIR is looked at
         check_confirm(spec, confirm)
+    study_numerics(spec, args.out, "map.json", args, f"map into {args.out}")
     # Built once, before DIR is looked at: its options are checked here.
     executor = make_executor(
         args.executor, jobs=args.jobs, address=args.address, listen=args.listen

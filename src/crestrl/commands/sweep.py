@@ -16,6 +16,7 @@ from crestrl.cli import (
     seed_type,
     shared_options,
 )
+from crestrl.commands.common import study_numerics
 from crestrl.errors import CrestrlError
 
 __all__ = ["add_parser", "run"]
@@ -120,6 +121,7 @@ def run(args: argparse.Namespace) -> int:
             source=str(args.config),
         )
         plan_sweep(spec)  # every combination validated before DIR is looked at
+    study_numerics(spec, args.out, "sweep.json", args, f"sweep into {args.out}")
     # Built once, before DIR is looked at: its options are checked here.
     executor = make_executor(
         args.executor,

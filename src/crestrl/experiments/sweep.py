@@ -121,6 +121,11 @@ def parse_grid(items: Sequence[str]) -> tuple[GridAxis, ...]:
             raise ConfigError(f"--grid {shown(item)} lists no values; give KEY=V1,V2,...")
         if key == "seed":
             raise ConfigError("--grid seed: seeds come from --seeds K, spawned from the root seed")
+        if key.startswith("numerics."):
+            raise ConfigError(
+                f"--grid {shown(key, bare=True)}: the numerics mode is the whole process's; "
+                "give it with --set, one sweep per mode"
+            )
         if any(a.key == key for a in axes):
             raise ConfigError(
                 f"--grid {shown(key, bare=True)} is given twice; list all its values in one --grid"

@@ -86,6 +86,8 @@ class MapView:
     study: str  # "3.2" or "3.3"
     name: str
     confirmed: int = 0  # points confirmed on the paper's fields (``--confirm``)
+    #: Their ``map.csv``-style rows (the verdicts on the paper's fields).
+    confirmed_rows: tuple[dict[str, Any], ...] = ()
 
     @property
     def rule(self) -> str:
@@ -114,10 +116,22 @@ def load_map(directory: Path) -> MapView:
     if not decided:
         raise CrestrlError(f"{directory}: its points decide no claim of 3.2 or 3.3")
     sens = map_sensitivity(spec, points, rows)
-    confirmed = 0
+    confirmed: list[dict[str, Any]] = []
     if (directory / "confirm").is_dir():
-        confirmed = len(finished_points(directory, spec, confirm=True)[0])
-    return MapView(directory, spec, points, infos, rows, sens, study, directory.name, confirmed)
+        c_points, c_infos = finished_points(directory, spec, confirm=True)
+        confirmed = [point_row(p, c_infos[p.name]) for p in c_points]
+    return MapView(
+        directory,
+        spec,
+        points,
+        infos,
+        rows,
+        sens,
+        study,
+        directory.name,
+        len(confirmed),
+        tuple(confirmed),
+    )
 
 
 # ----------------------------------------------------------------------------- closeness
@@ -367,7 +381,7 @@ def _decision(views: Sequence[MapView]) -> list[str]:
         "",
     ]
     studies = {v.study: v for v in views}
-    any_holds = False
+    holding: dict[str, bool] = {}
     if "3.2" not in studies:
         lines += [
             "- **3.2: no map yet.** No kept map of `leaders_coa` exists, so nothing here says "
@@ -385,13 +399,14 @@ def _decision(views: Sequence[MapView]) -> list[str]:
             f"- **{study}** ({view.name}, {len(view.rows)} of {view.spec.total} points done, "
             f"{view.rule}): "
         )
+        holding[study] = bool(every)
         if every:
-            any_holds = True
             shown = ", ".join(f"p{e['point'].index:04d}" for e in every[:10])
             lines.append(
                 head + f"**every {study} claim holds at {len(every)} of {len(view.rows)} "
                 f"points** ({shown}{', ...' if len(every) > 10 else ''})."
             )
+            lines += _confirmation(view, [e["point"].index for e in every], holders=True)
             continue
         best = ranked[0]
         p = best["point"]
@@ -418,19 +433,73 @@ def _decision(views: Sequence[MapView]) -> list[str]:
             f"{k} of {n_claims} at {counts[k]}" for k in sorted(counts, reverse=True)
         )
         lines.append(f"  Claims holding per point: {spread} points.")
+        lines += _confirmation(view, [e["point"].index for e in ranked[:1]], holders=False)
     done_all = all(len(v.rows) == v.spec.total for v in views)
     if not done_all:
         last = "No scenario is shipped from a map that is unfinished: the decision may change as "
         last += "its points are done."
-    elif any_holds:
+    elif holding and all(holding.values()):
         last = (
             "Before a scenario is shipped from such a point, it must be confirmed on the "
             "paper's fields (`crestrl map --confirm`) and, for 3.1-3.3 together, a 3.2 map "
             "must say the same of its choices."
         )
     else:
-        last = "No scenario is shipped: no point holds every agent-based claim of its study."
+        failing = [k for k, v in sorted(holding.items()) if not v]
+        last = (
+            f"**No scenario is shipped**: no point of the {' and '.join(failing)} map holds "
+            f"every {' or '.join(failing)} claim, so no setting of the mapped choices makes "
+            "every agent-based claim of 3.1-3.3 hold under the paper's follower rule; the "
+            "closest point and its numbers are above."
+        )
     return [*lines, "", last]
+
+
+def _confirmation(view: MapView, cited: Sequence[int], *, holders: bool) -> list[str]:
+    """How the points rerun on the paper's fields (``--confirm``) compare with their rows on
+    the map's own fields: verdicts kept, and the cited points there (``holders``: the points
+    holding every claim, else the closest one)."""
+    if view.fields == "paper":
+        return []
+    if not view.confirmed_rows:
+        return [
+            "",
+            "  Not yet confirmed on the paper's fields (`crestrl map --confirm`): the verdicts "
+            f"above are those of the {view.fields} fields.",
+        ]
+    claims = STUDY_CLAIMS[view.study]
+    mapped = {int(r["point"]): r for r in view.rows}
+    same = total = 0
+    flips: list[str] = []
+    for r in view.confirmed_rows:
+        m = mapped.get(int(r["point"]))
+        if m is None:
+            continue
+        for c in claims:
+            total += 1
+            if m.get(c) == r.get(c):
+                same += 1
+            else:
+                flips.append(f"p{int(r['point']):04d} {c} {m.get(c)} -> {r.get(c)}")
+    line = (
+        f"  Confirmed on the paper's fields: {len(view.confirmed_rows)} points rerun "
+        f"(`crestrl map --confirm`); {same} of {total} of their verdicts are the same there"
+    )
+    line += f" ({'; '.join(flips[:6])}{'; ...' if len(flips) > 6 else ''})." if flips else "."
+    out = ["", line]
+    confirmed = {int(r["point"]): r for r in view.confirmed_rows}
+    checked = [i for i in cited if i in confirmed]
+    if holders and checked:
+        still = sum(all(confirmed[i].get(c) == "holds" for c in claims) for i in checked)
+        out.append(
+            f"  Of the {len(checked)} of these points confirmed, every claim still holds at "
+            f"{still} on the paper's fields."
+        )
+    elif checked:
+        r = confirmed[checked[0]]
+        there = ", ".join(f"{c} {r.get(c)}" for c in claims)
+        out.append(f"  The closest point on the paper's fields: {there}.")
+    return out
 
 
 def _arrival(path: Path, views: Sequence[MapView]) -> list[str]:

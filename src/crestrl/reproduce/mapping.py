@@ -255,6 +255,10 @@ def parse_param(item: str, base: Config) -> Axis:
         raise ConfigError(f"--param {item!r}: expected KEY=LO:HI[:log] or KEY=A,B,...")
     if key == "seed":
         raise ConfigError("--param seed: every point runs the same starts of the root seed")
+    if key.startswith("numerics."):
+        raise ConfigError(
+            f"--param {key}: the numerics mode is the whole process's; give it with --set"
+        )
     try:
         current = value_at(base, key)
     except AttributeError:
