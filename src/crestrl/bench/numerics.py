@@ -31,6 +31,7 @@ CASES: dict[str, tuple[str, int]] = {
     "world_c3a": ("world steps of leaders_coa on the paper's C3a fields", 200),
 }
 
+#: The summary keys of bench.json this section fills (``portable_cost``: the largest ratio).
 SUMMARY_KEYS = ("portable_cost", *(f"portable_cost_{c}" for c in CASES))
 
 _TRAIN = [
