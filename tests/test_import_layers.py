@@ -10,7 +10,7 @@ SRC = Path(__file__).resolve().parents[1] / "src" / "crestrl"
 
 # Lowest first, as layout.md lists them; the bottom modules first of all.
 LAYERS = [
-    ("errors", "kinds", "seeding", "threads", "actions", "_numba_setup"),
+    ("errors", "kinds", "seeding", "threads", "actions", "_numba_setup", "numerics"),
     ("physics",),
     ("fields",),
     ("config",),

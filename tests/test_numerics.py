@@ -40,10 +40,10 @@ WALL = ("wall_seconds", "charts/steps_per_second")
 
 def test_switching_sets_the_mode_and_restores_the_users_values():
     user = {"PATH": "/bin", "ATEN_CPU_CAPABILITY": "avx2", "OPENBLAS_CORETYPE": "Haswell"}
-    portable = numerics._switched(True, user)
+    portable = numerics.switched(True, user)
     assert numerics.active(portable) and not numerics.active(user)
     assert portable["ATEN_CPU_CAPABILITY"] == "default" and portable["PATH"] == "/bin"
-    assert numerics._switched(False, portable) == user
+    assert numerics.switched(False, portable) == user
     # A process that changed one of the mode's variables is no longer in the mode.
     assert not numerics.active({**portable, "MKL_CBWR": "AVX2"})
 

@@ -35,6 +35,7 @@ __all__ = [
     "describe",
     "environment",
     "restart",
+    "switched",
 ]
 
 #: Set to ``portable`` in a process started in portable mode.
@@ -104,7 +105,7 @@ def check(portable: bool, what: str = "this run") -> None:
     )
 
 
-def _switched(portable: bool, environ: Mapping[str, str]) -> dict[str, str]:
+def switched(portable: bool, environ: Mapping[str, str]) -> dict[str, str]:
     """``environ`` turned into the other mode's: portable's variables set (the user's values
     kept in ``SAVED``), or removed and the user's own restored."""
     env = dict(environ)
@@ -128,7 +129,7 @@ def restart(portable: bool, argv: Sequence[str] | None = None) -> NoReturn:
     """Run this ``crestrl`` command again (``argv``: its arguments, default ``sys.argv[1:]``)
     in the mode asked for; the process is replaced, so nothing after this runs."""
     args = list(sys.argv[1:] if argv is None else argv)
-    env = _switched(portable, os.environ)
+    env = switched(portable, os.environ)
     sys.stdout.flush()
     sys.stderr.flush()
     os.execve(sys.executable, [sys.executable, "-m", "crestrl", *args], env)

@@ -92,7 +92,7 @@ def probe(case: str, steps: int, portable: bool, workdir: str) -> float:
 def _sample(case: str, steps: int, portable: bool) -> float:
     from crestrl import numerics
 
-    env = numerics._switched(portable, os.environ)
+    env = numerics.switched(portable, os.environ)
     env["OMP_NUM_THREADS"] = "1"
     with tempfile.TemporaryDirectory(prefix="crestrl-bench-") as tmp:
         code = (
