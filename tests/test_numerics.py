@@ -17,19 +17,13 @@ import sys
 from pathlib import Path
 
 import pytest
+from tiny_training import TINY_LEARNER
 
 from crestrl import cli, numerics
 
 # A training of a few seconds that learns (updates from env step 500 on).
 TINY = [
-    "leader_agent.action=direction",
-    "leader_agent.memory_size=20000",
-    "leader_agent.learning_starts=500",
-    "leader_agent.batch_size=64",
-    "leader_agent.hidden=[32, 32]",
-    "train.n_worlds=8",
-    "train.action_repeat=5",
-    "train.episode_max_steps=200",
+    *TINY_LEARNER,
     "train.total_env_steps=6000",
     "train.eval_every=0",
     "train.finetune_fraction=0",

@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from tiny_training import TINY_LEARNER
 
 from crestrl import cli
 from crestrl.config import load_config
@@ -29,15 +30,8 @@ from crestrl.training.trainer import Trainer
 # A run of a few seconds with many checkpoints, and log rows far enough apart that loss sums
 # are pending at most checkpoints.
 TINY = [
-    "leader_agent.action=direction",
-    "leader_agent.memory_size=20000",
-    "leader_agent.learning_starts=500",
-    "leader_agent.batch_size=64",
-    "leader_agent.hidden=[32, 32]",
+    *TINY_LEARNER,
     "leader_agent.noise=gaussian_angle",
-    "train.n_worlds=8",
-    "train.action_repeat=5",
-    "train.episode_max_steps=200",
     "train.total_env_steps=12000",
     "train.log_every=1600",
     "train.checkpoint_every=7",

@@ -4,8 +4,9 @@
 The mode belongs to a process, so every sample runs in a fresh ``python -m`` process of its
 mode, native and portable in alternation; each times a fixed number of steps after a warm-up
 (compilation and the replay memory's first fill are not timed): training steps of
-``single_leader`` on each learner backend, and world steps of ``leaders_coa`` on the paper's
-C3a fields (the FTCS kernels, compiled without FMA contraction in the mode).
+``single_leader`` on each learner backend (the settings of the ``train`` section), and world
+steps of ``leaders_coa`` on the paper's C3a fields (the FTCS kernels, compiled without FMA
+contraction in the mode).
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from typing import Any
 
 from crestrl.bench import timing
 from crestrl.bench.settings import BenchSettings, Progress, Section
+from crestrl.bench.train import TRAIN_SETTINGS
 
 __all__ = ["CASES", "SECTION", "SUMMARY_KEYS", "run"]
 
@@ -33,18 +35,6 @@ CASES: dict[str, tuple[str, int]] = {
 
 #: The summary keys of bench.json this section fills (``portable_cost``: the largest ratio).
 SUMMARY_KEYS = ("portable_cost", *(f"portable_cost_{c}" for c in CASES))
-
-_TRAIN = [
-    "leader_agent.action=direction",
-    "leader_agent.batch_size=64",
-    "leader_agent.learning_starts=1000",
-    "train.n_worlds=1",
-    "train.action_repeat=1",
-    "train.episode_max_steps=400",
-    "train.total_env_steps=100000000",
-    "train.log_every=100000000",
-    "train.checkpoint_every=100000000",
-]
 
 
 def probe(case: str, steps: int, portable: bool, workdir: str) -> float:
@@ -60,7 +50,9 @@ def probe(case: str, steps: int, portable: bool, workdir: str) -> float:
         from crestrl.training.trainer import Trainer
 
         backend = case.removeprefix("train_")
-        cfg = load_config("single_leader", [*_TRAIN, f"leader_agent.backend={backend}", mode])
+        cfg = load_config(
+            "single_leader", [*TRAIN_SETTINGS, f"leader_agent.backend={backend}", mode]
+        )
         trainer = Trainer(cfg, Path(workdir))
         while not trainer.agents["leader"].ready:
             trainer.step()

@@ -35,13 +35,13 @@ def pretrained_set(args: argparse.Namespace) -> Any:
     return load_set(path)
 
 
-def use_numerics(config: Any, args: argparse.Namespace, what: str = "this run") -> None:
-    """Run ``config`` in the numerics mode it declares (``numerics.portable``): a command
-    started from the command line restarts itself in that mode, before any work; called
-    in-process (``cli.main(argv)``) it is refused in one line instead."""
+def use_numerics(portable: bool, args: argparse.Namespace, what: str = "this run") -> None:
+    """Run in the numerics mode a config declares (``numerics.portable``): a command started
+    from the command line restarts itself in that mode, before any work; called in-process
+    (``cli.main(argv)``) it is refused in one line instead."""
     from crestrl import numerics
 
-    want = bool(config.numerics.portable)
+    want = bool(portable)
     if want == numerics.active():
         return
     if getattr(args, "restartable", False):
@@ -57,7 +57,6 @@ def study_numerics(
     to the study's own checks)."""
     import json
     import tomllib
-    from types import SimpleNamespace
 
     text = spec.base_toml if spec is not None else None
     if text is None:
@@ -71,5 +70,4 @@ def study_numerics(
         table = tomllib.loads(text).get("numerics", {})
     except tomllib.TOMLDecodeError:
         return
-    portable = isinstance(table, dict) and table.get("portable") is True
-    use_numerics(SimpleNamespace(numerics=SimpleNamespace(portable=portable)), args, what)
+    use_numerics(isinstance(table, dict) and table.get("portable") is True, args, what)

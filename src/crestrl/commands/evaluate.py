@@ -63,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
     if not (args.run / "config.toml").is_file():
         raise CrestrlError(f"{args.run} is not a run directory (no config.toml)")
     config = load_config(args.run / "config.toml")
-    use_numerics(config, args, f"evaluate {args.run}")
+    use_numerics(config.numerics.portable, args, f"evaluate {args.run}")
     # The learned policy and the agent-based model each run every episode.
     check_memory(
         config,

@@ -87,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
     if args.seed is not None:
         overrides.append(f"seed={args.seed}")
     config = load_config(args.config, overrides)
-    use_numerics(config, args, f"simulate {args.config}")
+    use_numerics(config.numerics.portable, args, f"simulate {args.config}")
     for text in args.overrides:
         key = text.partition("=")[0].strip()
         if key in _CHEAP_FIELD_KEYS and (key != "c3a.scheme" or config.c3a.scheme != "paper"):

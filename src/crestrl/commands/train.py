@@ -83,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
     if args.seed is not None:
         overrides.append(f"seed={args.seed}")
     config = load_config(args.config, overrides)
-    use_numerics(config, args, f"train {args.config}")
+    use_numerics(config.numerics.portable, args, f"train {args.config}")
     check_memory(config, "train", worlds=config.train.n_worlds, training=True)
     check_out(args.out, args.force)
     if distributed:
@@ -115,4 +115,4 @@ def _resume_numerics(args: argparse.Namespace) -> None:
     except CrestrlError:
         return
     if config is not None:
-        use_numerics(config, args, f"train --resume {args.resume}")
+        use_numerics(config.numerics.portable, args, f"train --resume {args.resume}")
