@@ -71,6 +71,10 @@ def test_the_yaml_files_are_the_tasks():
         ({"max_steps": "600"}, "'max_steps'"),
         ({"action_repeat": True}, "'action_repeat'"),
         ({"overrides": [3]}, "'overrides'"),
+        ({"progress_reward": -1.0}, "'progress_reward' must be a finite number >= 0"),
+        ({"progress_reward": float("nan")}, "'progress_reward' must be a finite number >= 0"),
+        ({"progress_reward": "10"}, "'progress_reward' must be a number"),
+        ({"reward_scale": 0}, "'reward_scale' must be a finite number > 0"),
     ],
 )
 def test_task_keys_are_checked(keys, match):
@@ -93,6 +97,42 @@ def test_one_group_per_cell_type(name):
     assert {g: len(a) for g, a in groups.items()} == GROUPS[name]
     assert [a for agents in groups.values() for a in agents] == env.possible_agents
     assert all(a.startswith(f"{g}_") for g, agents in groups.items() for a in agents)
+
+
+def _episode(keys, steps=30):
+    """Rewards of every agent per decision of one episode, both leaders driven left."""
+    env = cb.make_parallel_env(keys)
+    env.reset(seed=0)
+    out = []
+    while env.agents and len(out) < steps:
+        _, rewards, *_ = env.step({a: np.zeros(1) for a in env.agents})
+        out.append(rewards)
+    return env, out
+
+
+def test_progress_reward_adds_k_times_the_distance_closed():
+    plain_env, plain = _episode(_near_and_far())
+    env, shaped = _episode(_near_and_far(progress_reward=2.5))
+    assert type(plain_env).__name__ == "CellsParallelEnv"  # k = 0: the paper's env itself
+    assert isinstance(env, cb.ProgressReward)
+    assert [set(r) for r in plain] == [set(r) for r in shaped]  # same episode, same agents
+    world = env.unwrapped.world
+    start = np.array([[5.55, 5.0], [0.6, 0.6]])
+    placode = world.placode_positions[0]
+    reach = (0.5 + env.unwrapped.config.placodes.diameter) / 2
+    gap0 = np.maximum(np.hypot(*(start - placode).T) - reach, 0.0)
+    gap_end = np.maximum(np.hypot(*(world.positions[0, :2] - placode).T) - reach, 0.0)
+    gap_end[world.arrival_step[0] >= 0] = 0.0
+    for i, name in enumerate(("leader_0", "leader_1")):
+        extra = sum(s[name] - p[name] for s, p in zip(shaped, plain, strict=True) if name in p)
+        np.testing.assert_allclose(extra, 2.5 * (gap0[i] - gap_end[i]), rtol=1e-9, atol=1e-12)
+    assert world.arrival_step[0, 0] >= 0 and world.arrival_step[0, 1] < 0
+    _, scaled = _episode(_near_and_far(reward_scale=0.1))
+    for s, p in zip(scaled, plain, strict=True):
+        assert s.keys() == p.keys()
+        assert all(s[a] == pytest.approx(0.1 * p[a], rel=1e-12, abs=0) for a in p)
+    # leader_1 presses on the bottom-left wall, moving away from the placode: it pays
+    assert sum(s["leader_1"] - p["leader_1"] for s, p in zip(shaped, plain, strict=True)) < 0
 
 
 # ------------------------------------------------------------------------------ TorchRL env
@@ -248,10 +288,8 @@ def test_each_task_trains_a_few_iterations_of_mappo(name, tmp_path):
     assert 0.0 <= last["arrived_fraction"][0] <= 1.0
 
 
-@pytest.mark.benchmarl
-def test_the_marl_baselines_entry_point_writes_marl_eval_json(tmp_path, monkeypatch):
-    """`benchmarks/baselines.py --marl --budget smoke` with MADDPG, the off-policy path."""
-    _extra()
+def _baselines(monkeypatch):
+    """benchmarks/baselines.py as a module."""
     import importlib.util
     from pathlib import Path
 
@@ -261,14 +299,139 @@ def test_the_marl_baselines_entry_point_writes_marl_eval_json(tmp_path, monkeypa
     baselines = importlib.util.module_from_spec(spec)
     monkeypatch.setitem(sys.modules, spec.name, baselines)  # its dataclasses look it up
     spec.loader.exec_module(baselines)
+    return baselines
+
+
+def _tiny_experiment(name, algorithm, tmp_path, **keys):
+    return cb.make_experiment(
+        name,
+        algorithm,
+        seed=0,
+        task_keys={"max_steps": 20, "action_repeat": 5},
+        save_folder=str(tmp_path),
+        max_n_iters=1,
+        max_n_frames=None,
+        on_policy_collected_frames_per_batch=8,
+        on_policy_n_envs_per_worker=2,
+        off_policy_collected_frames_per_batch=8,
+        off_policy_n_envs_per_worker=2,
+        evaluation=False,
+        **keys,
+    )
+
+
+@pytest.mark.benchmarl
+@pytest.mark.parametrize("algorithm", ["mappo", "maddpg"])
+def test_policy_function_acts_as_the_experiments_deterministic_policy(algorithm, tmp_path):
+    _extra()
+    import torch
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    exp = _tiny_experiment("leaders_followers", algorithm, tmp_path)
+    act = cb.policy_function(exp)
+    env = cb.make_torchrl_env(cb.read_task_config("leaders_followers"), seed=3)
+    td = env.reset()
+    obs = {g: td[g, "observation"].numpy()[None] for g in env.group_map}
+    got = act(obs)
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        want = exp.policy(td.unsqueeze(0))
+    for g in env.group_map:
+        assert got[g].shape == (1, GROUPS["leaders_followers"][g], 2)
+        np.testing.assert_allclose(got[g], want[g, "action"].numpy(), rtol=0, atol=1e-7)
+    again = act({"leader": obs["leader"]})  # one group alone: each group has its own policy
+    assert set(again) == {"leader"} and np.array_equal(again["leader"], got["leader"])
+
+
+@pytest.mark.benchmarl
+def test_unknown_algorithm_and_model_keys_are_refused():
+    _extra()
+    with pytest.raises(
+        ConfigError, match=r"unknown BenchMARL algorithm key entropy; its keys are .*entropy_coef"
+    ):
+        cb.make_experiment("leaders_coa", "mappo", algorithm_keys={"entropy": 0.1})
+    with pytest.raises(
+        ConfigError, match="unknown BenchMARL policy model key cells; its keys are num_cells"
+    ):
+        cb.make_experiment("leaders_coa", "mappo", policy_model={"cells": [8]})
+
+
+@pytest.mark.benchmarl
+def test_the_transferred_actor_steers_as_the_shipped_one(tmp_path, monkeypatch):
+    """MADDPG's leader policy after the transfer gives the shipped 3.1 actor's force
+    directions on the probe grid (the C3a inputs start at zero weight; tanh of the scaled
+    output keeps the direction)."""
+    _extra()
+    import torch
+
+    from crestrl.experiments.evaluate import direction_errors
+    from crestrl.reproduce.pretrained import PACKAGE_SET, load_set
+    from crestrl.training.actors import load_actors
+
+    bl = _baselines(monkeypatch)
+    policy = {"num_cells": [64, 128, 64], "activation_class": torch.nn.ReLU}
+    exp = _tiny_experiment("leaders_coa", "maddpg", tmp_path, policy_model=policy)
+    untouched = bl.marl_predict(exp, 10)
+    cfg = bl.load_config("leaders_coa", ["env.action=direction"])
+    before = direction_errors(cfg, bl._Directions(untouched))["learned_directions"]
+    bl._transfer_into(exp)
+    (agent,) = load_actors(load_set(PACKAGE_SET).run(bl.TRANSFER_ACTOR)).values()
+    shipped = direction_errors(cfg, agent)["learned_directions"]
+    moved = direction_errors(cfg, bl._Directions(bl.marl_predict(exp, 10)))
+    angle = np.degrees(np.arccos(np.clip((moved["learned_directions"] * shipped).sum(-1), -1, 1)))
+    assert angle.max() < 0.05
+    assert np.degrees(np.arccos(np.clip((before * shipped).sum(-1), -1, 1))).mean() > 10
+    target = exp.losses["leader"].target_actor_network_params.flatten_keys()
+    actor = exp.losses["leader"].actor_network_params.flatten_keys()
+    assert all(torch.equal(target[k], actor[k]) for k in actor.keys())
+
+
+@pytest.mark.benchmarl
+def test_the_marl_baselines_entry_point_writes_marl_eval_json(tmp_path, monkeypatch):
+    """`benchmarks/baselines.py --marl --budget smoke` with MADDPG (the off-policy path, the
+    transfer run): the marl-eval JSON under each variant's name, the rows, the figure and
+    baselines.md; a second invocation trains nothing."""
+    _extra()
+    import shutil
+    from pathlib import Path
+
+    baselines = _baselines(monkeypatch)
     out, work = tmp_path / "out", tmp_path / "work"
-    argv = ["--marl", "--budget", "smoke", "--algorithms", "maddpg"]
-    assert baselines.main([*argv, "--out", str(out), "--work", str(work)]) == 0
+    out.mkdir()
+    kept = Path(__file__).resolve().parents[2] / "docs" / "results"
+    shutil.copy(kept / "baselines.json", out / "baselines.json")
+    argv = ["--marl", "--budget", "smoke", "--algorithms", "maddpg", "--jobs", "2"]
+    report = ["--report", str(kept / "report.json")]
+    assert baselines.main([*argv, "--out", str(out), "--work", str(work), *report]) == 0
     merged = json.loads((out / "baselines_marl.json").read_text())
+    assert set(merged["crestrl"]) == {"leaders_coa", "leaders_followers"}
+    assert set(merged["crestrl"]["leaders_coa"]) == {"maddpg", "maddpg_progress", "maddpg_transfer"}
     (seed,) = merged["crestrl"]["leaders_coa"]["maddpg"].values()
     assert seed["step_2"]["step_count"] == 16 and len(seed["step_2"]["arrived_fraction"]) == 1
-    summary = json.loads((work / "summary.json").read_text())
-    assert [(r["algorithm"], r["seed"], r["frames"]) for r in summary["rows"]] == [
-        ("maddpg", 0, 16)
+    runs = json.loads((out / "baselines_marl_runs.json").read_text())
+    assert [(r["task"], r["variant"], r["seed"], r["frames"]) for r in runs["rows"]] == [
+        ("leaders_coa", "maddpg", 0, 16),
+        ("leaders_coa", "maddpg_progress", 0, 16),
+        ("leaders_coa", "maddpg_transfer", 0, 16),
+        ("leaders_followers", "maddpg", 0, 16),
     ]
-    assert "| maddpg | 0 | 16 |" in (out / "baselines_marl.md").read_text()
+    for r in runs["rows"]:
+        assert 0.0 <= r["arrived_fraction"] <= 1.0 and r["mean_return"] < 0
+        assert len(r["curve"]) == 2 and r["eval_seconds"] > 0
+    assert set(runs["rows"][3]["arrived_fraction_by_group"]) == {"leader", "follower"}
+    assert runs["rows"][2]["arrived_fraction"] == 1.0  # the 3.1 actor brings them home
+    assert {a["task"] for a in runs["rule"]} == {"leaders_coa", "leaders_followers"}
+    assert {x["policy"] for x in runs["analysis"]["returns"]} == {
+        "gradient rule",
+        "C3a cue only",
+        "still",
+    }
+    assert (out / "baselines_marl.png").stat().st_size > 10_000
+    page = (out / "baselines.md").read_text()
+    assert "## BenchMARL: MAPPO, IPPO and MADDPG" in page
+    assert "| leaders_followers | MADDPG, BenchMARL's defaults | 1 | 16 (160) |" in page
+    rows = sorted((work / "rows").glob("*.json"))
+    stamps = [p.stat().st_mtime_ns for p in rows]
+    assert baselines.main([*argv, "--out", str(out), "--work", str(work), *report]) == 0
+    assert [p.stat().st_mtime_ns for p in rows] == stamps  # every row reused
+    assert baselines.main([*argv, "--out", str(out), "--tasks", "leaders"]) == 2
+    assert baselines.main([*argv, "--out", str(out), "--jobs", "0"]) == 2

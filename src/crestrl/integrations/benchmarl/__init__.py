@@ -55,6 +55,9 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+from pettingzoo.utils.wrappers import BaseParallelWrapper
+
 from crestrl.config import Config, load_config
 from crestrl.errors import ConfigError, shown
 
@@ -65,6 +68,7 @@ __all__ = [
     "CONFIG_DIR",
     "ENV_NAME",
     "TASKS",
+    "ProgressReward",
     "TaskConfig",
     "crestrl_config",
     "decisions_per_episode",
@@ -72,6 +76,7 @@ __all__ = [
     "make_experiment",
     "make_parallel_env",
     "make_torchrl_env",
+    "policy_function",
     "read_task_config",
     "register",
     "task",
@@ -90,6 +95,16 @@ CONFIG_DIR = Path(__file__).resolve().parent / "conf"
 _LAZY = ("CrestrlTask", "CrestrlClass", "ArrivalCallback")
 
 
+def policy_function(experiment: Any) -> Any:
+    """A BenchMARL experiment's policy as a NumPy function, for crestrl's own evaluation:
+    ``{group: (B, n, D) observations}`` (as :class:`~crestrl.envs.BatchEnv` gives them, ``n``
+    the group's agents) to ``{group: (B, n, A) actions}``, deterministic (each distribution's
+    deterministic sample, no exploration noise: what BenchMARL evaluates with)."""
+    from crestrl.integrations.benchmarl._tasks import policy_function as make
+
+    return make(experiment)
+
+
 @dataclass
 class TaskConfig:
     """The keys of a crestrl task's YAML file, checked when a task is made.
@@ -100,8 +115,11 @@ class TaskConfig:
     2-D vector, no wrap) or ``'angle'`` (the paper's psi = pi (a + 1)); ``action_repeat``
     holds each decision for that many world steps, rewards summed (1 is the paper);
     ``keep_arrived`` keeps arrived agents live until the episode ends (reward 0, observation
-    held) instead of masking them; ``overrides`` are further ``section.key=value`` strings, as
-    ``crestrl --set``. The values themselves are checked like any crestrl config.
+    held) instead of masking them; ``reward_scale`` multiplies the paper's reward (1 is the
+    paper); ``progress_reward`` k > 0 adds k times the progress of a decision to its reward
+    (:class:`ProgressReward`; 0, the default, is the paper's reward);
+    ``overrides`` are further ``section.key=value`` strings, as ``crestrl --set``. The values
+    themselves are checked like any crestrl config.
     """
 
     scenario: str
@@ -109,6 +127,8 @@ class TaskConfig:
     action: str
     action_repeat: int
     keep_arrived: bool = False
+    reward_scale: float = 1.0
+    progress_reward: float = 0.0
     overrides: list[str] = field(default_factory=list)
 
     def __post_init__(self) -> None:
@@ -118,6 +138,8 @@ class TaskConfig:
             "action": (str, "a string"),
             "action_repeat": (int, "an integer"),
             "keep_arrived": (bool, "true or false"),
+            "reward_scale": ((int, float), "a number"),
+            "progress_reward": ((int, float), "a number"),
             "overrides": ((list, tuple), "a list of strings"),
         }
         for name, (kind, what) in kinds.items():
@@ -127,6 +149,18 @@ class TaskConfig:
                 wrong = not all(isinstance(o, str) for o in value)
             if wrong:
                 raise ConfigError(f"crestrl task key {name!r} must be {what}, got {shown(value)}")
+        if not (math.isfinite(self.progress_reward) and self.progress_reward >= 0):
+            raise ConfigError(
+                "crestrl task key 'progress_reward' must be a finite number >= 0, got "
+                f"{shown(self.progress_reward)}"
+            )
+        self.progress_reward = float(self.progress_reward)
+        if not (math.isfinite(self.reward_scale) and self.reward_scale > 0):
+            raise ConfigError(
+                "crestrl task key 'reward_scale' must be a finite number > 0, got "
+                f"{shown(self.reward_scale)}"
+            )
+        self.reward_scale = float(self.reward_scale)
         self.overrides = list(self.overrides)
 
     @classmethod
@@ -187,12 +221,60 @@ def decisions_per_episode(config: TaskConfig | Mapping[str, Any]) -> int:
 
 def make_parallel_env(
     config: TaskConfig | Mapping[str, Any], render_mode: str | None = None
-) -> CellsParallelEnv:
-    """The PettingZoo env of a task (:func:`crestrl.envs.parallel_env`)."""
+) -> CellsParallelEnv | ProgressReward:
+    """The PettingZoo env of a task (:func:`crestrl.envs.parallel_env`), inside
+    :class:`ProgressReward` when the task's ``progress_reward`` is above 0 or its
+    ``reward_scale`` is not 1."""
     from crestrl.envs import parallel_env
 
-    keep = _as_task_config(config).keep_arrived
-    return parallel_env(crestrl_config(config), render_mode=render_mode, keep_arrived=keep)
+    c = _as_task_config(config)
+    env = parallel_env(crestrl_config(c), render_mode=render_mode, keep_arrived=c.keep_arrived)
+    if c.progress_reward == 0 and c.reward_scale == 1:
+        return env
+    return ProgressReward(env, c.progress_reward, scale=c.reward_scale)
+
+
+class ProgressReward(BaseParallelWrapper):
+    """A crestrl PettingZoo env whose rewards also pay for progress towards the placodes:
+    each decision's reward is ``scale r + k (g_before - g_after)`` for a live agent whose
+    paper reward is r (``scale`` 1 by default), where g is the
+    distance from the cell's centre to arrival (to the nearest placode's centre, less the
+    contact distance at which a cell arrives; 0 once it has arrived), in box units.
+
+    Not the paper's reward: a shaping term for learners the paper's sparse one leaves
+    without a cue (the step reward is the same everywhere until a cell arrives). Summed over
+    an episode it adds ``k (g_start - g_end)``, k times the distance the cell closed.
+    """
+
+    def __init__(self, env: CellsParallelEnv, k: float, *, scale: float = 1.0) -> None:
+        super().__init__(env)
+        self.k = float(k)
+        self.scale = float(scale)
+        self._gap = np.zeros(0)
+
+    def _gaps(self) -> np.ndarray:
+        world = self.env.world
+        nc = world.n_cells
+        p = world.positions[0, :nc]
+        d = np.hypot(*(p[:, None, :] - world.placode_positions[None, :, :]).transpose(2, 0, 1))
+        reach = (world.diameters[:nc] + self.env.config.placodes.diameter) / 2
+        gap = np.maximum(d.min(axis=1) - reach, 0.0)
+        return np.where(world.arrival_step[0] >= 0, 0.0, gap)
+
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> Any:
+        out = self.env.reset(seed=seed, options=options)
+        self._gap = self._gaps()
+        return out
+
+    def step(self, actions: dict[str, Any]) -> Any:
+        obs, rewards, terminations, truncations, infos = self.env.step(actions)
+        gap = self._gaps()
+        index = {a: i for i, a in enumerate(self.env.possible_agents)}
+        for name in rewards:
+            i = index[name]
+            rewards[name] = self.scale * rewards[name] + self.k * float(self._gap[i] - gap[i])
+        self._gap = gap
+        return obs, rewards, terminations, truncations, infos
 
 
 def group_map(env: CellsParallelEnv) -> dict[str, list[str]]:
@@ -240,6 +322,8 @@ def make_experiment(
     *,
     task_keys: Mapping[str, Any] | None = None,
     callbacks: list[Any] | None = None,
+    algorithm_keys: Mapping[str, Any] | None = None,
+    policy_model: Mapping[str, Any] | None = None,
     **experiment_keys: Any,
 ) -> Any:
     """A BenchMARL ``Experiment`` of a task: ``algorithm`` by its BenchMARL name (``mappo``,
@@ -247,8 +331,11 @@ def make_experiment(
     BenchMARL's ``base_experiment`` keys updated from ``experiment_keys`` (e.g.
     ``max_n_frames``, ``save_folder``, ``loggers``), the task's keys from ``task_keys`` and
     ``ArrivalCallback`` (``arrived_fraction`` in the
-    marl-eval JSON) before ``callbacks``. Devices default to the CPU, the loggers to none
-    (the JSON file is still written)."""
+    marl-eval JSON) before ``callbacks``. ``algorithm_keys`` update the algorithm's YAML
+    defaults (e.g. ``entropy_coef``), ``policy_model`` the policy's ``MlpConfig`` (e.g.
+    ``num_cells=[64, 128, 64]``, ``activation_class=torch.nn.ReLU``; the critic keeps
+    BenchMARL's). Devices default to the CPU, the loggers to none (the JSON file is still
+    written)."""
     from benchmarl.algorithms import algorithm_config_registry
     from benchmarl.experiment import Experiment, ExperimentConfig
     from benchmarl.models import MlpConfig
@@ -270,10 +357,23 @@ def make_experiment(
     if config.save_folder is not None:
         Path(config.save_folder).mkdir(parents=True, exist_ok=True)
         config.save_folder = str(Path(config.save_folder).resolve())
+    algorithm_config = algorithm_config_registry[algorithm].get_from_yaml()
+    model_config = MlpConfig.get_from_yaml()
+    for what, target, changes in (
+        ("algorithm", algorithm_config, algorithm_keys),
+        ("policy model", model_config, policy_model),
+    ):
+        for key, value in (changes or {}).items():
+            if not hasattr(target, key):
+                known = ", ".join(f.name for f in fields(target))
+                raise ConfigError(
+                    f"unknown BenchMARL {what} key {shown(key, bare=True)}; its keys are {known}"
+                )
+            setattr(target, key, value)
     return Experiment(
         task=task(name, task_keys),
-        algorithm_config=algorithm_config_registry[algorithm].get_from_yaml(),
-        model_config=MlpConfig.get_from_yaml(),
+        algorithm_config=algorithm_config,
+        model_config=model_config,
         critic_model_config=MlpConfig.get_from_yaml(),
         seed=seed,
         config=config,

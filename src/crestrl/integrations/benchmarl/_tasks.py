@@ -6,14 +6,15 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
 
+import numpy as np
 import torch
 from benchmarl.environments import task_config_registry
 from benchmarl.environments.common import Task, TaskClass
 from benchmarl.experiment.callback import Callback
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Composite
 from torchrl.envs import EnvBase
 
@@ -163,6 +164,30 @@ class ArrivalCallback(Callback):
             {f"eval/{k}": v.mean().item() for k, v in metrics.items()},
             step=exp.n_iters_performed,
         )
+
+
+def policy_function(
+    experiment: Any,
+) -> Callable[[Mapping[str, np.ndarray]], dict[str, np.ndarray]]:
+    """See :func:`crestrl.integrations.benchmarl.policy_function`."""
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    policies = experiment.group_policies  # one per group: any subset of groups can act
+
+    def act(observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        out = {}
+        for group, obs in observations.items():
+            x = torch.as_tensor(np.asarray(obs, dtype=np.float32))
+            td = TensorDict(
+                {group: TensorDict({"observation": x}, batch_size=x.shape[:2])},
+                batch_size=x.shape[:1],
+            )
+            with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+                action = policies[group](td).get((group, "action"))
+            out[group] = action.numpy().astype(np.float64)
+        return out
+
+    return act
 
 
 def register_tasks() -> type[CrestrlTask]:

@@ -19,5 +19,10 @@ action_repeat: 10
 # false: an arrived agent is masked out (mask False, done keys True, reward 0) until the
 # episode ends; true: it stays live with reward 0 and its arrival observation (black death)
 keep_arrived: false
+# Multiplies the paper's reward (1 is the paper; the progress term below is not scaled)
+reward_scale: 1.0
+# k > 0 adds k x (distance to arrival before - after, box units) to each decision's reward: a
+# shaping term outside the paper (crestrl.integrations.benchmarl.ProgressReward); 0 = the paper
+progress_reward: 0.0
 # Further crestrl config overrides, section.key=value (as crestrl --set)
 overrides: []
