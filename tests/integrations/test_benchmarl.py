@@ -289,17 +289,14 @@ def test_each_task_trains_a_few_iterations_of_mappo(name, tmp_path):
 
 
 def _baselines(monkeypatch):
-    """benchmarks/baselines.py as a module."""
-    import importlib.util
+    """benchmarks/baselines.py as the module ``baselines``: imported from its folder on
+    sys.path, so that the processes its study spawns (which inherit sys.path) find it."""
+    import importlib
     from pathlib import Path
 
-    script = Path(__file__).resolve().parents[2] / "benchmarks" / "baselines.py"
-    spec = importlib.util.spec_from_file_location("baselines_marl_test", script)
-    assert spec is not None and spec.loader is not None
-    baselines = importlib.util.module_from_spec(spec)
-    monkeypatch.setitem(sys.modules, spec.name, baselines)  # its dataclasses look it up
-    spec.loader.exec_module(baselines)
-    return baselines
+    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    monkeypatch.delitem(sys.modules, "baselines", raising=False)
+    return importlib.import_module("baselines")
 
 
 def _tiny_experiment(name, algorithm, tmp_path, **keys):
@@ -375,7 +372,13 @@ def test_the_transferred_actor_steers_as_the_shipped_one(tmp_path, monkeypatch):
     before = direction_errors(cfg, bl._Directions(untouched))["learned_directions"]
     bl._transfer_into(exp)
     (agent,) = load_actors(load_set(PACKAGE_SET).run(bl.TRANSFER_ACTOR)).values()
-    shipped = direction_errors(cfg, agent)["learned_directions"]
+
+    class Shipped:  # the 3.1 actor sees (position, Sdf1): the probes' C3a columns are zero
+        def policy_directions(self, obs, target=False):
+            assert not obs[:, 4:].any()
+            return agent.policy_directions(obs[:, :4])
+
+    shipped = direction_errors(cfg, Shipped())["learned_directions"]
     moved = direction_errors(cfg, bl._Directions(bl.marl_predict(exp, 10)))
     angle = np.degrees(np.arccos(np.clip((moved["learned_directions"] * shipped).sum(-1), -1, 1)))
     assert angle.max() < 0.05
