@@ -145,3 +145,62 @@ def test_studies_take_the_mode_for_the_whole_process(tmp_path, capsys, argv, mes
     assert rc == 2 and len(lines) == 1, lines
     assert message in lines[0] and "numerics" in lines[0]
     assert not (tmp_path / "out").exists()
+
+
+def test_reproduce_in_process_is_refused_in_the_other_mode(tmp_path, capsys):
+    """`reproduce --portable` called in-process (not restartable) says so in one line."""
+    out = tmp_path / "out"
+    rc = cli.main(["reproduce", "fig4", "--budget", "tiny", "--portable", "--out", str(out)])
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert rc == 2 and len(lines) == 1, lines
+    assert "reproduce into" in lines[0] and "portable" in lines[0]
+    assert not out.exists()
+
+
+def test_a_portable_budget_trains_every_stage_in_the_mode():
+    from crestrl.reproduce.planning import BUDGETS, STAGES, portable, scaled, stage_config
+
+    for name, budget in BUDGETS.items():
+        for stage in STAGES:
+            native = stage_config(stage, budget, 1, None)
+            mode = stage_config(stage, portable(budget), 1, None)
+            assert mode.numerics.portable and not native.numerics.portable, (name, stage)
+            # nothing else changes
+            changed = set(mode.to_toml().splitlines()) ^ set(native.to_toml().splitlines())
+            assert changed == {"portable = true", "portable = false"}, changed
+            assert stage_config(stage, scaled(portable(budget), 2), 1, None).numerics.portable
+
+
+def test_the_report_says_when_it_ran_in_portable_numerics():
+    from crestrl.reproduce.report_page import report_md
+
+    base = {
+        "claims": [],
+        "train_seeds": [1],
+        "targets": ["fig4"],
+        "budget": "tiny",
+        "seed": 1,
+        "wall_minutes": 1.0,
+    }
+    assert "portable numerics" not in report_md(base)
+    assert "portable numerics" not in report_md({**base, "numerics": {"portable": False}})
+    assert "portable numerics" in report_md({**base, "numerics": {"portable": True}})
+
+
+@pytest.mark.slow
+def test_reproduce_portable_trains_and_evaluates_in_the_mode(tmp_path):
+    """The command restarts itself in the mode; every stage's run and the report record it."""
+    out = tmp_path / "out"
+    env = {k: v for k, v in os.environ.items() if k not in numerics.environment()}
+    cmd = [sys.executable, "-m", "crestrl", "reproduce", "fig4", "--budget", "tiny"]
+    done = subprocess.run(
+        [*cmd, "--portable", "--out", str(out)], env=env, capture_output=True, text=True
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    report = json.loads((out / "report.json").read_text())
+    assert report["numerics"]["portable"] is True
+    runs = sorted((out / "runs").glob("*/*/run.json"))
+    assert runs
+    for run in runs:
+        assert json.loads(run.read_text())["environment"]["numerics"]["portable"] is True
+    assert "portable numerics" in (out / "report.md").read_text()

@@ -303,3 +303,23 @@ def test_a_study_names_its_executor_with_the_jobs_counted():
         name = "ray"
 
     assert describe(Ray()) == "ray"
+
+
+@pytest.mark.ray
+def test_embedded_ray_workers_run_in_the_drivers_numerics_mode(ray_env):
+    """A command restarted in portable numerics trains its Ray stages in that mode too: the
+    workers of an embedded Ray start from the driver's environment."""
+    from crestrl import numerics
+
+    script = (
+        "from crestrl import numerics\n"
+        "from crestrl.experiments.executors import ray_session\n"
+        "with ray_session(num_cpus=1) as ray:\n"
+        "    print(ray.get(ray.remote(numerics.active).remote()))\n"
+    )
+    env = numerics.switched(True, os.environ)
+    done = subprocess.run(
+        [sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=300
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.strip().splitlines()[-1] == "True"

@@ -14,7 +14,7 @@ from crestrl.cli import (
     jobs_type,
     shared_options,
 )
-from crestrl.commands.common import pretrained_set
+from crestrl.commands.common import pretrained_set, use_numerics
 from crestrl.errors import ConfigError
 
 __all__ = ["add_parser", "run"]
@@ -99,6 +99,13 @@ def add_parser(sub: Any) -> None:
         f"--runs single_leader=runs/sl_seed0; stages: {', '.join(STAGES)}",
     )
     rep.add_argument(
+        "--portable",
+        action="store_true",
+        help="portable numerics: train every stage with numerics.portable = true and evaluate "
+        "in that mode, the same bits on any x86-64 CPU (slower; the command restarts itself "
+        "in the mode)",
+    )
+    rep.add_argument(
         "--rule-only",
         action="store_true",
         help="evaluate only the agent-based model (no training; not for fig4/figS1)",
@@ -123,6 +130,7 @@ def run(args: argparse.Namespace) -> int:
     if pretrained and args.rule_only:
         raise ConfigError("--pretrained and --rule-only exclude each other")
     pset = pretrained_set(args) if pretrained else None
+    use_numerics(args.portable, args, f"reproduce into {args.out}")
     executor = None
     ray_options = (args.jobs, args.address, args.listen, args.listen_all_interfaces)
     if args.executor is None and ray_options != (None, None, None, False):
@@ -148,6 +156,7 @@ def run(args: argparse.Namespace) -> int:
         train_seeds=args.train_seeds,
         pretrained=pset,
         executor=executor,
+        numerics_portable=args.portable,
     )
     failed = [c for c in report["claims"] if c["holds"] is False]
     print(
@@ -173,6 +182,7 @@ def _report_only(args: argparse.Namespace) -> int:
             ("--train-seeds", args.train_seeds),
             ("--executor", args.executor),
             ("--pretrained", args.pretrained or args.pretrained_dir is not None),
+            ("--portable", args.portable),
         )
         if value
     ]

@@ -42,6 +42,7 @@ __all__ = [
     "Stage",
     "parse_runs",
     "plan_stages",
+    "portable",
     "relative",
     "run_key",
     "run_planned",
@@ -280,6 +281,12 @@ def scaled(budget: Budget, factor: int, stages: Collection[str] = COLLECTIVE) ->
             steps = load_config(STAGES[name].scenario).train.total_env_steps
         train[name] = steps * factor
     return dataclasses.replace(budget, name=f"{budget.name} x{factor}", train=train)
+
+
+def portable(budget: Budget) -> Budget:
+    """``budget`` with every stage trained in portable numerics (``numerics.portable``)."""
+    sets = {name: (*budget.extra_sets.get(name, ()), "numerics.portable=true") for name in STAGES}
+    return dataclasses.replace(budget, extra_sets=sets)
 
 
 def stages_for(targets: Sequence[str], given: Collection[str] = ()) -> list[str]:

@@ -411,6 +411,16 @@ def source_check_md(report: Mapping[str, Any]) -> list[str]:
     return lines
 
 
+def _numerics(report: Mapping[str, Any]) -> str:
+    """A sentence for a report run in portable numerics (none for the native mode)."""
+    if not (report.get("numerics") or {}).get("portable"):
+        return ""
+    return (
+        " Trained and evaluated in portable numerics (`crestrl reproduce --portable`): the "
+        "same bits on any x86-64 CPU."
+    )
+
+
 def report_md(report: Mapping[str, Any]) -> str:
     """The Markdown report of a ``report.json`` (see the module)."""
     claims = report["claims"]
@@ -430,7 +440,7 @@ def report_md(report: Mapping[str, Any]) -> str:
         f"`{report['budget']}`, seed {report['seed']} (the starts): "
         f"{report['wall_minutes']:.1f} min on the machine that ran it. Learned agents: "
         f"{source}; {len(seeds)} training seed{'s' if len(seeds) != 1 else ''} "
-        f"({', '.join(map(str, seeds))}).",
+        f"({', '.join(map(str, seeds))}).{_numerics(report)}",
         "",
         "## Summary",
         "",

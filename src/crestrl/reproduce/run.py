@@ -48,6 +48,7 @@ from crestrl.reproduce.planning import (
     Budget,
     PlannedStage,
     plan_stages,
+    portable,
     relative,
     run_key,
     run_planned,
@@ -411,6 +412,7 @@ def reproduce(
     train_seeds: int | None = None,
     pretrained: PretrainedSet | None = None,
     executor: Any = None,
+    numerics_portable: bool = False,
 ) -> dict[str, Any]:
     """Run ``targets`` into ``out`` and write ``report.md`` / ``report.json``; see the module.
 
@@ -419,8 +421,12 @@ def reproduce(
     (:func:`crestrl.reproduce.pretrained.load_set`) to evaluate instead of training; its
     training seeds and budget study runs are the set's. ``executor``: train the stages on it
     (:func:`crestrl.experiments.executors.make_executor`), independent ones at once; None:
-    one after another in this process, with progress bars.
+    one after another in this process, with progress bars. ``numerics_portable``: train every
+    stage with ``numerics.portable = true`` and evaluate in this process, which must run in
+    that mode (:mod:`crestrl.numerics`; ``crestrl reproduce --portable`` restarts itself so).
     """
+    from crestrl import numerics
+
     targets = list(TARGETS) if "all" in targets else [t for t in TARGETS if t in targets]
     if not targets:
         raise ConfigError(f"choose targets from {', '.join((*TARGETS, 'all'))}")
@@ -440,12 +446,13 @@ def reproduce(
         seeds = list(pset.train_seeds)
     else:
         seeds = training_seeds(seed, train_seeds or BUDGETS[budget].train_seeds)
+    numerics.check(numerics_portable, f"reproduce into {out}")
     check_can_write(out, force=force, hold=True)  # out stays locked until the process exits
     if out.is_dir():  # an earlier output, written into again: no link may lead elsewhere
         refuse_links(out, f"cannot write into {out}")
     out.mkdir(parents=True, exist_ok=True)
     mark_output(out)
-    b = BUDGETS[budget]
+    b = portable(BUDGETS[budget]) if numerics_portable else BUDGETS[budget]
     t0 = time.perf_counter()
     notes: list[str] = []
 
@@ -549,6 +556,7 @@ def reproduce(
         "train_seeds": seeds,
         "targets": targets,
         "pretrained": None if pset is None else {"set": pset.label, "budget": pset.budget},
+        "numerics": numerics.describe(),
         "runs": {
             k: pset.name_of(v) if pset is not None else relative(v, out)
             for k, v in all_runs.items()
