@@ -455,6 +455,13 @@ class DDPGConfig:
         min=0.0,
         max=1.0,
     )
+    time_input: bool = _f(
+        False,
+        "The critic also sees the time left of its training episode (a fraction of "
+        "train.episode_max_steps; the actor does not), and a decision cut by that limit does "
+        "not bootstrap (Pardo et al. 2018, 'Time Limits in Reinforcement Learning'): every "
+        "value is then finite, gamma = 1 included (docs/model/agents.md 2.9).",
+    )
     batch_size: int = _f(64, "Minibatch size of one update.", min=1, max=1_000_000)
     memory_size: int = _f(
         10000,

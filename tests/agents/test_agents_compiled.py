@@ -6,7 +6,8 @@ rounding. The tolerance is rtol 1e-4 with atol 1e-6 on the weights (weights are 
 update moves them by ~lr = 1e-3; the two differ only in the order of float32 sums, which is
 ~1e-7 relative, so 1e-4 leaves room for 20 updates of drift yet is ten times smaller than one
 Adam step of a weight). Adam moments are compared with rtol 1e-4 and an atol of 1e-6 times the
-tensor's largest entry, because the second moments are ~1e-8 in absolute terms.
+largest entry of that moment over the network, because the second moments are ~1e-8 in absolute
+terms and a layer far from the output gets gradients orders of magnitude below the others.
 """
 
 import numpy as np
@@ -38,7 +39,7 @@ def _pair(action, **extra):
     return ref, fast
 
 
-def _sample(seed, act_dim, transitions, n=64):
+def _sample(seed, act_dim, transitions, n=64, obs_dim=OBS):
     g = torch.Generator().manual_seed(seed)
     act = torch.rand(n, act_dim, generator=g) * 2 - 1
     if act_dim == 2:  # the direction critic is trained on stored unit vectors
@@ -50,10 +51,10 @@ def _sample(seed, act_dim, transitions, n=64):
     else:
         discount = torch.where(torch.rand(n, generator=g) < 0.5, 0.0, 0.99)
     return ReplaySample(
-        obs=torch.randn(n, OBS, generator=g),
+        obs=torch.randn(n, obs_dim, generator=g),
         act=act,
         reward=torch.randn(n, generator=g),
-        next_obs=torch.randn(n, OBS, generator=g),
+        next_obs=torch.randn(n, obs_dim, generator=g),
         discount=discount,
     )
 
@@ -66,24 +67,33 @@ def _assert_same_state(ref, fast):
             torch.testing.assert_close(b[net][k], a[net][k], rtol=1e-4, atol=1e-6, msg=net + k)
     for opt in ("actor_opt", "critic_opt"):
         assert a[opt]["state"].keys() == b[opt]["state"].keys()
+        # The atol scales with the network's largest moment: the float32 sums of backprop
+        # round relative to the gradients upstream, which can be far larger than a layer's own.
+        scale = {
+            k: max(float(st[k].abs().max()) for st in a[opt]["state"].values())
+            for k in ("exp_avg", "exp_avg_sq")
+        }
         for i, st in a[opt]["state"].items():
             assert float(b[opt]["state"][i]["step"]) == float(st["step"])
             for k in ("exp_avg", "exp_avg_sq"):
                 ref_t = st[k]
-                atol = 1e-6 * float(ref_t.abs().max())
+                atol = 1e-6 * scale[k]
                 got = b[opt]["state"][i][k]
                 torch.testing.assert_close(got, ref_t, rtol=1e-4, atol=atol, msg=f"{opt}{i}{k}")
 
 
-@pytest.mark.parametrize("transitions", ["terminated", "truncated", "mixed"])
+@pytest.mark.parametrize(
+    ("transitions", "time_input"),
+    [("terminated", False), ("truncated", False), ("mixed", False), ("mixed", True)],
+)
 @pytest.mark.parametrize("action", ["angle", "direction"])
-def test_updates_match_torch(action, transitions):
-    ref, fast = _pair(action)
+def test_updates_match_torch(action, transitions, time_input):
+    ref, fast = _pair(action, time_input=time_input, gamma=1.0 if time_input else 0.99)
     for net in NETS:  # same seed, same initial weights
         pairs = zip(getattr(ref, net).parameters(), getattr(fast, net).parameters(), strict=True)
         assert all(torch.equal(p, q) for p, q in pairs)
     for i in range(20):
-        s = _sample(i, ref.critic_dim, transitions)
+        s = _sample(i, ref.critic_dim, transitions, obs_dim=ref.critic_obs_dim)
         la, lb = ref.update(s), fast.update(s)
         assert la.keys() == lb.keys()
         for k in la:

@@ -49,7 +49,7 @@ from crestrl.config import (
 from crestrl.errors import ConfigError, shown
 from crestrl.io import atomic
 
-__all__ = ["DDPG", "discount_for"]
+__all__ = ["DDPG", "discount_for", "with_time_left"]
 
 _FORMAT = 1  # version of the state_dict layout
 #: Most noise slots a checkpoint may ask for: train.n_worlds times the cells of two types.
@@ -78,6 +78,14 @@ def discount_for(gamma: float, steps: ArrayLike, terminated: ArrayLike) -> NDArr
 
 
 # ----------------------------------------------------------------------------- helpers
+
+
+def with_time_left(obs: ArrayLike, time_left: ArrayLike) -> NDArray[np.float32]:
+    """The critic's state of a ``time_input`` learner: ``obs`` (..., D) with the time left of
+    the training episode (...,) appended as its last column."""
+    o = np.asarray(obs, dtype=np.float32)
+    t = np.asarray(time_left, dtype=np.float32)[..., None]
+    return np.concatenate((o, np.broadcast_to(t, (*o.shape[:-1], 1))), axis=-1)
 
 
 def _to_torch_tree(obj: Any) -> Any:
@@ -130,7 +138,10 @@ class DDPG:
         self.backend = make_backend(LearnerState.build(obs_dim, config, gen), config)
 
         self.replay = ReplayBuffer(
-            config.memory_size, obs_dim, self.critic_dim, np.random.default_rng(replay_seq)
+            config.memory_size,
+            self.critic_obs_dim,
+            self.critic_dim,
+            np.random.default_rng(replay_seq),
         )
         self._noise_rng = np.random.default_rng(noise_seq)
         self._noise: Noise | None = None  # built at the first exploring act(), one row per slot
@@ -176,6 +187,12 @@ class DDPG:
     def raw_dim(self) -> int:
         """Width of the actor's raw output: 1 for "angle", 2 for "direction"."""
         return self.actor.raw_dim
+
+    @property
+    def critic_obs_dim(self) -> int:
+        """Width of the critic's state, and of the stored obs: ``obs_dim``, plus the time left
+        with ``time_input``."""
+        return self.obs_dim + int(self.config.time_input)
 
     @property
     def critic_dim(self) -> int:
@@ -279,7 +296,10 @@ class DDPG:
         next_obs: ArrayLike,
         discount: ArrayLike,
     ) -> None:
-        """Add B transitions to the replay memory; rewards are multiplied by reward_scale."""
+        """Add B transitions to the replay memory; rewards are multiplied by reward_scale.
+
+        ``obs`` and ``next_obs`` are the critic's states (B, critic_obs_dim): with
+        ``time_input`` each ends in the time left (:func:`with_time_left`)."""
         r = np.asarray(reward, dtype=np.float32) * np.float32(self.config.reward_scale)
         self.replay.add(obs, self.critic_input(raw), r, next_obs, discount)
 

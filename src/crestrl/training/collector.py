@@ -5,9 +5,11 @@ A :class:`Collector` owns the training env (a :class:`~crestrl.envs.batch.BatchE
 (:mod:`crestrl.training.learners`). Each world holds a decision for ``train.action_repeat`` env
 steps: the decision's reward is the discounted sum over its steps and its bootstrap factor
 gamma^k, 0 when the cell arrived (termination), gamma^k when the episode was cut at the
-training cap (truncation bootstraps). A closed decision (obs, raw action, reward, next obs,
-discount) goes to ``store``: the learner's replay memory, or what a Ray rollout worker sends
-to the learner. Cell types that do not learn act every step without noise.
+training cap (truncation bootstraps), except for a learner with ``time_input``: its critic's
+states end in the time left of the episode, and the cap ends the decision's value (discount
+0). A closed decision (obs, raw action, reward, next obs, discount) goes to ``store``: the
+learner's replay memory, or what a Ray rollout worker sends to the learner. Cell types that do
+not learn act every step without noise.
 
 The trainer and the rollout worker (:mod:`crestrl.training.rollouts`) both own one; the
 learning itself is theirs.
@@ -27,6 +29,7 @@ from gymnasium.vector import AutoresetMode
 from numpy.typing import NDArray
 
 from crestrl._numba_setup import simulator_threads_here
+from crestrl.agents.ddpg import with_time_left
 from crestrl.config import Config
 from crestrl.envs.batch import BatchEnv
 from crestrl.envs.task import FeatureGroup
@@ -95,6 +98,7 @@ class Collector:
         tc = config.train
         self.config = config
         self.k = tc.action_repeat
+        self.cap = train_config_for_env(config).episode.max_steps  # the training episode cap
         # Both cores for the C3a fields, one thread for C3a-free worlds or under a spinning
         # threading layer (crestrl._numba_setup.simulator_threads; docs/model/agents.md 2.9).
         self.sim_threads = simulator_threads_here(tc.sim_threads, c3a=config.c3a.enabled)
@@ -143,7 +147,7 @@ class Collector:
         if need.any():
             self._decide(need, env_steps)
         self._act_frozen()
-        # Truncation needs no case of its own: only arrival (termination) zeroes the bootstrap.
+        # Only arrival (termination) zeroes the bootstrap, and the cap with time_input.
         obs, rewards, arrived, _truncated, info = self.env.step(self.directions)
         check_state(self.env.world, lambda b: int(self.env.episode_index[b]))
         self.left -= 1
@@ -161,9 +165,18 @@ class Collector:
             term = arrived[:, g.cells]
             close = op.live & (term | ended[:, None] | round_end[:, None])
             if close.any():
-                nxt = info["final_obs"][g.name]
-                disc = self.agents[g.name].discount(op.steps[close], term[close])
-                self.store(g.name, op.obs[close], op.raw[close], op.reward[close], nxt[close], disc)
+                agent = self.agents[g.name]
+                obs_c, next_c = op.obs[close], info["final_obs"][g.name][close]
+                done = term[close]
+                if agent.config.time_input:
+                    # The critic's states end in the time left; the training cap ends the value.
+                    after = np.broadcast_to(info["steps"][:, None], close.shape)[close]
+                    before = after - op.steps[close]
+                    obs_c = with_time_left(obs_c, (self.cap - before) / self.cap)
+                    next_c = with_time_left(next_c, (self.cap - after) / self.cap)
+                    done = done | (after >= self.cap)
+                disc = agent.discount(op.steps[close], done)
+                self.store(g.name, obs_c, op.raw[close], op.reward[close], next_c, disc)
                 op.live &= ~close
         episodes = [self._ended(b, info) for b in np.flatnonzero(ended).tolist()]
         self.obs = obs

@@ -72,8 +72,17 @@ def init_from(agents: dict[str, DDPG], groups: tuple[FeatureGroup, ...], run: Pa
         state = src[g.name].state_dict(include_replay=False)
         old = src_groups.get(g.name)
         old_features = old.features if old is not None else g.features
-        nets = ("actor", "critic", "actor_target", "critic_target")
-        keep = {k: widen_inputs(state[k], old_features, g.features, agent.obs_dim) for k in nets}
+        times = {"old_time": src[g.name].config.time_input, "new_time": agent.config.time_input}
+        keep = {
+            k: widen_inputs(
+                state[k],
+                old_features,
+                g.features,
+                agent.obs_dim,
+                **(times if k.startswith("critic") else {}),
+            )
+            for k in ("actor", "critic", "actor_target", "critic_target")
+        }
         agent_state = agent.state_dict(include_replay=True)
         agent_state.update(keep)
         agent.load_state_dict(agent_state)
@@ -86,24 +95,33 @@ def _input_columns(features: tuple[str, ...]) -> list[str]:
 
 
 def widen_inputs(
-    net: dict[str, Any], old: tuple[str, ...], new: tuple[str, ...], obs_dim: int
+    net: dict[str, Any],
+    old: tuple[str, ...],
+    new: tuple[str, ...],
+    obs_dim: int,
+    *,
+    old_time: bool = False,
+    new_time: bool = False,
 ) -> dict[str, Any]:
     """A network state dict whose first layer takes observation features ``new``.
 
     Columns of features present in ``old`` are copied, columns of added features are zero;
-    inputs after the observation (the critic's action) keep their order. Dropping a feature
-    is refused: the old network's behaviour would change silently.
+    a critic's time-left input (``old_time``, ``new_time``: ``time_input`` of the two
+    learners) follows the features, zero when it is new; inputs after the observation (the
+    critic's action) keep their order. Dropping a feature or the time input is refused: the
+    old network's behaviour would change silently.
     """
-    if tuple(old) == tuple(new):
+    if tuple(old) == tuple(new) and old_time == new_time:
         return net
-    missing = [f for f in old if f not in new]
+    missing = [f for f in old if f not in new] + (["time left"] if old_time > new_time else [])
     if missing:
         raise CrestrlError(
             f"train.init_from: the new observation {list(new)} lacks {missing} that the "
             f"initialising networks were trained on ({list(old)})"
         )
-    cols_old, cols_new = _input_columns(old), _input_columns(new)
-    if len(cols_new) != obs_dim:
+    cols_old = _input_columns(old) + ["time"] * old_time
+    cols_new = _input_columns(new) + ["time"] * new_time
+    if len(cols_new) != obs_dim + new_time:
         raise CrestrlError(f"train.init_from: features {list(new)} do not give {obs_dim} inputs")
     first = next(k for k in net if k.endswith(".weight"))  # layer order: "net.0.weight"
     w_old = net[first]

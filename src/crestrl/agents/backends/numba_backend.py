@@ -314,8 +314,10 @@ class Hyper(NamedTuple):
 class Work(NamedTuple):
     """Work arrays of :func:`ddpg_update` for batch B (float32, allocated once per B)."""
 
-    obs: F32  # (B, obs_dim) gathered s
+    obs: F32  # (B, obs_dim) gathered s (the critic's: with time_input the time left last)
     next_obs: F32  # (B, obs_dim) gathered s'
+    actor_obs: F32  # (B, actor obs_dim) s as the actor sees it (``obs`` itself without time)
+    actor_next_obs: F32  # (B, actor obs_dim) s' as the actor sees it
     reward: F32  # (B,)
     discount: F32  # (B,)
     y: F32  # (B,) critic targets
@@ -373,15 +375,19 @@ def ddpg_update(
     b = batch.rows.shape[0]
     obs_dim = w.obs.shape[1]
     act_dim = w.action.shape[1]
+    d_actor = w.actor_obs.shape[1]
     for i in range(b):
         k = batch.rows[i]
         w.obs[i] = batch.obs[k]
         w.next_obs[i] = batch.next_obs[k]
         w.reward[i] = batch.reward[k]
         w.discount[i] = batch.discount[k]
+    if d_actor != obs_dim:  # time_input: the actor's columns without the time left
+        w.actor_obs[:, :] = w.obs[:, :d_actor]
+        w.actor_next_obs[:, :] = w.next_obs[:, :d_actor]
 
     # Critic target y = r + discount Q'(s', mu'(s')), no gradient.
-    raw = _actor_raw(actor.target, actor.sizes, actor.woff, w.next_obs, w.tape_actor, h.angle)
+    raw = _actor_raw(actor.target, actor.sizes, actor.woff, w.actor_next_obs, w.tape_actor, h.angle)
     _critic_action(raw, h.angle, w.action, w.norm)
     w.x_critic[:, :obs_dim] = w.next_obs
     w.x_critic[:, obs_dim:] = w.action
@@ -410,7 +416,7 @@ def ddpg_update(
     _adam_step(critic, h.critic_lr, h)
 
     # Actor: minimise -mean Q(s, mu(s)) through the updated, frozen critic.
-    raw = _actor_raw(actor.theta, actor.sizes, actor.woff, w.obs, w.tape_actor, h.angle)
+    raw = _actor_raw(actor.theta, actor.sizes, actor.woff, w.actor_obs, w.tape_actor, h.angle)
     _critic_action(raw, h.angle, w.action, w.norm)
     w.x_critic[:, obs_dim:] = w.action
     q_pi = _forward(critic.theta, critic.sizes, critic.woff, w.x_critic, w.tape_critic)
@@ -452,7 +458,7 @@ def ddpg_update(
         actor.theta,
         actor.sizes,
         actor.woff,
-        w.obs,
+        w.actor_obs,
         w.tape_actor,
         w.dtape_actor,
         d_a,
@@ -557,8 +563,9 @@ class NumbaBackend:
         self.angle = config.action == "angle"
         hidden = list(config.hidden)
         obs_dim, raw_dim, act_dim = state.actor.obs_dim, state.actor.raw_dim, state.critic.act_dim
+        critic_in = state.critic.obs_dim + act_dim  # with time_input one column more
         self.actor = _net(state.actor, state.actor_target, [obs_dim, *hidden, raw_dim])
-        self.critic = _net(state.critic, state.critic_target, [obs_dim + act_dim, *hidden, 1])
+        self.critic = _net(state.critic, state.critic_target, [critic_in, *hidden, 1])
         self._bind_optimizers()
         self._work: Work | None = None
 
@@ -574,7 +581,7 @@ class NumbaBackend:
         """Work arrays of ddpg_update for batch b, allocated once per batch size."""
         if self._work is not None and self._work.obs.shape[0] == b:
             return self._work
-        d = self.state.actor.obs_dim
+        d, dc = self.state.actor.obs_dim, self.state.critic.obs_dim
         a, r = self.state.critic.act_dim, self.state.actor.raw_dim
         wa = b * int(self.actor.sizes[1:].sum())
         wc = b * int(self.critic.sizes[1:].sum())
@@ -582,14 +589,18 @@ class NumbaBackend:
         def z(*shape: int) -> F32:
             return np.zeros(shape, dtype=np.float32)
 
+        obs, next_obs = z(b, dc), z(b, dc)
         self._work = Work(
-            obs=z(b, d),
-            next_obs=z(b, d),
+            obs=obs,
+            next_obs=next_obs,
+            # the same arrays when the critic sees what the actor sees
+            actor_obs=obs if dc == d else z(b, d),
+            actor_next_obs=next_obs if dc == d else z(b, d),
             reward=z(b),
             discount=z(b),
             y=z(b),
-            x_critic=z(b, d + a),
-            dx_critic=z(b, d + a),
+            x_critic=z(b, dc + a),
+            dx_critic=z(b, dc + a),
             action=z(b, a),
             norm=z(b),
             tape_actor=z(wa),

@@ -66,7 +66,10 @@ class LearnerState:
     def build(cls, obs_dim: int, config: DDPGConfig, generator: torch.Generator) -> LearnerState:
         """Fresh networks initialised from ``generator``, targets equal to them, fresh Adam."""
         actor = Actor(obs_dim, config.action, config.hidden, generator=generator)
-        critic = Critic(obs_dim, actor.critic_dim, config.hidden, generator=generator)
+        # With time_input the critic's state has one more column: the time left.
+        critic = Critic(
+            obs_dim + int(config.time_input), actor.critic_dim, config.hidden, generator=generator
+        )
         return cls(
             actor=actor,
             critic=critic,

@@ -123,8 +123,10 @@ class TorchBackend:
         """
         s, c = self.state, self.config
         obs, act, reward, next_obs, discount = (torch.from_numpy(x[batch.rows]) for x in batch[:5])
+        # The actor sees the state without the critic's time column (time_input).
+        d = s.actor.obs_dim
         with torch.no_grad():
-            next_a = s.actor_target.to_critic_input(s.actor_target(next_obs))
+            next_a = s.actor_target.to_critic_input(s.actor_target(next_obs[:, :d]))
             y = td_target(reward, discount, s.critic_target(next_obs, next_a))
 
         q = s.critic(obs, act)
@@ -134,7 +136,7 @@ class TorchBackend:
         # The critic is only a fixed function here: freezing it skips its weight gradients.
         s.critic.requires_grad_(False)
         try:
-            raw = s.actor(obs)
+            raw = s.actor(obs[:, :d])
             actor_loss = -s.critic(obs, s.actor.to_critic_input(raw)).mean()
             if c.action == "direction" and c.direction_norm_penalty > 0:
                 norm = torch.linalg.vector_norm(raw, dim=-1)
