@@ -191,3 +191,57 @@ def test_reproduce_all_tiny_writes_report_figures_and_videos(tmp_path):
         ]
 
     assert verdicts(again) and verdicts(again) == verdicts(report)
+
+
+def _outputs(out):
+    """The rows, figures and claims of a reproduce output, without its timings and log."""
+    files = {
+        str(p.relative_to(out)): p.read_bytes()
+        for p in sorted(out.rglob("*"))
+        if p.is_file() and p.suffix in (".csv", ".png") and "parts" not in p.parts
+    }
+    report = json.loads((out / "report.json").read_text())
+    return files, report["claims"]
+
+
+@pytest.mark.slow
+def test_an_evaluated_part_is_kept_and_gives_the_same_report_again(tmp_path):
+    """A second invocation into the same DIR reuses the parts evaluated before, with exactly
+    the rows, figures and claims that evaluating them gave; a part kept under another key
+    (other policies, budget, seed or code) is evaluated again."""
+    from crestrl.reproduce import reproduce
+
+    out = tmp_path / "rep"
+    first = reproduce(["fig5", "fig6"], out, budget="tiny", seed=5, learned=False)
+    assert not any("evaluated before" in line for line in first["log"])
+    assert {p.name for p in (out / "parts").iterdir()} == {"fig5-rule", "fig6-rule"}
+    before = _outputs(out)
+    again = reproduce(["fig5", "fig6"], out, budget="tiny", seed=5, learned=False, force=True)
+    assert sum("evaluated before" in line for line in again["log"]) == 2
+    assert _outputs(out) == before
+    # a part of another key is not reused
+    part = out / "parts" / "fig6-rule" / "part.json"
+    part.write_text(part.read_text().replace('"key": "', '"key": "0', 1))
+    third = reproduce(["fig5", "fig6"], out, budget="tiny", seed=5, learned=False, force=True)
+    assert [ln for ln in third["log"] if "evaluated before" in ln] == [
+        "part fig5-rule: evaluated before, kept in parts/fig5-rule"
+    ]
+    assert _outputs(out) == before
+
+
+def test_the_part_key_follows_what_decides_the_episodes(tmp_path):
+    from crestrl.reproduce.planning import BUDGETS, scaled
+    from crestrl.reproduce.run import part_key
+
+    run = tmp_path / "run"
+    (run / "final").mkdir(parents=True)
+    (run / "config.toml").write_text("seed = 1\n")
+    (run / "final" / "leader.pt").write_bytes(b"weights")
+    tiny = BUDGETS["tiny"]
+    key = part_key("fig5-seed0", {"leaders_coa": run}, tiny, 5)
+    assert key == part_key("fig5-seed0", {"leaders_coa": run}, tiny, 5)
+    assert key != part_key("fig5-seed0", {"leaders_coa": run}, tiny, 6)
+    assert key != part_key("fig5-seed0", {"leaders_coa": run}, scaled(tiny, 2), 5)
+    assert key != part_key("fig5-seed1", {"leaders_coa": run}, tiny, 5)
+    (run / "final" / "leader.pt").write_bytes(b"other weights")
+    assert key != part_key("fig5-seed0", {"leaders_coa": run}, tiny, 5)

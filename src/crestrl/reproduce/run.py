@@ -5,11 +5,17 @@ Each target writes ``DIR/<target>/`` with its PNG figures and the per-episode ro
 ``DIR/report.md`` and ``DIR/report.json`` put every claim beside our numbers, for the learned
 policies (each training seed, and over all of them) and for the agent-based model on the same
 starts, the budget study (target ``budget``) and the training budgets beside the paper's.
+The 3.2 and 3.3 episodes of each set of runs are kept in ``DIR/parts`` as they finish
+(:func:`evaluated_part`); a later invocation into the same ``DIR`` reuses the parts evaluated
+with the same policies, budget, seed and code.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
+import hashlib
+import json
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -69,11 +75,14 @@ from crestrl.reproduce.videos import videos
 from crestrl.seeding import training_seeds
 
 __all__ = [
+    "PARTS",
     "claims_32",
     "claims_33",
+    "evaluated_part",
     "fig4_and_s1",
     "fig5",
     "fig6",
+    "part_key",
     "reproduce",
     "rows_32",
     "rows_33",
@@ -337,6 +346,129 @@ def fig6(
     figure_6(results, first, configs, d)
 
 
+# ---- evaluated parts, kept for a later invocation
+
+
+#: Where each evaluated part (the 3.2 or 3.3 episodes of one set of runs) is kept in DIR.
+PARTS = "parts"
+
+
+@functools.cache
+def _code_digest() -> str:
+    """sha256 of crestrl's Python sources and bundled configs: a part evaluated by other code
+    is evaluated again."""
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for p in sorted([*root.rglob("*.py"), *root.rglob("*.toml")]):
+        if "pretrained" in p.relative_to(root).parts:
+            continue
+        h.update(str(p.relative_to(root)).encode() + b"\0" + p.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+def _run_digest(run: Path) -> str:
+    """sha256 of what a learned policy is read from: the run's config and final networks, or
+    every file of an actor directory."""
+    src = run / "final" if (run / "final").is_dir() else run
+    files = [run / "config.toml", *sorted(p for p in src.iterdir() if p.is_file())]
+    h = hashlib.sha256()
+    for p in files:
+        if p.is_file():
+            h.update(p.name.encode() + b"\0" + p.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+def part_key(name: str, runs: dict[str, Path] | None, budget: Budget, seed: int) -> str:
+    """What decides a part's episodes: its name, the policies, the budget, the starts' seed and
+    the code."""
+    spec = {
+        "part": name,
+        "runs": None if runs is None else {k: _run_digest(v) for k, v in sorted(runs.items())},
+        "budget": dataclasses.asdict(budget),
+        "seed": seed,
+        "code": _code_digest(),
+    }
+    return hashlib.sha256(json.dumps(spec, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def _plain(value: Any) -> Any:
+    """NumPy scalars as the Python values JSON holds."""
+    return value.item() if hasattr(value, "item") else str(value)
+
+
+def _load_part(d: Path, key: str) -> tuple[list, list, dict[str, SimulationResult]] | None:
+    """The part kept in ``d`` if it was evaluated under ``key``, else None."""
+    from crestrl.experiments.simulate import EpisodeResult
+    from crestrl.io.trajectory import load_npz
+
+    try:
+        data = json.loads((d / "part.json").read_text(encoding="utf-8"))
+        if data.get("key") != key:
+            return None
+        first = {}
+        for i, (res_key, ep) in enumerate(data["first"].items()):
+            traj = load_npz(d / f"first_{i}.npz")
+            first[res_key] = SimulationResult(episodes=[EpisodeResult(**ep, trajectory=traj)])
+        return data["rows"], data["removed"], first
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def _save_part(
+    d: Path, key: str, rows: list, removed: list, results: dict[str, SimulationResult]
+) -> None:
+    """Keep a part: its rows and, for the figures, the first episode of every case."""
+    from crestrl.io.trajectory import save_npz
+
+    d.mkdir(parents=True, exist_ok=True)
+    (d / "part.json").unlink(missing_ok=True)  # written last: a part is whole or absent
+    first = {}
+    for i, (res_key, res) in enumerate(results.items()):
+        ep = res.episodes[0]
+        assert ep.trajectory is not None
+        save_npz(ep.trajectory, d / f"first_{i}.npz")
+        first[res_key] = {
+            "arrival_steps": ep.arrival_steps,
+            "steps": ep.steps,
+            "terminated": ep.terminated,
+            "arrival_heights": ep.arrival_heights,
+        }
+    text = json.dumps(
+        {"key": key, "rows": rows, "removed": removed, "first": first}, default=_plain
+    )
+    atomic.write_text(d / "part.json", text)
+
+
+def evaluated_part(
+    out: Path,
+    name: str,
+    runs: dict[str, Path] | None,
+    budget: Budget,
+    seed: int,
+    compute: Callable[[], tuple[list, list, dict[str, SimulationResult]]],
+    log: Callable[[str], None] | None = None,
+) -> tuple[list, list, dict[str, SimulationResult]]:
+    """``compute()`` (rows, rows of the causal control, results), or what an earlier
+    invocation kept in ``out/parts/NAME`` for the same policies, budget, seed and code.
+
+    The results kept are each case's first episode (what the figures show); a reused part
+    gives exactly the rows it gave when it was evaluated (tested)."""
+    d = out / PARTS / name
+    key = part_key(name, runs, budget, seed)
+    kept = _load_part(d, key)
+    if kept is not None:
+        if log is not None:
+            log(f"part {name}: evaluated before, kept in {PARTS}/{name}")
+        return kept
+    rows, removed, results = compute()
+    _save_part(d, key, rows, removed, results)
+    return (
+        json.loads(json.dumps(rows, default=_plain)),
+        json.loads(json.dumps(removed, default=_plain)),
+        results,
+    )
+
+
 # ---- the command
 
 
@@ -492,19 +624,37 @@ def reproduce(
     def evaluated(target: str) -> list[dict[str, Path]]:
         return by_seed if target in targets else by_seed[:1]
 
+    def part_32(
+        runs: dict[str, Path] | None, train: str, with_31: bool = True
+    ) -> tuple[list[dict[str, Any]], dict[str, SimulationResult]]:
+        def compute() -> tuple[list, list, dict[str, SimulationResult]]:
+            rows, res, _ = rows_32(runs, train, b, seed, with_31=with_31)
+            return rows, [], res
+
+        name = f"fig5-{train or 'rule'}"
+        rows, _, res = evaluated_part(out, name, runs, b, seed, compute, log)
+        return rows, res
+
+    def part_33(
+        runs: dict[str, Path] | None, train: str
+    ) -> tuple[list[dict[str, Any]], list[dict[str, Any]], dict[str, SimulationResult]]:
+        def compute() -> tuple[list, list, dict[str, SimulationResult]]:
+            rows, removed, res, _ = rows_33(runs, train, b, seed)
+            return rows, removed, res
+
+        return evaluated_part(out, f"fig6-{train or 'rule'}", runs, b, seed, compute, log)
+
     if "fig5" in targets or "budget" in targets:
-        rule_rows, results, configs = (
-            rows_32(None, "", b, seed) if "fig5" in targets else ([], {}, {})
-        )
+        rule_rows, results = part_32(None, "") if "fig5" in targets else ([], {})
         learned_rows: list[dict[str, Any]] = []
         for i, stage_runs in enumerate(evaluated("fig5")):
-            rows, res, _ = rows_32(stage_runs, f"seed{i}", b, seed)
+            rows, res = part_32(stage_runs, f"seed{i}")
             learned_rows += rows
             if i == 0:
                 results.update(res)
         for m, stage_runs in by_scale.items():
             if m != 1:
-                rows = rows_32(stage_runs, f"budget{m}x", b, seed, with_31=False)[0]
+                rows = part_32(stage_runs, f"budget{m}x", with_31=False)[0]
                 # the paper's no-CoA case uses the 3.1 network, which the study does not train
                 same = [
                     {**r, "train": f"budget{m}x"}
@@ -513,7 +663,7 @@ def reproduce(
                 ]
                 learned_rows += rows + same
         if "fig5" in targets:
-            fig5(rule_rows, learned_rows, results, configs, out)
+            fig5(rule_rows, learned_rows, results, {}, out)
         found = claims_32([*learned_rows, *rule_rows], b)
         if "fig5" in targets:
             shown = [c for c in found if not c.train.startswith("budget")]
@@ -522,20 +672,20 @@ def reproduce(
         study += found
     if "fig6" in targets or "budget" in targets:
         if "fig6" in targets:
-            rows, removed, results, configs = rows_33(None, "", b, seed)
+            rows, removed, results = part_33(None, "")
         else:
-            rows, removed, results, configs = [], [], {}, {}
+            rows, removed, results = [], [], {}
         for i, stage_runs in enumerate(evaluated("fig6")):
-            r, rm, res, _ = rows_33(stage_runs, f"seed{i}", b, seed)
+            r, rm, res = part_33(stage_runs, f"seed{i}")
             rows, removed = rows + r, removed + rm
             if i == 0:
                 results.update(res)
         for m, stage_runs in by_scale.items():
             if m != 1:
-                r, rm, _, _ = rows_33(stage_runs, f"budget{m}x", b, seed)
+                r, rm, _ = part_33(stage_runs, f"budget{m}x")
                 rows, removed = rows + r, removed + rm
         if "fig6" in targets:
-            fig6(rows, removed, results, configs, out)
+            fig6(rows, removed, results, {}, out)
         found = claims_33(rows, removed, b)
         if "fig6" in targets:
             shown = [c for c in found if not c.train.startswith("budget")]
