@@ -36,6 +36,11 @@ from crestrl.io.rundir import staged_run_dir
 from crestrl.policies import GradientPolicy
 from crestrl.world import World
 
+#: The demo's training budget: at 3 M env steps seed 0 gave 5.12 deg of direction error, above
+#: the 5 deg that getting-started gives as the sign of a learned gradient; at 6 M seeds 0, 1, 2
+#: gave 4.35, 4.14, 4.20 (docs/model/agents.md 2.9).
+DEMO_TRAIN_STEPS = 6_000_000
+
 
 def run_demo(
     out: Path,
@@ -43,7 +48,7 @@ def run_demo(
     episodes: int = 200,
     seed: int = 0,
     force: bool = False,
-    train_steps: int = 3_000_000,
+    train_steps: int = DEMO_TRAIN_STEPS,
     eval_episodes: int = 2000,
     progress: bool = True,
 ) -> None:
@@ -149,8 +154,8 @@ def add_parser(sub: Any) -> None:
     demo.add_argument(
         "--train-steps",
         type=int_in(1, MAX_TRAIN_STEPS),
-        default=3_000_000,
-        help="DDPG training budget in env steps (default 3,000,000: a few minutes)",
+        default=DEMO_TRAIN_STEPS,
+        help="DDPG training budget in env steps (default 6,000,000: a few minutes)",
     )
     demo.add_argument(
         "--eval-episodes", type=episodes_type, default=2000, help="evaluation episodes (2000)"
