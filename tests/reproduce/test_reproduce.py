@@ -92,7 +92,7 @@ def test_reproduce_all_tiny_writes_report_figures_and_videos(tmp_path):
     for c in learned:
         assert c["numbers"]["seeds"] == 2 and "of 2 seeds" in c["summary"]
     assert "| all 2 training seeds |" in md and "| | seed1 |" in md
-    # the budget study: every learned 3.2 / 3.3 claim at 1x, 2x and 4x
+    # the budget study: every learned 3.2 / 3.3 claim at 1x, 2x, 4x, 8x and 16x
     study = report["budget_study"]
     assert {r["claim"] for r in study} == {
         "3.2-slower",
@@ -104,12 +104,21 @@ def test_reproduce_all_tiny_writes_report_figures_and_videos(tmp_path):
         "3.3-all-arrive",
     }
     assert all(r["moves"] for r in study)
-    assert "## Does training longer move" in md and "| 1x | 2x | 4x | training more |" in md
+    assert (
+        "## Does training longer move" in md and "| 1x | 2x | 4x | 8x | 16x | training more |" in md
+    )
     assert "| | seed0 at 2x budget |" in md
+    assert (out / "budget" / "budget_measures.png").stat().st_size > 1000
+    assert "budget/budget_measures.png" in md
     assert "100,000 episodes" in md
-    for key in ("seed1/leaders_coa", "budget2x/leaders_coa", "budget4x/leaders_followers"):
+    for key in ("seed1/leaders_coa", "budget2x/leaders_coa", "budget16x/leaders_followers"):
         assert report["runs"][key] == f"runs/{key}"
     assert report["runs"]["budget2x/single_leader"] == "runs/seed0/single_leader"
+    # the fields control: the C3a stages on the paper's fields, the rest the first seed's
+    assert report["runs"]["paperfields/leaders_coa"] == "runs/paperfields/leaders_coa"
+    assert report["runs"]["paperfields/leaders_cil"] == "runs/seed0/leaders_cil"
+    assert all("control_paperfields" in r for r in study)
+    assert "1x on the paper's fields |" in md
     for png in (
         "fig4/fig4_directions.png",
         "figS1/figS1_arrival_steps.png",

@@ -43,7 +43,7 @@ def fake_training(monkeypatch):
 def test_each_seed_trains_every_stage_from_its_own_parents(tmp_path, fake_training):
     seeds = training_seeds(1, 2)
     budget = planning.BUDGETS["tiny"]
-    by_seed, by_scale = _learned_runs(["fig5", "fig6"], tmp_path, budget, seeds, {}, None, print)
+    by_seed, by_scale, _ = _learned_runs(["fig5", "fig6"], tmp_path, budget, seeds, {}, None, print)
     assert len(by_seed) == 2 and by_scale == {}
     for i, runs in enumerate(by_seed):
         for stage, run in runs.items():
@@ -64,8 +64,20 @@ def test_budget_study_trains_the_collective_stages_longer_from_the_first_seed(
 ):
     seeds = training_seeds(1, 2)
     budget = planning.BUDGETS["tiny"]
-    by_seed, by_scale = _learned_runs(["budget"], tmp_path, budget, seeds, {}, None, print)
+    by_seed, by_scale, controls = _learned_runs(
+        ["budget"], tmp_path, budget, seeds, {}, None, print
+    )
     assert sorted(by_scale) == list(planning.BUDGET_SCALES)
+    # the control: the C3a stages again at 1x on the paper's fields, the rest the first seed's
+    (control,) = controls.values()
+    assert list(controls) == [planning.FIELDS_CONTROL]
+    for stage, run in control.items():
+        if stage in planning.C3A_STAGES:
+            cfg = fake_training[f"{planning.FIELDS_CONTROL}/{stage}"]
+            assert cfg.c3a.scheme == "paper" and cfg.train.paper_fields_fraction == 0
+            assert cfg.seed == seeds[0] and cfg.train.total_env_steps == budget.train[stage]
+        else:
+            assert run == by_seed[0][stage]
     assert by_scale[1] == by_seed[0]
     for m in planning.BUDGET_SCALES[1:]:
         runs = by_scale[m]
@@ -150,6 +162,29 @@ def test_report_shows_per_seed_rows_the_budget_table_and_the_paper_budget(tmp_pa
     assert f"| | seed0 at 4x budget | budget4x: False | {NO} |" in md
     assert f"| 3.2-cluster | learned | {YES} | {YES} | {NO} | yes -> yes -> no |" in md
     assert "| leaders_coa | 360,000 | 812 | 100,000 episodes |" in md
+    assert "paper's fields" not in md  # no control: no column
+
+
+def test_the_fields_control_is_a_column_beside_the_budgets():
+    claims = _claims({"seed0": True, "budget2x": True, "budget4x": False, "paperfields": False})
+    rows = budget_study(claims, (1, 2, 4), ("paperfields",))
+    (r,) = rows
+    assert r["moves"] == "yes -> yes -> no"  # the trend is over the budgets only
+    assert r["control_paperfields"] is False and r["control_summary_paperfields"]
+    meta = {
+        "budget": "tiny",
+        "seed": 3,
+        "train_seeds": [11],
+        "targets": ["fig5", "budget"],
+        "pretrained": None,
+        "wall_minutes": 1.0,
+    }
+    shown = [c for c in claims if c.train in ("seed0", "")]
+    md = report_md(report_json(shown, meta, rows))
+    header = "| claim | policy | 1x | 2x | 4x | training more | 1x on the paper's fields |"
+    assert header in md
+    assert f"| 3.2-cluster | learned | {YES} | {YES} | {NO} | yes -> yes -> no | {NO} |" in md
+    assert f"| | seed0, 1x on the paper's fields | paperfields: False | {NO} |" in md
 
 
 class _InProcess:
@@ -180,7 +215,7 @@ def test_an_executor_gets_every_stage_after_the_one_it_starts_from(tmp_path, fak
     budget = planning.BUDGETS["tiny"]
     ex = _InProcess()
     targets = ["fig5", "fig6", "budget"]
-    by_seed, _ = _learned_runs(targets, tmp_path, budget, seeds, {}, None, print, ex)
+    by_seed, _, _ = _learned_runs(targets, tmp_path, budget, seeds, {}, None, print, ex)
     trained = dict(fake_training)
     after = dict(ex.order)
     assert set(after) == set(trained)  # every stage is one job, none trained outside it
@@ -198,7 +233,7 @@ def test_an_executor_gets_every_stage_after_the_one_it_starts_from(tmp_path, fak
     # the same runs and configs as training one stage after another in this process
     fake_training.clear()
     again = tmp_path / "sequential"
-    seq_seed, _ = _learned_runs(targets, again, budget, seeds, {}, None, print)
+    seq_seed, _, _ = _learned_runs(targets, again, budget, seeds, {}, None, print)
     assert {k: c.to_toml().replace(str(again), "") for k, c in fake_training.items()} == {
         k: c.to_toml().replace(str(tmp_path), "") for k, c in trained.items()
     }
@@ -229,3 +264,97 @@ def test_stages_trained_on_a_process_pool_equal_those_trained_in_turn(tmp_path):
             }
         )
     assert len(prints[0]) == 4 and prints[0] == prints[1]
+
+
+_STAGE_SCRIPT = """
+import sys
+from pathlib import Path
+from crestrl.config import load_config
+from crestrl.reproduce.planning import train_stage
+cfg = load_config(Path(sys.argv[1]))
+train_stage(cfg, Path(sys.argv[2]), "seed0/single_leader", progress=False)
+"""
+
+
+@pytest.mark.slow
+def test_a_stage_killed_after_a_checkpoint_continues_exactly(tmp_path, monkeypatch):
+    """reproduce continues a stage killed after a checkpoint, as `crestrl train --resume`
+    does: the same networks and logs as a stage that was never stopped."""
+    import csv
+    import hashlib
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    import types
+
+    from tiny_training import TINY_LEARNER
+
+    from crestrl.config import load_config
+    from crestrl.reproduce.planning import resumable, train_stage
+
+    sets = [*TINY_LEARNER, "train.total_env_steps=40000", "train.checkpoint_every=20"]
+    sets += ["train.eval_every=0", "seed=3"]
+    cfg = load_config("single_leader", sets)
+    whole, killed = tmp_path / "whole", tmp_path / "killed"
+    train_stage(cfg, whole, "seed0/single_leader", progress=False)
+    toml = tmp_path / "config.toml"
+    toml.write_text(cfg.to_toml())
+    proc = subprocess.Popen([sys.executable, "-c", _STAGE_SCRIPT, str(toml), str(killed)])
+    deadline = time.monotonic() + 300
+    while not (killed / "checkpoint" / "manifest.json").is_file():
+        assert proc.poll() is None and time.monotonic() < deadline
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not (killed / "final").exists()
+    assert resumable(killed, cfg)
+
+    def replaced(path, *args, **kwargs):
+        raise AssertionError(f"{path} was trained again from the start")
+
+    with monkeypatch.context() as m:  # the stage continues: nothing is removed
+        m.setattr(planning, "shutil", types.SimpleNamespace(rmtree=replaced))
+        train_stage(cfg, killed, "seed0/single_leader", progress=False)
+
+    def digest(run):
+        out = [hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(run.glob("final/*.pt"))]
+        wall = ("wall_seconds", "charts/steps_per_second")
+        for name in ("progress.csv", "episodes.csv"):
+            rows = list(csv.DictReader((run / name).open(newline="")))
+            out.append([{k: v for k, v in r.items() if k not in wall} for r in rows])
+        return out
+
+    assert digest(killed) == digest(whole)
+    assert not resumable(killed, cfg)  # finished
+
+
+def test_the_budget_figure_follows_each_measure_over_budgets_and_seeds(tmp_path):
+    """Each measure's line goes through the first seed at 1x and the budget runs; every seed's
+    1x value is a cross; a multiple a claim lacks is a gap (NaN), not an error."""
+    import math
+
+    from crestrl.reproduce.figures import budget_figure, budget_series
+
+    numbers = {"seed0": 27, "seed1": 30, "seed2": 14, "budget2x": 6, "budget4x": 4}
+    numbers["paperfields"] = 9
+    claims = []
+    for train, never in numbers.items():
+        v = Verdict("3.2-slower", False, {"never_reached_90pct_coa": never}, "t", "s")
+        claims.append(claim(v, "learned, fine-tuned", train=train))
+        v = Verdict("3.3-lead", False, {"arrived_fraction_with_without": (0.1, 0.0)}, "t", "s")
+        claims.append(claim(v, "learned, paper", train=train))
+    claims.append(
+        claim(Verdict("3.2-slower", True, {"never_reached_90pct_coa": 0}, "t", "s"), "rule")
+    )
+    data = budget_series(claims, (1, 2, 4, 8), ("paperfields",))
+    line, seeds, ctrl = data[("3.2-slower", "never_reached_90pct_coa")]["learned, fine-tuned"]
+    assert line[:3] == [27.0, 6.0, 4.0] and math.isnan(line[3])
+    assert seeds == [27.0, 30.0, 14.0] and ctrl == [9.0]
+    assert list(data[("3.2-slower", "never_reached_90pct_coa")]) == ["learned, fine-tuned"]
+    assert data[("3.3-lead", "arrived_fraction_with_without")]["learned, paper"][0][0] == 0.1
+    assert data[("3.2-cluster", "relative_drop")] == {}  # not measured: an empty panel
+    path = tmp_path / "budget.png"
+    budget_figure(claims, (1, 2, 4, 8), path, ("paperfields",))
+    assert path.stat().st_size > 1000

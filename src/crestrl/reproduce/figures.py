@@ -12,7 +12,7 @@ from crestrl.experiments.simulate import SimulationResult
 from crestrl.reproduce.planning import START_KINDS
 from crestrl.reproduce.stats import by_kind, column
 
-__all__ = ["figure_5", "figure_6"]
+__all__ = ["BUDGET_MEASURES", "Series", "budget_figure", "budget_series", "figure_5", "figure_6"]
 
 
 def _snapshot(ax: Any, traj: Any, frame: int, title: str) -> None:
@@ -137,3 +137,78 @@ def figure_6(
         axes[i].set_title(label, fontsize=9)
     axes[0].legend(fontsize=7)
     _save(fig, d / "fig6_metrics.png")
+
+
+#: The number of each learned collective claim that the budget figure follows:
+#: (claim, key in its numbers, axis label).
+BUDGET_MEASURES: tuple[tuple[str, str, str], ...] = (
+    ("3.2-slower", "never_reached_90pct_coa", "CoA episodes never at 90 % (of 50)"),
+    ("3.2-slower", "median_ratio", "median steps to 90 %, CoA / CIL"),
+    ("3.2-cluster", "relative_drop", "nearest-neighbour distance drop with CoA"),
+    ("3.3-lead", "arrived_fraction_with_without", "followers arrived, with leaders"),
+    ("3.3-group", "nc_clusters_at_500", "NC clusters at step 500"),
+    ("3.3-leaders-arrive", "fraction", "episodes with every leader arrived"),
+    ("3.3-all-arrive", "fraction", "episodes with every cell arrived"),
+)
+
+
+def _measure(numbers: dict[str, Any], key: str) -> float:
+    v = numbers.get(key)
+    if isinstance(v, list | tuple):  # (with, without): the first
+        v = v[0] if v else None
+    return float(v) if isinstance(v, int | float) and v is not None else math.nan
+
+
+Series = tuple[list[float], list[float], list[float]]
+
+
+def budget_series(
+    claims: Any, scales: Any, controls: Any = ()
+) -> dict[tuple[str, str], dict[str, Series]]:
+    """For each measure of :data:`BUDGET_MEASURES` and each policy setting: its value for the
+    first seed at every multiple of ``scales`` (NaN where it was not measured), the values
+    of every training seed at 1x, and the value of each control run set (``controls``, e.g.
+    ``paperfields``). ``claims``: :class:`crestrl.reproduce.report.Claim` objects with
+    ``train`` labels ``seed{i}``, ``budget{m}x`` and the controls'."""
+    out: dict[tuple[str, str], dict[str, Series]] = {}
+    for cid, key, _ in BUDGET_MEASURES:
+        mine = [c for c in claims if c.id == cid and c.train]
+        series = {}
+        for policy in dict.fromkeys(c.policy for c in mine):
+            at = {c.train: _measure(c.numbers, key) for c in mine if c.policy == policy}
+            line = [at.get("seed0" if m == 1 else f"budget{m}x", math.nan) for m in scales]
+            seeds = [v for t, v in sorted(at.items()) if t.startswith("seed")]
+            series[policy] = (line, seeds, [at.get(c, math.nan) for c in controls])
+        out[(cid, key)] = series
+    return out
+
+
+def budget_figure(claims: Any, scales: Any, path: Path, controls: Any = ()) -> None:
+    """Each learned collective measure against the training budget (:func:`budget_series`):
+    the first seed at every multiple (a line), every training seed at 1x (crosses), each
+    control at 1x (an open square), one colour per policy setting."""
+    plt = _pyplot()
+    data = budget_series(claims, scales, controls)
+    fig, grid = plt.subplots(2, 4, figsize=(12, 6.4))
+    axes = list(grid.flat)
+    handles: dict[str, Any] = {}
+    policies = list(dict.fromkeys(p for series in data.values() for p in series))
+    for ax, (cid, key, label) in zip(axes, BUDGET_MEASURES, strict=False):
+        for policy, (line, seeds, ctrl) in data[(cid, key)].items():
+            colour = f"C{policies.index(policy)}"
+            (h,) = ax.plot(list(scales), line, "-o", color=colour, markersize=4)
+            handles.setdefault(policy, h)
+            ax.scatter([1] * len(seeds), seeds, color=colour, s=14, alpha=0.6, marker="x")
+            ax.scatter(
+                [1] * len(ctrl), ctrl, s=40, marker="s", facecolors="none", edgecolors=colour
+            )
+        ax.set_xlim(0.8, max(scales) * 1.25)
+        ax.set_xscale("log", base=2)
+        ax.set_xticks(list(scales), [f"{m}x" for m in scales], fontsize=7)
+        ax.set_title(f"{cid}: {label}", fontsize=8)
+        ax.tick_params(labelsize=7)
+    legend = axes[len(BUDGET_MEASURES)]
+    legend.axis("off")
+    if handles:
+        legend.legend(handles.values(), handles.keys(), fontsize=7, loc="center", frameon=False)
+    _save(fig, path)

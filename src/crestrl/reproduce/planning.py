@@ -8,7 +8,7 @@ is the same.
 Every learned stage is trained from ``--train-seeds K`` independent seeds
 (:func:`crestrl.seeding.training_seeds`); the runs of seed i live in ``DIR/runs/seed{i}/`` and
 each stage starts from its parent stage of the same seed. The budget study trains the
-collective stages (``COLLECTIVE``) again at 2x and 4x their training budget with the first
+collective stages (``COLLECTIVE``) again at 2x to 16x their training budget with the first
 seed, into ``DIR/runs/budget{m}x/``; the stages they start from are the first seed's.
 """
 
@@ -26,12 +26,14 @@ from typing import Any
 from tqdm import tqdm
 
 from crestrl.config import Config, load_config
-from crestrl.errors import ConfigError
+from crestrl.errors import ConfigError, CrestrlError
 
 __all__ = [
     "BUDGETS",
     "BUDGET_SCALES",
+    "C3A_STAGES",
     "COLLECTIVE",
+    "FIELDS_CONTROL",
     "NEEDS",
     "PAPER_EPISODES",
     "STAGES",
@@ -40,10 +42,12 @@ __all__ = [
     "Budget",
     "PlannedStage",
     "Stage",
+    "paper_fields",
     "parse_runs",
     "plan_stages",
     "portable",
     "relative",
+    "resumable",
     "run_key",
     "run_planned",
     "scaled",
@@ -110,7 +114,7 @@ COLLECTIVE = (
     "leaders_followers_leader_c3a",
 )
 #: The budget study: each collective stage at these multiples of its training budget.
-BUDGET_SCALES = (1, 2, 4)
+BUDGET_SCALES = (1, 2, 4, 8, 16)
 
 #: The paper's training budget of each stage (episodes), and what it says; None: not stated.
 PAPER_EPISODES: dict[str, tuple[int | None, str]] = {
@@ -174,8 +178,10 @@ class Budget:
 #: The collective stages with per-cell C3a fields, and how the full budget trains them: on
 #: the window fields with the compiled learners, the last 5 % on the paper's fields
 #: (docs/model/cheap-fields.md 2.18); every evaluation uses the paper's fields.
-_C3A_STAGES = ("leaders_coa", "leaders_followers_leaders", "leaders_followers")
 _NUMBA_LEARNERS = ("leader_agent.backend=numba", "follower_agent.backend=numba")
+#: The stages with per-cell C3a fields, trained on a cheap scheme by the full budget (and
+#: again on the paper's fields by the budget study's control, :data:`FIELDS_CONTROL`).
+C3A_STAGES = ("leaders_coa", "leaders_followers_leaders", "leaders_followers")
 _CHEAP_C3A = ("c3a.scheme=window", "train.paper_fields_fraction=0.05", *_NUMBA_LEARNERS)
 
 #: The budgets: ``full`` (the paper's figures) and ``quick`` (``--quick``, a smoke run).
@@ -199,7 +205,7 @@ BUDGETS: dict[str, Budget] = {
         video_stride=2,
         # the leader-made field of leaders_followers_leader_c3a is one field: paper's grid
         extra_sets={
-            **{name: _CHEAP_C3A for name in _C3A_STAGES},
+            **{name: _CHEAP_C3A for name in C3A_STAGES},
             "leaders_cil": _NUMBA_LEARNERS,
             "single_leader_row": _NUMBA_LEARNERS,
             "leaders_followers_leader_c3a": _NUMBA_LEARNERS,
@@ -287,6 +293,22 @@ def portable(budget: Budget) -> Budget:
     """``budget`` with every stage trained in portable numerics (``numerics.portable``)."""
     sets = {name: (*budget.extra_sets.get(name, ()), "numerics.portable=true") for name in STAGES}
     return dataclasses.replace(budget, extra_sets=sets)
+
+
+#: The control of the budget study: the stages that train on a cheap C3a scheme trained again
+#: at 1x on the paper's fields, the first seed, the same starts (``DIR/runs/paperfields/``).
+FIELDS_CONTROL = "paperfields"
+
+
+def paper_fields(budget: Budget) -> Budget:
+    """``budget`` with the C3a stages trained on the paper's fields: no cheap scheme, no
+    multi-fidelity fraction (:data:`FIELDS_CONTROL`)."""
+    cheap = ("c3a.scheme=", "train.paper_fields_fraction=")
+    sets = dict(budget.extra_sets)
+    for name in C3A_STAGES:
+        kept = tuple(x for x in sets.get(name, ()) if not x.startswith(cheap))
+        sets[name] = (*kept, "c3a.scheme=paper", "train.paper_fields_fraction=0")
+    return dataclasses.replace(budget, name=f"{budget.name} paper fields", extra_sets=sets)
 
 
 def stages_for(targets: Sequence[str], given: Collection[str] = ()) -> list[str]:
@@ -377,22 +399,33 @@ def plan_stages(
         if _finished(run) and (run / "config.toml").read_text() == cfg.to_toml():
             log(f"stage {key}: already trained in {relative(run, out)}")
             continue
+        if resumable(run, cfg):
+            log(f"stage {key}: continues from its checkpoint in {relative(run, out)}")
         pending = {st.run: st.key for st in (*planned, *todo)}
         todo.append(PlannedStage(key, cfg, run, pending.get(runs[init]) if init else None))
     return runs, todo
 
 
-def train_stage(config: Config, run: Path, key: str, progress: bool = True) -> float:
-    """Train one planned stage into ``run`` (replacing what is there); its wall seconds.
+def resumable(run: Path, config: Config) -> bool:
+    """Whether ``run`` is this stage killed before it finished: the same resolved config and a
+    checkpoint to continue from (``crestrl train --resume``, exactly as if never stopped)."""
+    cfg = run / "config.toml"
+    return (
+        not _finished(run)
+        and cfg.is_file()
+        and cfg.read_text() == config.to_toml()
+        and (run / "checkpoint" / "manifest.json").is_file()
+    )
 
-    A top-level function, so that an executor's worker process can run it."""
+
+def train_stage(config: Config, run: Path, key: str, progress: bool = True) -> float:
+    """Train one planned stage into ``run``; its wall seconds. A stage killed before it
+    finished continues from its checkpoint (:func:`resumable`); anything else there is
+    replaced. A top-level function, so that an executor's worker process can run it."""
     from crestrl.experiments.metadata import write_run_metadata
     from crestrl.training.trainer import train_run
 
-    if run.exists():
-        shutil.rmtree(run)
-    run.mkdir(parents=True)
-    write_run_metadata(run, config, command=["crestrl reproduce", key])
+    restored: list[bool] = []
     t0 = time.perf_counter()
     with tqdm(
         total=config.train.total_env_steps,
@@ -401,6 +434,25 @@ def train_stage(config: Config, run: Path, key: str, progress: bool = True) -> f
         unit_scale=True,
         disable=not progress,
     ) as bar:
+        if resumable(run, config):
+            try:
+                train_run(
+                    config,
+                    run,
+                    resume=True,
+                    progress=_ticker(bar),
+                    evaluate=_no_eval,
+                    resumed=lambda t: restored.append(True),
+                )
+                return time.perf_counter() - t0
+            except CrestrlError:
+                if restored:  # the checkpoint was good: a failure of the training itself
+                    raise
+                # an unreadable checkpoint: the stage is trained again from the start
+        if run.exists():
+            shutil.rmtree(run)
+        run.mkdir(parents=True)
+        write_run_metadata(run, config, command=["crestrl reproduce", key])
         train_run(config, run, progress=_ticker(bar), evaluate=_no_eval)
     return time.perf_counter() - t0
 

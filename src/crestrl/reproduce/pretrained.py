@@ -83,6 +83,16 @@ class PretrainedSet:
             )
         return self.runs[full]
 
+    @property
+    def budget_scales(self) -> tuple[int, ...]:
+        """The budget multiples the set holds runs of (1: its first seed's), ascending."""
+        found = {
+            int(m.group(1))
+            for k in self.runs
+            if (m := re.fullmatch(r"budget(\d+)x/.+", k)) is not None
+        }
+        return (1, *sorted(found - {1}))
+
     def runs_for(self, prefix: str, names: Sequence[str]) -> dict[str, Path]:
         """Stage -> actor directory of the stages ``names`` of run set ``prefix``."""
         return {n: self.run(f"{prefix}/{n}") for n in names}

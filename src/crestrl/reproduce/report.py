@@ -117,9 +117,13 @@ def trend(holds: Sequence[bool | None]) -> str:
     return "same" if len(set(marks)) <= 1 else " -> ".join(marks)
 
 
-def budget_study(claims: Sequence[Claim], scales: Sequence[int]) -> list[dict[str, Any]]:
+def budget_study(
+    claims: Sequence[Claim], scales: Sequence[int], controls: Sequence[str] = ()
+) -> list[dict[str, Any]]:
     """One row per learned 3.2 / 3.3 claim: its verdict and summary at each budget multiple
-    (1x: the first training seed's runs, ``m``x: the ``budget{m}x`` runs) and :func:`trend`."""
+    (1x: the first training seed's runs, ``m``x: the ``budget{m}x`` runs), :func:`trend` over
+    the multiples, then the verdict and summary of each control run set (``controls``, e.g.
+    ``paperfields``: 1x on the paper's fields)."""
     by: dict[tuple[str, str, str], Claim] = {
         (c.id, c.policy, c.train): c
         for c in claims
@@ -138,6 +142,10 @@ def budget_study(claims: Sequence[Claim], scales: Sequence[int]) -> list[dict[st
             row[f"holds_{m}x"] = h
             row[f"summary_{m}x"] = "" if c is None else c.summary
         row["moves"] = trend(holds)
+        for label in controls:
+            c = by.get((cid, policy, label))
+            row[f"control_{label}"] = None if c is None else c.holds
+            row[f"control_summary_{label}"] = "" if c is None else c.summary
         rows.append(row)
     return rows
 

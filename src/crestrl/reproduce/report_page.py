@@ -134,6 +134,10 @@ WHY: dict[str, tuple[tuple[str, str], ...]] = {
 
 #: Figure captions by file, relative to the report's folder.
 CAPTIONS: dict[str, str] = {
+    "budget/budget_measures.png": "The budget study: the number behind each learned 3.2 and "
+    "3.3 claim against the training budget, for the first training seed at every multiple "
+    "(lines), for every training seed at 1x (crosses) and for the control on the paper's "
+    "fields (open squares), one colour per setting.",
     "fig4/fig4_directions.png": "Fig. 4. The learned force direction of a single leader at each "
     "point of a 20 x 20 grid (first training seed, left) beside the Sdf1 gradient (right); the "
     "placode lies at the centre.",
@@ -286,6 +290,10 @@ def _claim_section(
     return lines
 
 
+#: The figure of the budget study (``crestrl.reproduce.figures.budget_figure``).
+BUDGET_FIGURE = "budget/budget_measures.png"
+
+
 def _part_of(path: str) -> str:
     stem = path.split("/")[0]
     return {"fig4": "3.1", "figS1": "3.1", "fig5": "3.2", "fig6": "3.3"}.get(stem, "")
@@ -296,8 +304,15 @@ def _figure(path: str) -> list[str]:
     return ["", f":::{{figure}} {path}", f":alt: {caption}", "", caption, ":::"]
 
 
+#: How the report names a control run set of the budget study.
+CONTROL_NAMES = {"paperfields": "1x on the paper's fields"}
+
+
 def _budget(rows: Sequence[Mapping[str, Any]]) -> list[str]:
     scales = [k.removeprefix("holds_") for k in rows[0] if k.startswith("holds_")]
+    controls = [k.removeprefix("control_") for k in rows[0] if k.startswith("control_")]
+    controls = [c for c in controls if not c.startswith("summary_")]
+    named = [CONTROL_NAMES.get(c, c) for c in controls]
     lines = [
         "",
         "## Does training longer move the collective claims?",
@@ -306,15 +321,26 @@ def _budget(rows: Sequence[Mapping[str, Any]]) -> list[str]:
         + ", ".join(scales)
         + " its training budget (1x: the first seed's runs above), evaluated on the same "
         "starts. The numbers at each budget are in each claim's section above and in "
-        "`budget/claims.csv`.",
+        "`budget/claims.csv`."
+        + (
+            " The control: the stages that train on the cheap C3a fields (`c3a.scheme = "
+            '"window"`) trained again at 1x on the paper\'s fields, the first seed, the same '
+            "starts ([docs/model/cheap-fields.md 2.18](../model/cheap-fields.md#model-2.18))."
+            if controls
+            else ""
+        ),
         "",
-        "| claim | policy | " + " | ".join(scales) + " | training more |",
-        "|---|---|" + "---|" * len(scales) + "---|",
+        "| claim | policy | "
+        + " | ".join(scales)
+        + " | training more |"
+        + "".join(f" {n} |" for n in named),
+        "|---|---|" + "---|" * len(scales) + "---|" + "---|" * len(controls),
     ]
     for r in rows:
         cells = [_mark(r[f"holds_{m}"]) for m in scales]
+        extra = "".join(f" {_mark(r[f'control_{c}'])} |" for c in controls)
         lines.append(
-            f"| {r['claim']} | {r['policy']} | " + " | ".join(cells) + f" | {r['moves']} |"
+            f"| {r['claim']} | {r['policy']} | " + " | ".join(cells) + f" | {r['moves']} |" + extra
         )
     return lines
 
@@ -328,6 +354,10 @@ def _budget_rows(cid: str, policy: str, rows: Sequence[Mapping[str, Any]]) -> li
             m = k.removeprefix("holds_")
             if k.startswith("holds_") and m != "1x":
                 out.append(f"| | seed0 at {m} budget | {r[f'summary_{m}']} | {_mark(r[k])} |")
+            c = k.removeprefix("control_")
+            if k.startswith("control_") and not c.startswith("summary_"):
+                name = CONTROL_NAMES.get(c, c)
+                out.append(f"| | seed0, {name} | {r[f'control_summary_{c}']} | {_mark(r[k])} |")
     return out
 
 
@@ -468,6 +498,7 @@ def report_md(report: Mapping[str, Any]) -> str:
                 lines += _figure(f)
     if budget_rows:
         lines += _budget(budget_rows)
+        lines += [line for f in figures if f == BUDGET_FIGURE for line in _figure(f)]
     if report.get("training"):
         lines += _training(report["training"], bool(report.get("pretrained")))
     videos = [f for f in figures if not f.endswith(".png")]

@@ -43,16 +43,19 @@ from crestrl.reproduce.cases import (
     rule_factory,
     run_cases,
 )
-from crestrl.reproduce.figures import figure_5, figure_6
+from crestrl.reproduce.figures import budget_figure, figure_5, figure_6
 from crestrl.reproduce.planning import (
     BUDGET_SCALES,
     BUDGETS,
+    C3A_STAGES,
     COLLECTIVE,
+    FIELDS_CONTROL,
     PAPER_EPISODES,
     START_KINDS,
     TARGETS,
     Budget,
     PlannedStage,
+    paper_fields,
     plan_stages,
     portable,
     relative,
@@ -481,10 +484,12 @@ def _learned_runs(
     pretrained: PretrainedSet | None,
     log: Callable[[str], None],
     executor: Any = None,
-) -> tuple[list[dict[str, Path]], dict[int, dict[str, Path]]]:
-    """The runs of every training seed, and of every budget multiple of the budget study
-    (1x: the first seed's). Looked up in ``pretrained``, or planned together and trained,
-    in this process or on ``executor`` (every stage after the one it starts from)."""
+) -> tuple[list[dict[str, Path]], dict[int, dict[str, Path]], dict[str, dict[str, Path]]]:
+    """The runs of every training seed, of every budget multiple of the budget study (1x: the
+    first seed's) and of its control (:data:`FIELDS_CONTROL`: the first seed's C3a stages on
+    the paper's fields). Looked up in ``pretrained`` (the control only where the set holds
+    it), or planned together and trained, in this process or on ``executor`` (every stage
+    after the one it starts from)."""
     todo: list[PlannedStage] = []
 
     def get(
@@ -501,14 +506,29 @@ def _learned_runs(
         get(needed, f"seed{i}", budget, s, given if i == 0 else {}) for i, s in enumerate(seeds)
     ]
     by_scale: dict[int, dict[str, Path]] = {}
+    controls: dict[str, dict[str, Path]] = {}
     if "budget" in targets:
         by_scale[1] = by_seed[0]
         first = {n: r for n, r in by_seed[0].items() if n not in COLLECTIVE}
         names = stages_for(["budget"], first)
-        for m in BUDGET_SCALES[1:]:
+        for m in budget_scales(pretrained)[1:]:
             by_scale[m] = get(names, f"budget{m}x", scaled(budget, m), seeds[0], first)
+        held = pretrained is None or f"{FIELDS_CONTROL}/leaders_coa" in pretrained.runs
+        if held:
+            # the other stages, and the parents outside the control, are the first seed's
+            given = {n: r for n, r in by_seed[0].items() if n not in C3A_STAGES}
+            names = stages_for(["budget"], given)
+            controls[FIELDS_CONTROL] = get(
+                names, FIELDS_CONTROL, paper_fields(budget), seeds[0], given
+            )
     run_planned(todo, out, log, executor)
-    return by_seed, by_scale
+    return by_seed, by_scale, controls
+
+
+def budget_scales(pretrained: PretrainedSet | None) -> tuple[int, ...]:
+    """The budget study's multiples: :data:`BUDGET_SCALES` when training, those a
+    pretrained set holds when evaluating one (a set exported before 8x and 16x has 1, 2, 4)."""
+    return BUDGET_SCALES if pretrained is None else pretrained.budget_scales
 
 
 def _training_table(runs: dict[str, Path], out: Path, pretrained: PretrainedSet | None) -> list:
@@ -599,8 +619,9 @@ def reproduce(
         log(f"pretrained agents: {pset.label} (trained at budget {pset.budget!r}); no training")
     by_seed: list[dict[str, Path]] = []
     by_scale: dict[int, dict[str, Path]] = {}
+    controls: dict[str, dict[str, Path]] = {}
     if learned:
-        by_seed, by_scale = _learned_runs(
+        by_seed, by_scale, controls = _learned_runs(
             targets, out, b, seeds, dict(runs or {}), pset, log, executor
         )
     all_runs = {
@@ -611,6 +632,10 @@ def reproduce(
     for m, stage_runs in by_scale.items():
         if m != 1:
             all_runs.update({run_key(f"budget{m}x", n): r for n, r in stage_runs.items()})
+    for label, stage_runs in controls.items():
+        all_runs.update({run_key(label, n): r for n, r in stage_runs.items()})
+    # the budget study's runs beside the first seed's: each multiple, then the control
+    study_runs = {f"budget{m}x": r for m, r in by_scale.items() if m != 1} | controls
     claims: list[Claim] = []
     figures: list[Path] = []
     if "fig4" in targets or "figS1" in targets:
@@ -652,21 +677,20 @@ def reproduce(
             learned_rows += rows
             if i == 0:
                 results.update(res)
-        for m, stage_runs in by_scale.items():
-            if m != 1:
-                rows = part_32(stage_runs, f"budget{m}x", with_31=False)[0]
-                # the paper's no-CoA case uses the 3.1 network, which the study does not train
-                same = [
-                    {**r, "train": f"budget{m}x"}
-                    for r in learned_rows
-                    if r["case"] == "cil_31" and r["train"] == "seed0"
-                ]
-                learned_rows += rows + same
+        for label, stage_runs in study_runs.items():
+            rows = part_32(stage_runs, label, with_31=False)[0]
+            # the paper's no-CoA case uses the 3.1 network, which the study does not train
+            same = [
+                {**r, "train": label}
+                for r in learned_rows
+                if r["case"] == "cil_31" and r["train"] == "seed0"
+            ]
+            learned_rows += rows + same
         if "fig5" in targets:
             fig5(rule_rows, learned_rows, results, {}, out)
         found = claims_32([*learned_rows, *rule_rows], b)
         if "fig5" in targets:
-            shown = [c for c in found if not c.train.startswith("budget")]
+            shown = [c for c in found if c.train not in study_runs]
             claims += shown
             atomic.write_json(out / "fig5" / "claims.json", [c.as_json() for c in shown])
         study += found
@@ -680,23 +704,29 @@ def reproduce(
             rows, removed = rows + r, removed + rm
             if i == 0:
                 results.update(res)
-        for m, stage_runs in by_scale.items():
-            if m != 1:
-                r, rm, _ = part_33(stage_runs, f"budget{m}x")
-                rows, removed = rows + r, removed + rm
+        for label, stage_runs in study_runs.items():
+            r, rm, _ = part_33(stage_runs, label)
+            rows, removed = rows + r, removed + rm
         if "fig6" in targets:
             fig6(rows, removed, results, {}, out)
         found = claims_33(rows, removed, b)
         if "fig6" in targets:
-            shown = [c for c in found if not c.train.startswith("budget")]
+            shown = [c for c in found if c.train not in study_runs]
             claims += shown
             atomic.write_json(out / "fig6" / "claims.json", [c.as_json() for c in shown])
         study += found
     if "videos" in targets:
         figures += videos(by_seed[0] if learned else None, out, b, seed)
+    if "budget" in targets and learned:
+        (out / "budget").mkdir(exist_ok=True)
+        figure = out / "budget" / "budget_measures.png"
+        budget_figure(study, budget_scales(pset), figure, tuple(controls))
     pngs = sorted(p for t in targets for p in (out / t).glob("*.png"))
     figures = pngs + figures
-    budget_rows = budget_study(study, BUDGET_SCALES) if "budget" in targets and learned else []
+    scales = budget_scales(pset)
+    budget_rows = (
+        budget_study(study, scales, tuple(controls)) if "budget" in targets and learned else []
+    )
     if budget_rows:
         (out / "budget").mkdir(exist_ok=True)
         write_rows(out / "budget" / "claims.csv", budget_rows)
