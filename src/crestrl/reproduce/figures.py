@@ -159,6 +159,8 @@ def _measure(numbers: dict[str, Any], key: str) -> float:
     return float(v) if isinstance(v, int | float) and v is not None else math.nan
 
 
+#: One setting's series of :func:`budget_series`: the first seed at each budget multiple, every
+#: training seed at 1x, and each control run set.
 Series = tuple[list[float], list[float], list[float]]
 
 
