@@ -14,7 +14,7 @@ from crestrl.reproduce.report import compare_verdicts, verdicts
 
 ROOT = Path(__file__).resolve().parents[2]
 RESULTS = ROOT / "docs" / "results"
-TEXT = (".md", ".json", ".csv", ".toml", ".txt", ".html")
+TEXT = (".md", ".json", ".csv", ".toml", ".txt", ".html", ".py", ".rst", ".yaml")
 # an absolute path of a POSIX or Windows machine
 ABSOLUTE = re.compile(r"(?<![\w.:/])(/(home|work|tmp|root|Users|usr|var|opt|mnt)/|[A-Z]:\\)")
 
@@ -23,10 +23,16 @@ def _text_files(*roots: Path) -> list[Path]:
     return [p for r in roots for p in r.rglob("*") if p.is_file() and p.suffix in TEXT]
 
 
-def test_no_absolute_path_in_the_kept_results():
+def test_no_absolute_path_in_the_docs():
+    """Every page, kept result, tutorial and extension under docs/ (not the build output)
+    names runs relative to their output directory, never by a path of this machine."""
+    files = [
+        p for p in _text_files(ROOT / "docs") if "_build" not in p.relative_to(ROOT / "docs").parts
+    ]
+    assert any(RESULTS in p.parents for p in files)
     hits = [
         f"{p.relative_to(ROOT)}: {m.group(0)}"
-        for p in _text_files(RESULTS)
+        for p in files
         for m in [ABSOLUTE.search(p.read_text(errors="replace"))]
         if m
     ]
