@@ -119,6 +119,19 @@ def test_reproduce_all_tiny_writes_report_figures_and_videos(tmp_path):
     assert report["runs"]["paperfields/leaders_cil"] == "runs/seed0/leaders_cil"
     assert all("control_paperfields" in r for r in study)
     assert "1x on the paper's fields |" in md
+    # the gamma comparison: each seed's 3.2 stages again at gamma 1, the rest the seed's own
+    for i in (0, 1):
+        assert report["runs"][f"gamma1-seed{i}/leaders_coa"] == f"runs/gamma1-seed{i}/leaders_coa"
+        assert report["runs"][f"gamma1-seed{i}/single_leader"] == f"runs/seed{i}/single_leader"
+    gamma = report["gamma_study"]
+    assert [r["train"] for r in gamma["seeds"]] == ["seed0", "seed1"]
+    assert gamma["seeds_compared"] == 2 and gamma["favours"] in ("default", "gamma1", "neither")
+    assert {c["train"] for c in report["gamma_claims"]} == {"gamma1-seed0", "gamma1-seed1"}
+    assert "## The paper's gamma = 1 beside ours" in md and "| leaders_coa at gamma 1 |" in md
+    assert (out / "budget" / "gamma_seeds.csv").exists()
+    # the time, training and evaluation apart, and each evaluated part's
+    assert report["training_minutes"] > 0 and report["evaluation_minutes"] > 0
+    assert "fig6-seed0" in report["parts_minutes"] and "(training " in md
     for png in (
         "fig4/fig4_directions.png",
         "figS1/figS1_arrival_steps.png",
@@ -200,6 +213,10 @@ def test_reproduce_all_tiny_writes_report_figures_and_videos(tmp_path):
         ]
 
     assert verdicts(again) and verdicts(again) == verdicts(report)
+    # the exported set holds the gamma comparison's runs, evaluated under the budget target
+    index = json.loads((tmp_path / "set" / "pretrained.json").read_text())
+    assert index["runs"]["gamma1-seed1/leaders_coa"] == "gamma1-seed1/leaders_coa"
+    assert index["runs"]["gamma1-seed1/single_leader"] == "seed1/single_leader"
 
 
 def _outputs(out):
@@ -228,6 +245,8 @@ def test_an_evaluated_part_is_kept_and_gives_the_same_report_again(tmp_path):
     again = reproduce(["fig5", "fig6"], out, budget="tiny", seed=5, learned=False, force=True)
     assert sum("evaluated before" in line for line in again["log"]) == 2
     assert _outputs(out) == before
+    # a reused part keeps the minutes its evaluation took
+    assert again["parts_minutes"] == first["parts_minutes"] and first["parts_minutes"]["fig6-rule"]
     # a part of another key is not reused
     part = out / "parts" / "fig6-rule" / "part.json"
     part.write_text(part.read_text().replace('"key": "', '"key": "0', 1))

@@ -8,12 +8,27 @@ import pytest
 from crestrl.config import load_config
 from crestrl.reproduce import planning
 from crestrl.reproduce.claims import Verdict
-from crestrl.reproduce.report import across, budget_study, claim, report_json, trend
+from crestrl.reproduce.report import (
+    across,
+    budget_study,
+    claim,
+    gamma_study,
+    report_json,
+    trend,
+)
 from crestrl.reproduce.report_page import report_md
 from crestrl.reproduce.run import _learned_runs
 from crestrl.seeding import training_seeds
 
 YES, NO = "✓\u00a0holds", "✗\u00a0**fails**"  # the marks, with a no-break space
+_META = {
+    "budget": "tiny",
+    "seed": 3,
+    "train_seeds": [11],
+    "targets": ["fig5", "budget"],
+    "pretrained": None,
+    "wall_minutes": 1.0,
+}
 
 
 def test_training_seeds_are_distinct_reproducible_and_prefix_stable():
@@ -43,8 +58,10 @@ def fake_training(monkeypatch):
 def test_each_seed_trains_every_stage_from_its_own_parents(tmp_path, fake_training):
     seeds = training_seeds(1, 2)
     budget = planning.BUDGETS["tiny"]
-    by_seed, by_scale, _ = _learned_runs(["fig5", "fig6"], tmp_path, budget, seeds, {}, None, print)
-    assert len(by_seed) == 2 and by_scale == {}
+    by_seed, by_scale, _, gammas = _learned_runs(
+        ["fig5", "fig6"], tmp_path, budget, seeds, {}, None, print
+    )
+    assert len(by_seed) == 2 and by_scale == {} and gammas == {}
     for i, runs in enumerate(by_seed):
         for stage, run in runs.items():
             assert run == tmp_path / "runs" / f"seed{i}" / stage
@@ -64,7 +81,7 @@ def test_budget_study_trains_the_collective_stages_longer_from_the_first_seed(
 ):
     seeds = training_seeds(1, 2)
     budget = planning.BUDGETS["tiny"]
-    by_seed, by_scale, controls = _learned_runs(
+    by_seed, by_scale, controls, _ = _learned_runs(
         ["budget"], tmp_path, budget, seeds, {}, None, print
     )
     assert sorted(by_scale) == list(planning.BUDGET_SCALES)
@@ -92,6 +109,83 @@ def test_budget_study_trains_the_collective_stages_longer_from_the_first_seed(
             assert cfg.train.init_from == str((tmp_path / "runs" / where / parent).resolve())
         assert runs["single_leader"] == by_seed[0]["single_leader"]
         assert not any(k.startswith(f"budget{m}x/single_leader") for k in fake_training)
+
+
+def test_the_gamma_comparison_trains_each_seeds_32_stages_at_gamma_1(tmp_path, fake_training):
+    seeds = training_seeds(1, 2)
+    budget = planning.BUDGETS["tiny"]
+    by_seed, _, _, gammas = _learned_runs(["budget"], tmp_path, budget, seeds, {}, None, print)
+    assert list(gammas) == [planning.gamma_label(0), planning.gamma_label(1)]
+    for i, (label, runs) in enumerate(gammas.items()):
+        assert runs["single_leader"] == by_seed[i]["single_leader"]  # the seed's 3.1 network
+        for stage in planning.GAMMA_STAGES:
+            cfg = fake_training[f"{label}/{stage}"]
+            base = fake_training[f"seed{i}/{stage}"]
+            assert cfg.leader_agent.gamma == 1.0 and cfg.leader_agent.time_input
+            assert base.leader_agent.gamma < 1.0 and not base.leader_agent.time_input
+            assert cfg.seed == seeds[i] and cfg.train.init_from == base.train.init_from
+            # nothing else differs from the seed's own stage
+            same = cfg.replace(leader_agent=base.leader_agent)
+            assert same == base, stage
+    assert not any(k.startswith("gamma1-seed0/single_leader") for k in fake_training)
+
+
+def _gamma_claims(stuck):
+    """3.2-slower and 3.2-arrive claims with ``stuck[train]`` CoA groups never at 90 %."""
+    out = []
+    for train, n in stuck.items():
+        numbers = {"never_reached_90pct_coa": n, "median_steps_to_90pct_coa": 300.0 + n}
+        slower = Verdict("3.2-slower", n < 3, numbers, "test", f"{train}: {n}")
+        out.append(claim(slower, "learned, no CoA", train=train))
+        arrive = Verdict("3.2-arrive", n == 0, {}, "test", f"{train}: {n}")
+        out.append(claim(arrive, "learned, no CoA", train=train))
+    return out
+
+
+PAIRS = {f"seed{i}": planning.gamma_label(i) for i in range(5)}
+
+
+def test_the_gamma_comparison_favours_the_setting_with_fewer_groups_stuck():
+    default = {f"seed{i}": n for i, n in enumerate([0, 1, 2, 0, 5])}
+    worse = {planning.gamma_label(i): n for i, n in enumerate([4, 6, 3, 8, 9])}
+    study = gamma_study(_gamma_claims(default | worse), PAIRS)
+    assert study["favours"] == "default" and study["seeds_compared"] == 5
+    assert (study["never_90_default"], study["never_90_gamma1"]) == (8, 30)
+    assert study["p"] == pytest.approx(0.0625)  # all five seeds one way: the least p there is
+    r0 = study["seeds"][0]
+    assert (r0["never_90_default"], r0["never_90_gamma1"]) == (0, 4)
+    assert r0["median_steps_to_90_gamma1"] == 304.0
+    arrive = next(r for r in study["claims"] if r["claim"] == "3.2-arrive")
+    assert (arrive["holds_default"], arrive["decided_default"]) == (2, 5)
+    assert (arrive["holds_gamma1"], arrive["decided_gamma1"]) == (0, 5)
+    # reversed: gamma 1 leaves fewer groups stuck
+    better = {planning.gamma_label(i): 0 for i in range(5)}
+    assert gamma_study(_gamma_claims(default | better), PAIRS)["favours"] == "gamma1"
+    # absent: as many stuck in both
+    same = {planning.gamma_label(i): n for i, n in enumerate(default.values())}
+    tie = gamma_study(_gamma_claims(default | same), PAIRS)
+    assert tie["favours"] == "neither" and tie["p"] is None
+
+
+def test_the_gamma_comparison_with_too_little_data_decides_nothing():
+    one = gamma_study(_gamma_claims({"seed0": 0, planning.gamma_label(0): 7}), PAIRS)
+    assert one["seeds_compared"] == 1 and one["p"] is None
+    # a seed without its gamma-1 runs is not compared
+    none = gamma_study(_gamma_claims({"seed0": 0, "seed1": 2}), PAIRS)
+    assert none["seeds_compared"] == 0 and none["favours"] is None
+    assert none["never_90_default"] is None
+    md = report_md(report_json([], {**_META, "gamma_study": none}))
+    assert "favour **nothing (no seed measured in both settings)**" in md
+
+
+def test_the_report_gives_training_and_evaluation_time_apart():
+    assert "(training" not in report_md(report_json([], _META))  # a report from before
+    meta = {**_META, "training_minutes": 2.0, "evaluation_minutes": 3.25}
+    md = report_md(report_json([], {**meta, "parts_minutes": {"fig5-rule": 1.5, "old": None}}))
+    assert (
+        "1.0 min on the machine that ran it (training 2.0, evaluation 3.2; the 1 evaluated " in md
+    )
+    assert "took 1.5 min in all" in md
 
 
 def test_scaled_multiplies_only_the_named_stages():
@@ -215,7 +309,7 @@ def test_an_executor_gets_every_stage_after_the_one_it_starts_from(tmp_path, fak
     budget = planning.BUDGETS["tiny"]
     ex = _InProcess()
     targets = ["fig5", "fig6", "budget"]
-    by_seed, _, _ = _learned_runs(targets, tmp_path, budget, seeds, {}, None, print, ex)
+    by_seed, _, _, _ = _learned_runs(targets, tmp_path, budget, seeds, {}, None, print, ex)
     trained = dict(fake_training)
     after = dict(ex.order)
     assert set(after) == set(trained)  # every stage is one job, none trained outside it
@@ -233,7 +327,7 @@ def test_an_executor_gets_every_stage_after_the_one_it_starts_from(tmp_path, fak
     # the same runs and configs as training one stage after another in this process
     fake_training.clear()
     again = tmp_path / "sequential"
-    seq_seed, _, _ = _learned_runs(targets, again, budget, seeds, {}, None, print)
+    seq_seed, _, _, _ = _learned_runs(targets, again, budget, seeds, {}, None, print)
     assert {k: c.to_toml().replace(str(again), "") for k, c in fake_training.items()} == {
         k: c.to_toml().replace(str(tmp_path), "") for k, c in trained.items()
     }

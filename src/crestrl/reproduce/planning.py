@@ -34,6 +34,8 @@ __all__ = [
     "C3A_STAGES",
     "COLLECTIVE",
     "FIELDS_CONTROL",
+    "GAMMA_CONTROL",
+    "GAMMA_STAGES",
     "NEEDS",
     "PAPER_EPISODES",
     "STAGES",
@@ -42,7 +44,9 @@ __all__ = [
     "Budget",
     "PlannedStage",
     "Stage",
+    "gamma_label",
     "paper_fields",
+    "paper_gamma",
     "parse_runs",
     "plan_stages",
     "portable",
@@ -309,6 +313,29 @@ def paper_fields(budget: Budget) -> Budget:
         kept = tuple(x for x in sets.get(name, ()) if not x.startswith(cheap))
         sets[name] = (*kept, "c3a.scheme=paper", "train.paper_fields_fraction=0")
     return dataclasses.replace(budget, name=f"{budget.name} paper fields", extra_sets=sets)
+
+
+#: The gamma comparison: the 3.2 stages trained again with the paper's gamma = 1, made finite
+#: by the time left as the critic's input (``leader_agent.time_input``; Pardo et al. 2018),
+#: for every training seed on the same starts (``DIR/runs/gamma1-seed{i}/``).
+GAMMA_CONTROL = "gamma1"
+#: The stages the gamma comparison trains again; every other stage is the seed's own.
+GAMMA_STAGES = ("leaders_cil", "leaders_coa")
+_PAPER_GAMMA = ("leader_agent.gamma=1", "leader_agent.time_input=true")
+
+
+def gamma_label(i: int) -> str:
+    """The run set of the gamma comparison for training seed ``i``: ``gamma1-seed{i}``."""
+    return f"{GAMMA_CONTROL}-seed{i}"
+
+
+def paper_gamma(budget: Budget) -> Budget:
+    """``budget`` with the 3.2 stages trained at the paper's gamma = 1 with the time left as
+    the critic's input (:data:`GAMMA_CONTROL`)."""
+    sets = dict(budget.extra_sets)
+    for name in GAMMA_STAGES:
+        sets[name] = (*sets.get(name, ()), *_PAPER_GAMMA)
+    return dataclasses.replace(budget, name=f"{budget.name} gamma 1", extra_sets=sets)
 
 
 def stages_for(targets: Sequence[str], given: Collection[str] = ()) -> list[str]:

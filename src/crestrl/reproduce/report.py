@@ -21,6 +21,7 @@ __all__ = [
     "budget_study",
     "claim",
     "compare_verdicts",
+    "gamma_study",
     "jsonable",
     "read_rows",
     "report_json",
@@ -150,6 +151,78 @@ def budget_study(
     return rows
 
 
+#: The 3.2 claim whose numbers count the CoA groups that never reached 90 % arrived.
+_STUCK_CLAIM = "3.2-slower"
+
+
+def _stuck(c: Claim | None) -> tuple[int | None, float | None]:
+    """CoA groups never at 90 % arrived, and the median steps to 90 % (never: cap + 1)."""
+    if c is None or "never_reached_90pct_coa" not in c.numbers:
+        return None, None
+    return int(c.numbers["never_reached_90pct_coa"]), float(c.numbers["median_steps_to_90pct_coa"])
+
+
+def gamma_study(claims: Sequence[Claim], pairs: Mapping[str, str]) -> dict[str, Any]:
+    """The gamma comparison: each training seed's 3.2 runs (``train`` = a key of ``pairs``,
+    gamma as configured) beside the same seed's runs at gamma 1 with the time left as input
+    (``train`` = ``pairs[key]``), on the same starts.
+
+    Per seed: the CoA groups never at 90 % arrived and the median steps to 90 %; per learned
+    3.2 claim: for how many seeds it holds in each setting. ``favours``: the setting with
+    fewer stuck groups summed over the seeds (``"neither"`` on a tie, None without a seed
+    measured in both); ``p``: the two-sided exact Wilcoxon signed-rank p of the per-seed
+    counts (None below two seeds or when every pair is equal), which with five seeds cannot
+    fall below 1/16 and so describes, it does not decide."""
+    from crestrl.reproduce.stats import paired_wilcoxon
+
+    by = {(c.id, c.policy, c.train): c for c in claims if c.section.startswith("3.2") and c.train}
+    policies = list(dict.fromkeys(p for (cid, p, t) in by if cid == _STUCK_CLAIM))
+    seeds: list[dict[str, Any]] = []
+    for train, control in pairs.items():
+        row: dict[str, Any] = {"train": train, "control": control}
+        for key, label in (("default", train), ("gamma1", control)):
+            found = [by.get((_STUCK_CLAIM, p, label)) for p in policies]
+            n, med = _stuck(next((c for c in found if c is not None), None))
+            row[f"never_90_{key}"], row[f"median_steps_to_90_{key}"] = n, med
+        seeds.append(row)
+    both = [
+        r for r in seeds if r["never_90_default"] is not None and r["never_90_gamma1"] is not None
+    ]
+    totals = (sum(r["never_90_default"] for r in both), sum(r["never_90_gamma1"] for r in both))
+    favours = None
+    if both:
+        favours = (
+            "neither"
+            if totals[0] == totals[1]
+            else ("default" if totals[0] < totals[1] else "gamma1")
+        )
+    p = (
+        paired_wilcoxon(
+            [r["never_90_gamma1"] for r in both], [r["never_90_default"] for r in both], "two-sided"
+        )
+        if both
+        else None
+    )
+    rows = []
+    for cid, policy in dict.fromkeys((cid, p) for (cid, p, _) in by):
+        row = {"claim": cid, "policy": policy}
+        for key, which in (("default", 0), ("gamma1", 1)):
+            got = [by.get((cid, policy, pair[which])) for pair in pairs.items()]
+            row[f"holds_{key}"] = sum(1 for c in got if c is not None and c.holds)
+            row[f"decided_{key}"] = sum(1 for c in got if c is not None and c.holds is not None)
+        if row["decided_default"] or row["decided_gamma1"]:
+            rows.append(row)
+    return {
+        "seeds": seeds,
+        "claims": rows,
+        "never_90_default": totals[0] if both else None,
+        "never_90_gamma1": totals[1] if both else None,
+        "seeds_compared": len(both),
+        "favours": favours,
+        "p": p,
+    }
+
+
 def jsonable(x: Any) -> Any:
     """``x`` with NumPy scalars as Python numbers and NaN / inf as None."""
     if isinstance(x, Mapping):
@@ -225,10 +298,16 @@ def report_json(
 
 def verdicts(report: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
     """Every verdict of a ``report.json`` by a stable key, each ``{"holds", "summary"}``:
-    ``CLAIM | POLICY`` over all seeds, ``seed{i} | CLAIM | POLICY`` per training seed and
+    ``CLAIM | POLICY`` over all seeds, ``seed{i} | CLAIM | POLICY`` per training seed (and
+    ``gamma1-seed{i} | ...`` for the gamma comparison) and
     ``budget {m}x | CLAIM | POLICY`` for the budget study."""
     found: dict[str, dict[str, Any]] = {}
-    for c in [*report.get("claims", []), *report.get("claims_by_seed", [])]:
+    found_in = [
+        *report.get("claims", []),
+        *report.get("claims_by_seed", []),
+        *report.get("gamma_claims", []),
+    ]
+    for c in found_in:
         key = " | ".join(k for k in (c.get("train", ""), c["id"], c["policy"]) if k)
         found[key] = {"holds": c["holds"], "summary": c["summary"]}
     for r in report.get("budget_study", []):

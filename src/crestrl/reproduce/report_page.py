@@ -15,6 +15,8 @@ import re
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from crestrl.reproduce.planning import GAMMA_CONTROL, GAMMA_STAGES
+
 __all__ = ["CAPTIONS", "CLAIMS_PAGE", "WHY", "report_md", "slug"]
 
 #: The page on where the claims hold over the open choices (``crestrl map --page``), beside
@@ -361,12 +363,65 @@ def _budget_rows(cid: str, policy: str, rows: Sequence[Mapping[str, Any]]) -> li
     return out
 
 
+def _gamma(study: Mapping[str, Any]) -> list[str]:
+    favours = {
+        "default": "the default gamma (fewer groups stuck)",
+        "gamma1": "gamma 1 (fewer groups stuck)",
+        "neither": "neither (as many groups stuck)",
+        None: "nothing (no seed measured in both settings)",
+    }[study["favours"]]
+    p, n = study["p"], study["seeds_compared"]
+    lines = [
+        "",
+        "## The paper's gamma = 1 beside ours",
+        "",
+        "The 3.2 stages (`leaders_cil`, `leaders_coa`) trained again from each seed's 3.1 "
+        "network at the paper's gamma = 1, with the time left of the training episode as the "
+        "critic's input so that the value stays finite (`leader_agent.time_input`; Pardo et al. "
+        "2018), on the same starts "
+        f"([docs/model/collective.md 2.12](../model/collective.md#model-2.12)). Over the "
+        f"{study['seeds_compared']} seeds the numbers favour **{favours}**: "
+        f"{_count(study['never_90_default'])} CoA groups never at 90 % arrived within the "
+        f"episode at the default, {_count(study['never_90_gamma1'])} at gamma 1 (two-sided "
+        f"signed-rank p over the seeds {'n/a' if p is None else f'{p:.3g}'}; with {n} seeds it "
+        f"cannot fall below {2 / 2**n:.3g}, so it describes and decides nothing). "
+        "`budget/gamma_seeds.csv` and `budget/gamma_claims.csv` hold the numbers.",
+        "",
+        "| seed | never 90 %, default | never 90 %, gamma 1 | median steps to 90 %, default "
+        "| median, gamma 1 |",
+        "|---|---|---|---|---|",
+    ]
+    for r in study["seeds"]:
+        med = [r["median_steps_to_90_default"], r["median_steps_to_90_gamma1"]]
+        lines.append(
+            f"| {r['train']} | {_count(r['never_90_default'])} | {_count(r['never_90_gamma1'])} "
+            f"| {_count(med[0])} | {_count(med[1])} |"
+        )
+    lines += [
+        "",
+        "| claim | policy | seeds holding, default | seeds holding, gamma 1 |",
+        "|---|---|---|---|",
+    ]
+    for r in study["claims"]:
+        lines.append(
+            f"| {r['claim']} | {r['policy']} | {r['holds_default']} of {r['decided_default']} "
+            f"| {r['holds_gamma1']} of {r['decided_gamma1']} |"
+        )
+    return lines
+
+
 def _training(training: Sequence[Mapping[str, Any]], pretrained: bool) -> list[str]:
     stages: dict[str, dict[str, Mapping[str, Any]]] = {}
+    prefixes: list[str] = []
     for t in training:
         prefix, stage = t["run"].split("/", 1)
+        if prefix.startswith(f"{GAMMA_CONTROL}-seed"):  # the gamma comparison: rows of its own
+            if stage not in GAMMA_STAGES:
+                continue  # the seed's own run, reused
+            prefix, stage = prefix.split("-", 1)[1], f"{stage} at gamma 1"
         stages.setdefault(stage, {})[prefix] = t
-    prefixes = list(dict.fromkeys(t["run"].split("/", 1)[0] for t in training))
+        if prefix not in prefixes:
+            prefixes.append(prefix)
     seeds = [p for p in prefixes if p.startswith("seed")]
     scales = [p for p in prefixes if not p.startswith("seed")]
     lines = [
@@ -441,6 +496,24 @@ def source_check_md(report: Mapping[str, Any]) -> list[str]:
     return lines
 
 
+def _times(report: Mapping[str, Any]) -> str:
+    """Training and evaluation apart, and the parts' own minutes (reports before they were
+    recorded: nothing)."""
+    if "training_minutes" not in report:
+        return ""
+    text = (
+        f" (training {report['training_minutes']:.1f}, evaluation "
+        f"{report['evaluation_minutes']:.1f}"
+    )
+    parts = [v for v in (report.get("parts_minutes") or {}).values() if v is not None]
+    if parts:
+        text += (
+            f"; the {len(parts)} evaluated parts of 3.2 and 3.3 took {sum(parts):.1f} min in "
+            "all, each counted when it was evaluated, in this invocation or an earlier one"
+        )
+    return text + ")"
+
+
 def _numerics(report: Mapping[str, Any]) -> str:
     """A sentence for a report run in portable numerics (none for the native mode)."""
     if not (report.get("numerics") or {}).get("portable"):
@@ -468,7 +541,8 @@ def report_md(report: Mapping[str, Any]) -> str:
         "",
         f"`crestrl reproduce {' '.join(report['targets'])}` at evaluation budget "
         f"`{report['budget']}`, seed {report['seed']} (the starts): "
-        f"{report['wall_minutes']:.1f} min on the machine that ran it. Learned agents: "
+        f"{report['wall_minutes']:.1f} min on the machine that ran it{_times(report)}. "
+        "Learned agents: "
         f"{source}; {len(seeds)} training seed{'s' if len(seeds) != 1 else ''} "
         f"({', '.join(map(str, seeds))}).{_numerics(report)}",
         "",
@@ -499,6 +573,8 @@ def report_md(report: Mapping[str, Any]) -> str:
     if budget_rows:
         lines += _budget(budget_rows)
         lines += [line for f in figures if f == BUDGET_FIGURE for line in _figure(f)]
+    if report.get("gamma_study"):
+        lines += _gamma(report["gamma_study"])
     if report.get("training"):
         lines += _training(report["training"], bool(report.get("pretrained")))
     videos = [f for f in figures if not f.endswith(".png")]

@@ -50,12 +50,15 @@ from crestrl.reproduce.planning import (
     C3A_STAGES,
     COLLECTIVE,
     FIELDS_CONTROL,
+    GAMMA_STAGES,
     PAPER_EPISODES,
     START_KINDS,
     TARGETS,
     Budget,
     PlannedStage,
+    gamma_label,
     paper_fields,
+    paper_gamma,
     plan_stages,
     portable,
     relative,
@@ -70,6 +73,7 @@ from crestrl.reproduce.report import (
     append_source_check,
     budget_study,
     claim,
+    gamma_study,
     report_json,
     write_rows,
 )
@@ -399,8 +403,11 @@ def _plain(value: Any) -> Any:
     return value.item() if hasattr(value, "item") else str(value)
 
 
-def _load_part(d: Path, key: str) -> tuple[list, list, dict[str, SimulationResult]] | None:
-    """The part kept in ``d`` if it was evaluated under ``key``, else None."""
+def _load_part(
+    d: Path, key: str
+) -> tuple[list, list, dict[str, SimulationResult], float | None] | None:
+    """The part kept in ``d`` if it was evaluated under ``key``, else None; last the seconds
+    its evaluation took (None for a part kept before they were recorded)."""
     from crestrl.experiments.simulate import EpisodeResult
     from crestrl.io.trajectory import load_npz
 
@@ -412,13 +419,19 @@ def _load_part(d: Path, key: str) -> tuple[list, list, dict[str, SimulationResul
         for i, (res_key, ep) in enumerate(data["first"].items()):
             traj = load_npz(d / f"first_{i}.npz")
             first[res_key] = SimulationResult(episodes=[EpisodeResult(**ep, trajectory=traj)])
-        return data["rows"], data["removed"], first
+        seconds = data.get("seconds")
+        return data["rows"], data["removed"], first, None if seconds is None else float(seconds)
     except (OSError, ValueError, KeyError, TypeError):
         return None
 
 
 def _save_part(
-    d: Path, key: str, rows: list, removed: list, results: dict[str, SimulationResult]
+    d: Path,
+    key: str,
+    rows: list,
+    removed: list,
+    results: dict[str, SimulationResult],
+    seconds: float,
 ) -> None:
     """Keep a part: its rows and, for the figures, the first episode of every case."""
     from crestrl.io.trajectory import save_npz
@@ -437,7 +450,8 @@ def _save_part(
             "arrival_heights": ep.arrival_heights,
         }
     text = json.dumps(
-        {"key": key, "rows": rows, "removed": removed, "first": first}, default=_plain
+        {"key": key, "rows": rows, "removed": removed, "first": first, "seconds": seconds},
+        default=_plain,
     )
     atomic.write_text(d / "part.json", text)
 
@@ -450,21 +464,29 @@ def evaluated_part(
     seed: int,
     compute: Callable[[], tuple[list, list, dict[str, SimulationResult]]],
     log: Callable[[str], None] | None = None,
+    times: dict[str, float | None] | None = None,
 ) -> tuple[list, list, dict[str, SimulationResult]]:
     """``compute()`` (rows, rows of the causal control, results), or what an earlier
     invocation kept in ``out/parts/NAME`` for the same policies, budget, seed and code.
 
     The results kept are each case's first episode (what the figures show); a reused part
-    gives exactly the rows it gave when it was evaluated (tested)."""
+    gives exactly the rows it gave when it was evaluated (tested). ``times[name]``: the
+    seconds the part's evaluation took, whenever it was evaluated."""
     d = out / PARTS / name
     key = part_key(name, runs, budget, seed)
     kept = _load_part(d, key)
     if kept is not None:
         if log is not None:
             log(f"part {name}: evaluated before, kept in {PARTS}/{name}")
-        return kept
+        if times is not None:
+            times[name] = kept[3]
+        return kept[:3]
+    t0 = time.perf_counter()
     rows, removed, results = compute()
-    _save_part(d, key, rows, removed, results)
+    seconds = time.perf_counter() - t0
+    _save_part(d, key, rows, removed, results, seconds)
+    if times is not None:
+        times[name] = seconds
     return (
         json.loads(json.dumps(rows, default=_plain)),
         json.loads(json.dumps(removed, default=_plain)),
@@ -484,12 +506,18 @@ def _learned_runs(
     pretrained: PretrainedSet | None,
     log: Callable[[str], None],
     executor: Any = None,
-) -> tuple[list[dict[str, Path]], dict[int, dict[str, Path]], dict[str, dict[str, Path]]]:
+) -> tuple[
+    list[dict[str, Path]],
+    dict[int, dict[str, Path]],
+    dict[str, dict[str, Path]],
+    dict[str, dict[str, Path]],
+]:
     """The runs of every training seed, of every budget multiple of the budget study (1x: the
-    first seed's) and of its control (:data:`FIELDS_CONTROL`: the first seed's C3a stages on
-    the paper's fields). Looked up in ``pretrained`` (the control only where the set holds
-    it), or planned together and trained, in this process or on ``executor`` (every stage
-    after the one it starts from)."""
+    first seed's), of its control (:data:`FIELDS_CONTROL`: the first seed's C3a stages on
+    the paper's fields) and of the gamma comparison (:func:`gamma_label` of each seed: its
+    3.2 stages at gamma 1). Looked up in ``pretrained`` (the controls only where the set
+    holds them), or planned together and trained, in this process or on ``executor`` (every
+    stage after the one it starts from)."""
     todo: list[PlannedStage] = []
 
     def get(
@@ -521,8 +549,19 @@ def _learned_runs(
             controls[FIELDS_CONTROL] = get(
                 names, FIELDS_CONTROL, paper_fields(budget), seeds[0], given
             )
+    gammas: dict[str, dict[str, Path]] = {}
+    if "budget" in targets:
+        for i, s in enumerate(seeds):
+            label = gamma_label(i)
+            if pretrained is not None and f"{label}/leaders_coa" not in pretrained.runs:
+                continue
+            # every stage but the 3.2 ones is the seed's own
+            given = {n: r for n, r in by_seed[i].items() if n not in GAMMA_STAGES}
+            # the 3.1 network too: the set names the run each 3.2 stage started from
+            names = ["single_leader", *stages_for(["fig5"], given)]
+            gammas[label] = get(names, label, paper_gamma(budget), s, given)
     run_planned(todo, out, log, executor)
-    return by_seed, by_scale, controls
+    return by_seed, by_scale, controls, gammas
 
 
 def budget_scales(pretrained: PretrainedSet | None) -> tuple[int, ...]:
@@ -620,10 +659,12 @@ def reproduce(
     by_seed: list[dict[str, Path]] = []
     by_scale: dict[int, dict[str, Path]] = {}
     controls: dict[str, dict[str, Path]] = {}
+    gammas: dict[str, dict[str, Path]] = {}
     if learned:
-        by_seed, by_scale, controls = _learned_runs(
+        by_seed, by_scale, controls, gammas = _learned_runs(
             targets, out, b, seeds, dict(runs or {}), pset, log, executor
         )
+    t_trained = time.perf_counter()
     all_runs = {
         run_key(f"seed{i}", n): r
         for i, stage_runs in enumerate(by_seed)
@@ -632,7 +673,7 @@ def reproduce(
     for m, stage_runs in by_scale.items():
         if m != 1:
             all_runs.update({run_key(f"budget{m}x", n): r for n, r in stage_runs.items()})
-    for label, stage_runs in controls.items():
+    for label, stage_runs in (controls | gammas).items():
         all_runs.update({run_key(label, n): r for n, r in stage_runs.items()})
     # the budget study's runs beside the first seed's: each multiple, then the control
     study_runs = {f"budget{m}x": r for m, r in by_scale.items() if m != 1} | controls
@@ -644,10 +685,14 @@ def reproduce(
         for i, stage_runs in enumerate(by_seed):
             claims += fig4_and_s1(stage_runs["single_leader"], out, b, seed, targets, f"seed{i}")
     study: list[Claim] = []
+    gamma_claims: list[Claim] = []
+    gamma: dict[str, Any] | None = None
+    part_seconds: dict[str, float | None] = {}
 
     # The budget study alone needs the first seed's runs, and no agent-based rows.
+    # The gamma comparison pairs every seed's 3.2 runs with its own at gamma 1.
     def evaluated(target: str) -> list[dict[str, Path]]:
-        return by_seed if target in targets else by_seed[:1]
+        return by_seed if target in targets or (target == "fig5" and gammas) else by_seed[:1]
 
     def part_32(
         runs: dict[str, Path] | None, train: str, with_31: bool = True
@@ -657,7 +702,7 @@ def reproduce(
             return rows, [], res
 
         name = f"fig5-{train or 'rule'}"
-        rows, _, res = evaluated_part(out, name, runs, b, seed, compute, log)
+        rows, _, res = evaluated_part(out, name, runs, b, seed, compute, log, part_seconds)
         return rows, res
 
     def part_33(
@@ -667,7 +712,8 @@ def reproduce(
             rows, removed, res, _ = rows_33(runs, train, b, seed)
             return rows, removed, res
 
-        return evaluated_part(out, f"fig6-{train or 'rule'}", runs, b, seed, compute, log)
+        name = f"fig6-{train or 'rule'}"
+        return evaluated_part(out, name, runs, b, seed, compute, log, part_seconds)
 
     if "fig5" in targets or "budget" in targets:
         rule_rows, results = part_32(None, "") if "fig5" in targets else ([], {})
@@ -686,9 +732,27 @@ def reproduce(
                 if r["case"] == "cil_31" and r["train"] == "seed0"
             ]
             learned_rows += rows + same
+        for i, label in ((i, gamma_label(i)) for i in range(len(by_seed))):
+            if label not in gammas:
+                continue
+            rows = part_32(gammas[label], label, with_31=False)[0]
+            # the 3.1 network is the seed's, unchanged: its no-CoA rows are the seed's
+            same = [
+                {**r, "train": label}
+                for r in learned_rows
+                if r["case"] == "cil_31" and r["train"] == f"seed{i}"
+            ]
+            learned_rows += rows + same
         if "fig5" in targets:
             fig5(rule_rows, learned_rows, results, {}, out)
         found = claims_32([*learned_rows, *rule_rows], b)
+        gamma_claims = [c for c in found if c.train in gammas]
+        found = [c for c in found if c.train not in gammas]
+        if gammas:
+            pairs = {f"seed{i}": gamma_label(i) for i in range(len(by_seed))}
+            gamma = gamma_study(
+                gamma_claims + found, {k: v for k, v in pairs.items() if v in gammas}
+            )
         if "fig5" in targets:
             shown = [c for c in found if c.train not in study_runs]
             claims += shown
@@ -730,6 +794,10 @@ def reproduce(
     if budget_rows:
         (out / "budget").mkdir(exist_ok=True)
         write_rows(out / "budget" / "claims.csv", budget_rows)
+    if gamma is not None:
+        (out / "budget").mkdir(exist_ok=True)
+        write_rows(out / "budget" / "gamma_seeds.csv", gamma["seeds"])
+        write_rows(out / "budget" / "gamma_claims.csv", gamma["claims"])
     meta = {
         "budget": b.name,
         "seed": seed,
@@ -743,6 +811,11 @@ def reproduce(
         },
         "training": _training_table(all_runs, out, pset),
         "wall_minutes": (time.perf_counter() - t0) / 60,
+        "training_minutes": (t_trained - t0) / 60,
+        "evaluation_minutes": (time.perf_counter() - t_trained) / 60,
+        "parts_minutes": {k: None if v is None else v / 60 for k, v in part_seconds.items()},
+        "gamma_study": gamma,
+        "gamma_claims": [c.as_json() for c in gamma_claims],
         "log": notes,
     }
     report = report_json(claims, meta, budget_rows, [str(p.relative_to(out)) for p in figures])
