@@ -5,6 +5,7 @@ verdicts without training."""
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -273,3 +274,42 @@ def test_the_part_key_follows_what_decides_the_episodes(tmp_path):
     assert key != part_key("fig5-seed1", {"leaders_coa": run}, tiny, 5)
     (run / "final" / "leader.pt").write_bytes(b"other weights")
     assert key != part_key("fig5-seed0", {"leaders_coa": run}, tiny, 5)
+
+
+def test_the_code_digest_leaves_out_what_only_presents_the_episodes(tmp_path):
+    import shutil
+
+    import crestrl
+    from crestrl.reproduce.run import _code_digest as cached
+
+    _code_digest = cached.__wrapped__  # of the files as they are now, not as first read
+    root = tmp_path / "crestrl"
+    shutil.copytree(Path(crestrl.__file__).parent, root, ignore=shutil.ignore_patterns("*.pyc"))
+    key = _code_digest(root)
+    page = root / "reproduce" / "report_page.py"
+    page.write_text(page.read_text() + "\n# a new caption\n")
+    assert _code_digest(root) == key
+    cases = root / "reproduce" / "cases.py"
+    cases.write_text(cases.read_text() + "\n# another episode\n")
+    assert _code_digest(root) != key
+    config = root / "configs" / "leaders_coa.toml"
+    before = _code_digest(root)
+    config.write_text(config.read_text() + "\n")
+    assert _code_digest(root) != before
+
+
+def test_what_runs_the_episodes_imports_nothing_that_only_presents_them():
+    """The digest may leave the presentation out only while the episodes cannot depend on it."""
+    from crestrl.reproduce.run import PRESENTATION
+
+    code = (
+        "import sys, crestrl.reproduce.cases, crestrl.reproduce.planning, "
+        "crestrl.training.actors, crestrl.experiments.simulate\n"
+        "print('\\n'.join(m for m in sys.modules if m.startswith('crestrl')))"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    loaded = {m.removeprefix("crestrl.").replace(".", "/") for m in proc.stdout.split()}
+    assert "reproduce/cases" in loaded and "world/world" in loaded
+    found = [m for m in loaded for p in PRESENTATION if (m + ".py").startswith(p) or m + "/" == p]
+    assert found == []

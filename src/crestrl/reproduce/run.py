@@ -360,16 +360,39 @@ def fig6(
 PARTS = "parts"
 
 
+#: What only presents episodes already run (claims, reports, pages, figures, videos) or
+#: fronts them (commands, benchmarks, integrations): a part's rows do not depend on it, so a
+#: change there reuses the parts (what runs the episodes imports none of it; tested).
+PRESENTATION = (
+    "reproduce/claims.py",
+    "reproduce/claims_page.py",
+    "reproduce/figures.py",
+    "reproduce/mapping.py",
+    "reproduce/report.py",
+    "reproduce/report_page.py",
+    "reproduce/stats.py",
+    "reproduce/videos.py",
+    "bench/",
+    "commands/",
+    "drawing/",
+    "integrations/",
+    "cli.py",
+    "__main__.py",
+    "pretrained/",
+)
+
+
 @functools.cache
-def _code_digest() -> str:
-    """sha256 of crestrl's Python sources and bundled configs: a part evaluated by other code
-    is evaluated again."""
-    root = Path(__file__).resolve().parents[1]
+def _code_digest(root: Path | None = None) -> str:
+    """sha256 of crestrl's Python sources and bundled configs but :data:`PRESENTATION`: a part
+    evaluated by other code is evaluated again."""
+    root = Path(__file__).resolve().parents[1] if root is None else root
     h = hashlib.sha256()
     for p in sorted([*root.rglob("*.py"), *root.rglob("*.toml")]):
-        if "pretrained" in p.relative_to(root).parts:
+        rel = p.relative_to(root).as_posix()
+        if rel.startswith(PRESENTATION):
             continue
-        h.update(str(p.relative_to(root)).encode() + b"\0" + p.read_bytes() + b"\0")
+        h.update(rel.encode() + b"\0" + p.read_bytes() + b"\0")
     return h.hexdigest()
 
 
