@@ -41,7 +41,9 @@ def add_parser(sub: Any) -> None:
         "numbers, the test and whether it holds), each figure as PNG with its numbers as "
         "CSV/JSON beside it, and the videos. Each learned stage is trained from --train-seeds "
         "seeds (runs in DIR/runs/seed{i}/); target budget trains the collective stages again at "
-        "2x, 4x, 8x and 16x (DIR/runs/budget{m}x/). --budget quick or tiny uses small budgets "
+        "2x, 4x, 8x and 16x (DIR/runs/budget{m}x/), the C3a stages at 1x on the paper's fields "
+        "(DIR/runs/paperfields/) and each seed's 3.2 stages at the paper's gamma = 1 "
+        "(DIR/runs/gamma1-seed{i}/). --budget quick or tiny uses small budgets "
         "(minutes); --pretrained evaluates shipped agents without training.",
     )
     rep.add_argument(
