@@ -10,6 +10,7 @@ from crestrl.reproduce import planning
 from crestrl.reproduce.claims import Verdict
 from crestrl.reproduce.report import (
     across,
+    attribute,
     budget_study,
     claim,
     gamma_study,
@@ -256,7 +257,7 @@ def test_report_shows_per_seed_rows_the_budget_table_and_the_paper_budget(tmp_pa
     assert f"| | seed0 at 4x budget | budget4x: False | {NO} |" in md
     assert f"| 3.2-cluster | learned | {YES} | {YES} | {NO} | yes -> yes -> no |" in md
     assert "| leaders_coa | 360,000 | 812 | 100,000 episodes |" in md
-    assert "paper's fields" not in md  # no control: no column
+    assert "1x on the paper's fields |" not in md  # no control: no column
 
 
 def test_the_fields_control_is_a_column_beside_the_budgets():
@@ -452,3 +453,64 @@ def test_the_budget_figure_follows_each_measure_over_budgets_and_seeds(tmp_path)
     path = tmp_path / "budget.png"
     budget_figure(claims, (1, 2, 4, 8), path, ("paperfields",))
     assert path.stat().st_size > 1000
+
+
+def _report(learned_by_seed, rule=True, study=None, gamma=None, cid="3.3-lead"):
+    """A report.json of one learned claim (per seed) beside the agent-based model's."""
+    policy = "learned, paper's follower rule"
+    by_seed = [
+        {"train": f"seed{i}", "id": cid, "policy": policy, "holds": h}
+        for i, h in enumerate(learned_by_seed)
+    ]
+    holds = all(learned_by_seed) if None not in learned_by_seed else None
+    claims = [
+        {"train": "", "id": cid, "policy": policy, "holds": holds},
+        {"train": "", "id": cid, "policy": "rule, paper's follower rule", "holds": rule},
+    ]
+    rows = [] if study is None else [{"claim": cid, "policy": policy, **study}]
+    return {
+        "claims": claims,
+        "claims_by_seed": by_seed,
+        "budget_study": rows,
+        "gamma_study": None
+        if gamma is None
+        else {"claims": [{"claim": cid, "policy": policy, **gamma}]},
+    }
+
+
+def test_a_failing_learned_claim_is_attributed_to_what_the_numbers_show():
+    fails = [False] * 5
+    at = {"holds_1x": False, "holds_2x": False, "holds_16x": False}
+    # the agent-based model fails it too
+    (a,) = attribute(_report(fails, rule=False, study=at))
+    assert a["causes"] == ["model"] and (a["seeds_holding"], a["seeds"]) == (0, 5)
+    # the largest budget holds it; the fields control holds it; gamma 1 holds it for more seeds
+    assert attribute(_report(fails, study={**at, "holds_16x": True}))[0]["causes"] == ["budget"]
+    both = {**at, "holds_16x": True, "control_paperfields": True}
+    assert attribute(_report(fails, study=both))[0]["causes"] == ["budget", "fields"]
+    gamma = {"holds_default": 0, "holds_gamma1": 2}
+    assert attribute(_report(fails, study=at, gamma=gamma))[0]["causes"] == ["gamma"]
+    # none of them: the seeds' spread when some hold, else what the agents learn
+    some = [True, True, False, True, True]
+    assert attribute(_report(some, study=at))[0]["causes"] == ["seeds"]
+    worse = {"holds_default": 2, "holds_gamma1": 0}
+    (a,) = attribute(_report(fails, study={**at, "control_paperfields": False}, gamma=worse))
+    assert a["causes"] == ["learning"]
+    assert a["tried"] == ["16x the training budget", "training on the paper's fields", "gamma = 1"]
+    from crestrl.reproduce.report_page import _attribution
+
+    md = "\n".join(_attribution(_report(fails, study=at)))
+    assert "what the agents learn: it fails with 16x the training budget too |" in md
+    # a claim that holds, or is not decided, is not attributed
+    assert attribute(_report([True] * 5, study=at)) == []
+    assert attribute(_report([None] * 5, study=at)) == []
+
+
+def test_too_little_to_attribute_is_said_so():
+    (a,) = attribute(_report([False], study=None))
+    assert a["causes"] == ["unmeasured"]
+    from crestrl.reproduce.report_page import _attribution
+
+    md = "\n".join(_attribution(_report([False])))
+    assert "## What the failing learned claims come down to" in md
+    assert "| 3.3-lead | learned, paper's follower rule | 0 of 1 | not measured" in md

@@ -410,6 +410,34 @@ def _gamma(study: Mapping[str, Any]) -> list[str]:
     return lines
 
 
+def _attribution(report: Mapping[str, Any]) -> list[str]:
+    from crestrl.reproduce.report import CAUSES, attribute
+
+    rows = attribute(report)
+    if not rows:
+        return []
+    lines = [
+        "",
+        "## What the failing learned claims come down to",
+        "",
+        "Read off the numbers above for each learned claim that fails: the agent-based model "
+        "on the same starts and, where this report has them, the budget study at its largest "
+        "multiple, the control on the paper's fields and the gamma comparison; where none of "
+        f"them makes it hold, the seeds' spread or what the agents learn ({_model('2.14')} "
+        "discusses each).",
+        "",
+        "| claim | policy | seeds holding | comes down to |",
+        "|---|---|---|---|",
+    ]
+    for r in rows:
+        tried = " and ".join(r.get("tried", [])) or "what was studied"
+        causes = "; ".join(CAUSES[c].format(tried=tried) for c in r["causes"])
+        lines.append(
+            f"| {r['claim']} | {r['policy']} | {r['seeds_holding']} of {r['seeds']} | {causes} |"
+        )
+    return lines
+
+
 def _training(training: Sequence[Mapping[str, Any]], pretrained: bool) -> list[str]:
     stages: dict[str, dict[str, Mapping[str, Any]]] = {}
     prefixes: list[str] = []
@@ -575,6 +603,7 @@ def report_md(report: Mapping[str, Any]) -> str:
         lines += [line for f in figures if f == BUDGET_FIGURE for line in _figure(f)]
     if report.get("gamma_study"):
         lines += _gamma(report["gamma_study"])
+    lines += _attribution(report)
     if report.get("training"):
         lines += _training(report["training"], bool(report.get("pretrained")))
     videos = [f for f in figures if not f.endswith(".png")]
