@@ -9,8 +9,9 @@ from crestrl.config import load_config
 from crestrl.kinds import LEADER
 from crestrl.reproduce.cases import arrival_heights, remove_leaders, rule_factory, run_episodes
 from crestrl.reproduce.mapping import MEASURES
+from crestrl.reproduce.parts import rows_33
 from crestrl.reproduce.planning import BUDGETS, START_KINDS
-from crestrl.reproduce.run import claims_33, fig6, rows_33
+from crestrl.reproduce.run import claims_33, fig6
 
 
 def test_the_same_start_without_leaders_keeps_every_follower_where_it_was():

@@ -259,8 +259,8 @@ def test_an_evaluated_part_is_kept_and_gives_the_same_report_again(tmp_path):
 
 
 def test_the_part_key_follows_what_decides_the_episodes(tmp_path):
+    from crestrl.reproduce.parts import part_key
     from crestrl.reproduce.planning import BUDGETS, scaled
-    from crestrl.reproduce.run import part_key
 
     run = tmp_path / "run"
     (run / "final").mkdir(parents=True)
@@ -280,7 +280,7 @@ def test_the_code_digest_leaves_out_what_only_presents_the_episodes(tmp_path):
     import shutil
 
     import crestrl
-    from crestrl.reproduce.run import _code_digest as cached
+    from crestrl.reproduce.parts import _code_digest as cached
 
     _code_digest = cached.__wrapped__  # of the files as they are now, not as first read
     root = tmp_path / "crestrl"
@@ -300,16 +300,16 @@ def test_the_code_digest_leaves_out_what_only_presents_the_episodes(tmp_path):
 
 def test_what_runs_the_episodes_imports_nothing_that_only_presents_them():
     """The digest may leave the presentation out only while the episodes cannot depend on it."""
-    from crestrl.reproduce.run import PRESENTATION
+    from crestrl.reproduce.parts import PRESENTATION
 
     code = (
-        "import sys, crestrl.reproduce.cases, crestrl.reproduce.planning, "
+        "import sys, crestrl.reproduce.parts, crestrl.reproduce.cases, crestrl.reproduce.planning, "
         "crestrl.training.actors, crestrl.experiments.simulate\n"
         "print('\\n'.join(m for m in sys.modules if m.startswith('crestrl')))"
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr[-2000:]
     loaded = {m.removeprefix("crestrl.").replace(".", "/") for m in proc.stdout.split()}
-    assert "reproduce/cases" in loaded and "world/world" in loaded
+    assert {"reproduce/parts", "reproduce/cases", "world/world"} <= loaded
     found = [m for m in loaded for p in PRESENTATION if (m + ".py").startswith(p) or m + "/" == p]
     assert found == []

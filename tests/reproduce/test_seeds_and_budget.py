@@ -7,10 +7,10 @@ import pytest
 
 from crestrl.config import load_config
 from crestrl.reproduce import planning
+from crestrl.reproduce.attribution import attribute
 from crestrl.reproduce.claims import Verdict
 from crestrl.reproduce.report import (
     across,
-    attribute,
     budget_study,
     claim,
     gamma_study,

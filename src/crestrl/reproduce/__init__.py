@@ -2,9 +2,11 @@
 
 The rooms: :mod:`~crestrl.reproduce.planning` (targets, training stages, budgets),
 :mod:`~crestrl.reproduce.cases` (simulate and return per-episode rows),
+:mod:`~crestrl.reproduce.parts` (the rows of each part, kept in ``DIR/parts``),
 :mod:`~crestrl.reproduce.stats` (the tests, from SciPy), :mod:`~crestrl.reproduce.claims` (each
 claim a pure function of rows), :mod:`~crestrl.reproduce.figures`,
-:mod:`~crestrl.reproduce.videos`, :mod:`~crestrl.reproduce.report`, and
+:mod:`~crestrl.reproduce.videos`, :mod:`~crestrl.reproduce.report` (with
+:mod:`~crestrl.reproduce.attribution`), and
 :mod:`~crestrl.reproduce.run`, which ties them together. It sits where ``experiments`` sits,
 above training, policies and envs, and imports nothing from ``commands`` or ``cli``.
 Importing this package loads the planning only (the CLI builds its choices from it); the rest,

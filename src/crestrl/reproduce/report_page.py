@@ -15,6 +15,7 @@ import re
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from crestrl.reproduce.attribution import CAUSES, attribute
 from crestrl.reproduce.planning import GAMMA_CONTROL, GAMMA_STAGES
 
 __all__ = ["CAPTIONS", "CLAIMS_PAGE", "WHY", "report_md", "slug"]
@@ -411,8 +412,6 @@ def _gamma(study: Mapping[str, Any]) -> list[str]:
 
 
 def _attribution(report: Mapping[str, Any]) -> list[str]:
-    from crestrl.reproduce.report import CAUSES, attribute
-
     rows = attribute(report)
     if not rows:
         return []
