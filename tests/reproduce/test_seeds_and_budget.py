@@ -187,6 +187,18 @@ def test_the_report_gives_training_and_evaluation_time_apart():
         "1.0 min on the machine that ran it (training 2.0, evaluation 3.2; the 1 evaluated " in md
     )
     assert "took 1.5 min in all" in md
+    # every stage counted once, a run reused under several keys too
+    where = {
+        "seed0/leaders_coa": ("runs/seed0/leaders_coa", 120.0),
+        "seed0/single_leader": ("runs/seed0/single_leader", 60),
+        "budget2x/single_leader": ("runs/seed0/single_leader", 60),
+    }
+    training = [
+        {"run": k, "path": p, "wall_seconds": w, "world_steps": 1, "episodes": 1, "paper": ""}
+        for k, (p, w) in where.items()
+    ]
+    md = report_md(report_json([], {**meta, "training": training}))
+    assert "the 2 training stages took 3.0 min in all, each on one core" in md
 
 
 def test_scaled_multiplies_only_the_named_stages():

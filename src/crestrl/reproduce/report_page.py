@@ -532,6 +532,14 @@ def _times(report: Mapping[str, Any]) -> str:
         f" (training {report['training_minutes']:.1f}, evaluation "
         f"{report['evaluation_minutes']:.1f}"
     )
+    # every stage once (a run reused by several keys is counted once), whenever it trained
+    runs = {t["path"]: t.get("wall_seconds") for t in report.get("training", [])}
+    stages = [v for v in runs.values() if v is not None]
+    if stages and not report.get("pretrained"):
+        text += (
+            f"; the {len(stages)} training stages took {sum(stages) / 60:.1f} min in all, each "
+            "on one core, whenever it trained"
+        )
     parts = [v for v in (report.get("parts_minutes") or {}).values() if v is not None]
     if parts:
         text += (

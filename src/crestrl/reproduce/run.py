@@ -349,6 +349,7 @@ def _training_table(runs: dict[str, Path], out: Path, pretrained: PretrainedSet 
                 "path": pretrained.name_of(run) if pretrained else relative(run, out),
                 "world_steps": info.get("env_steps"),
                 "episodes": info.get("episodes"),
+                "wall_seconds": info.get("wall_seconds"),
                 "paper_episodes": PAPER_EPISODES[stage][0],
                 "paper": PAPER_EPISODES[stage][1],
             }
