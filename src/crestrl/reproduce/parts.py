@@ -87,6 +87,8 @@ def rows_32(
     return rows, results, configs
 
 
+#: The follower rules of 3.3 and the scenario of each: the paper's, and followers that sense
+#: only leader-made C3a (an option, docs/model/collective.md 2.10).
 RULES = {"paper": "leaders_followers", "leader_c3a": "leaders_followers_leader_c3a"}
 
 
