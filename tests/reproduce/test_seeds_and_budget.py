@@ -526,3 +526,29 @@ def test_too_little_to_attribute_is_said_so():
     md = "\n".join(_attribution(_report([False])))
     assert "## What the failing learned claims come down to" in md
     assert "| 3.3-lead | learned, paper's follower rule | 0 of 1 | not measured" in md
+
+
+def test_a_pretrained_set_gives_the_gamma_runs_it_holds(tmp_path, fake_training):
+    from crestrl.reproduce.pretrained import PretrainedSet
+
+    names = [*planning.STAGES]
+    runs = {f"seed{i}/{n}": tmp_path / f"seed{i}" / n for i in (0, 1) for n in names}
+    for m in planning.BUDGET_SCALES[1:]:
+        runs |= {f"budget{m}x/{n}": tmp_path / f"budget{m}x" / n for n in names}
+    gamma = {
+        f"gamma1-seed0/{n}": tmp_path / "g0" / n for n in ("single_leader", *planning.GAMMA_STAGES)
+    }
+    budget = planning.BUDGETS["tiny"]
+
+    def learned(held):
+        pset = PretrainedSet(tmp_path, "set", "tiny", 1, (11, 12), held)
+        return _learned_runs(["budget"], tmp_path / "out", budget, [11, 12], {}, pset, print)
+
+    # a set exported before the gamma comparison: none, and no control either
+    _, _, controls, gammas = learned(runs)
+    assert gammas == {} and controls == {}
+    # the first seed's gamma runs only: that seed is compared, from the set's directories
+    *_, gammas = learned(runs | gamma)
+    assert list(gammas) == ["gamma1-seed0"]
+    assert gammas["gamma1-seed0"]["leaders_coa"] == tmp_path / "g0" / "leaders_coa"
+    assert fake_training == {}  # nothing trained
