@@ -278,14 +278,7 @@ def test_the_fields_control_is_a_column_beside_the_budgets():
     (r,) = rows
     assert r["moves"] == "yes -> yes -> no"  # the trend is over the budgets only
     assert r["control_paperfields"] is False and r["control_summary_paperfields"]
-    meta = {
-        "budget": "tiny",
-        "seed": 3,
-        "train_seeds": [11],
-        "targets": ["fig5", "budget"],
-        "pretrained": None,
-        "wall_minutes": 1.0,
-    }
+    meta = _META
     shown = [c for c in claims if c.train in ("seed0", "")]
     md = report_md(report_json(shown, meta, rows))
     header = "| claim | policy | 1x | 2x | 4x | training more | 1x on the paper's fields |"
