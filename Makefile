@@ -84,13 +84,13 @@ test-marl: $(MARL_VENV)/.installed-marl
 # a docstring); -n: every reference into crestrl is checked; -E: every page is read again, so
 # no warning hides in a saved environment. Needs nothing but PyPI.
 docs: $(VENV)/.installed-docs
-	$(BIN)/sphinx-build -E -W --keep-going -n -q -b html docs docs/_build/html
+	$(BIN)/sphinx-build -E -W --keep-going -n -q -b html -d build/doctrees docs docs/_build/html
 	@echo "docs: docs/_build/html/index.html"
 
 # The same build without running the tutorials (their pages show the code, no outputs): for
 # iterating on the other pages. `make docs` is the build that counts.
 docs-fast: $(VENV)/.installed-docs
-	CRESTRL_DOCS_TUTORIALS=0 $(BIN)/sphinx-build -E -W --keep-going -n -q -b html docs docs/_build/html
+	CRESTRL_DOCS_TUTORIALS=0 $(BIN)/sphinx-build -E -W --keep-going -n -q -b html -d build/doctrees docs docs/_build/html
 	@echo "docs (tutorials not run): docs/_build/html/index.html"
 
 # The browser checks (tests marked 'browser' and tests/docs/test_built_html.py): `crestrl view`

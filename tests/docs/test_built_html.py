@@ -113,3 +113,14 @@ def test_no_prose_shown_as_a_type():
             if not _TYPE.match(text.replace(" | ", "|").replace(", ", ",")):
                 found.append(f"{page.relative_to(SITE)}: Type: {text}")
     assert not found, "\n".join(found[:30])
+
+
+def test_the_built_site_names_no_path_of_this_machine():
+    """Every file of the site, hidden ones and Sphinx's caches included, is free of the
+    checkout's absolute path: the site can be published as it is (the doctrees, which hold
+    source paths, are built outside it, into build/doctrees)."""
+    here = str(ROOT.resolve()).encode()
+    found = [
+        str(p.relative_to(SITE)) for p in SITE.rglob("*") if p.is_file() and here in p.read_bytes()
+    ]
+    assert not (SITE / ".doctrees").exists() and not found, found[:20]
