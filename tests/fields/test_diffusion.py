@@ -273,7 +273,7 @@ def test_kernel_ignores_what_the_scratch_held_before(dtype: type[np.floating]) -
             ref = diffuse_reference(C, held, 1.0, 0.2, 0.0, boundary, substeps)
             scratch = np.full(need, np.nan, dtype=dtype)
             values = np.ones(count, dtype=dtype)
-            kernels._run(C, nodes, values, count, 0.2, 0.0, absorbing, substeps, scratch)
+            kernels._run(C, nodes, values, count, 0.2, 0.0, absorbing, substeps, scratch, True)
             assert np.isfinite(C).all()
             assert np.abs(C.astype(np.float64) - ref).max() <= (
                 1e-12 if dtype == np.float64 else 1e-5
@@ -390,3 +390,55 @@ def test_diffuse_sources_with_per_source_values_equals_the_reference() -> None:
     plain = np.zeros((1, N, N))
     fk.diffuse_sources(plain, own[:0, 0], own[:0], empty[None], jobs0, values, R, 0.0, False, 9)
     np.testing.assert_array_equal(again, plain)
+
+
+def test_settled_asks_for_the_same_bits_at_every_node() -> None:
+    from crestrl.fields.ftcs import layout, settled
+
+    ny, nx = 4, 5
+    p, lo, _, need = layout(ny, nx, 8)
+    a = np.zeros(need)
+    rng = np.random.default_rng(9)
+    for iy in range(ny):
+        a[lo + iy * p : lo + iy * p + nx] = rng.random(nx)
+    b = a.copy()
+    b[lo - 1] = 7.0  # a ghost column: not a node
+    b[lo + nx] = 7.0  # the padding after row 0: not a node
+    assert settled(a, b, ny, nx, p, lo)
+    node = lo + 2 * p + 3
+    for value in (np.nextafter(a[node], 1.0), np.nan):
+        c = b.copy()
+        c[node] = value
+        assert not settled(a, c, ny, nx, p, lo)
+    a[node] = b[node] = 0.0
+    assert settled(a, b, ny, nx, p, lo)
+    b[node] = -0.0  # equal, but another bit pattern
+    assert not settled(a, b, ny, nx, p, lo)
+    a[node] = b[node] = np.nan  # NaN equals nothing, itself included
+    assert not settled(a, b, ny, nx, p, lo)
+
+
+@pytest.mark.parametrize(("boundary", "decay_dt"), [("zero_flux", 0.0), ("absorbing", 0.002)])
+def test_diffuse_sources_settles_a_field_only_where_that_changes_no_bit(
+    boundary: str, decay_dt: float
+) -> None:
+    # A small field held at fixed sources reaches the point where one substep leaves it
+    # unchanged; from there on the job is settled, with every substep run or not.
+    from crestrl.fields import kernels as fk
+
+    grid = Grid(1.4, 0.1)
+    rng = np.random.default_rng(10)
+    table = grid.source_table(np.array([[0.4, 0.5], [1.0, 0.9]]), RADIUS)[None]
+    jobs = np.array([(fk.SHARED, 0, 0, 0, -1, 2), (fk.SHARED, 1, 0, 0, 0, 2)], dtype=np.int64)
+    on = rng.random((2, *grid.shape))
+    off = on.copy()
+    args = (np.ones(2), 0.2, decay_dt, boundary == "absorbing", 25)
+    settled = []
+    for _ in range(600):
+        settled.append(fk.diffuse_sources(on, on[:0], on[:0, None], table, jobs, *args))
+        skipped = fk.diffuse_sources(off, off[:0], off[:0, None], table, jobs, *args, settle=False)
+        assert skipped == 0
+        np.testing.assert_array_equal(on, off)
+    assert settled[0] == 0 and settled[-1] == 2
+    first = settled.index(2)
+    assert all(s == 2 for s in settled[first:])

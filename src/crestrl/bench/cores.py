@@ -1,5 +1,6 @@
 """The ``cores`` part of the ``collective`` section: training on one against two simulator
-threads, and 3.3 evaluation one episode at a time against batched."""
+threads, 3.3 evaluation one episode at a time against batched, and 3.3 episodes to the cap with
+settled C3a fields skipped against every substep run."""
 
 from __future__ import annotations
 
@@ -10,10 +11,12 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from crestrl.bench import timing
 from crestrl.bench.settings import BenchSettings, Progress
 
-__all__ = ["CORES_SETTINGS", "SUMMARY_KEYS", "run"]
+__all__ = ["CORES_SETTINGS", "SETTLE_SETTINGS", "SUMMARY_KEYS", "run"]
 
 #: Per level: (timing rounds, trainer steps per training sample, 3.3 episodes per case of the
 #: evaluation rows, their max_steps). Rows of the collective measurements: one against two
@@ -22,6 +25,14 @@ CORES_SETTINGS: dict[str, tuple[int, int, int, int]] = {
     "full": (5, 12, 4, 150),
     "quick": (3, 6, 2, 100),
     "smoke": (1, 1, 1, 3),
+}
+#: Per level: (timing rounds, episodes per case, max_steps) of the settled-fields rows: 3.3
+#: episodes under the paper's follower rule run to the cap, where the followers never arrive
+#: and their C3a fields settle after some 3,500 steps.
+SETTLE_SETTINGS: dict[str, tuple[int, int, int]] = {
+    "full": (2, 2, 6000),
+    "quick": (1, 1, 6000),
+    "smoke": (1, 1, 3),
 }
 CORES_SCENARIOS = ("leaders_coa", "leaders_followers")
 # Small replay warm-ups, so that a sample times world steps and learner updates together.
@@ -40,6 +51,7 @@ SUMMARY_KEYS = (
     "collective_threads_speedup",
     "collective_threads_cpu_cost",
     "evaluation_batched_speedup",
+    "evaluation_settled_speedup",
 )
 
 
@@ -184,9 +196,84 @@ def evaluation(s: BenchSettings, progress: Progress) -> dict[str, Any]:
     }
 
 
+def _settle_runner(settle: bool, episodes: int, max_steps: int) -> Callable[[], Any]:
+    """``run()``: (seconds, settled fraction of the C3a jobs, episodes) of the agent-based
+    model on ``leaders_followers``, ``episodes`` starts with and ``episodes`` without their
+    leaders as worlds of one batched world, settled fields skipped or not
+    (``World.settle_c3a``)."""
+    from crestrl.config import load_config
+    from crestrl.experiments.simulate import Case, simulate_cases
+    from crestrl.reproduce.cases import remove_leaders, rule_factory
+
+    cfg = load_config("leaders_followers", [f"episode.max_steps={max_steps}"])
+
+    def run() -> tuple[float, float, Any]:
+        worlds = []
+
+        def factory(world: Any) -> Any:
+            world.settle_c3a = settle
+            worlds.append(world)
+            return rule_factory(world)
+
+        cases = [
+            Case(factory, episodes, 0, batch=episodes, edit_start=edit, save_trajectories=episodes)
+            for edit in (None, remove_leaders)
+        ]
+        t0 = time.perf_counter()
+        res = simulate_cases(cfg, cases)
+        wall = time.perf_counter() - t0
+        world = worlds[0]
+        return wall, world.c3a_jobs_settled / max(1, world.c3a_jobs), res
+
+    return run
+
+
+def settling(s: BenchSettings, progress: Progress) -> dict[str, Any]:
+    """3.3 episodes to the cap with settled C3a fields skipped against every substep run, in
+    alternation; the episodes of both are checked to be the same, bit for bit."""
+    rounds, episodes, max_steps = SETTLE_SETTINGS[s.level]
+    runs = {b: _settle_runner(b, episodes, max_steps) for b in (False, True)}
+    wall: dict[bool, list[float]] = {False: [], True: []}
+    frac: list[float] = []
+    for k in range(rounds):
+        got = {}
+        for b in (False, True):
+            progress(
+                f"collective: 3.3 to the cap, settled fields {'skipped' if b else 'run'} {k + 1}"
+            )
+            w, f, got[b] = runs[b]()
+            wall[b].append(w)
+            if b:
+                frac.append(f)
+        for full, settled in zip(got[False], got[True], strict=True):
+            for x, y in zip(full.episodes, settled.episodes, strict=True):
+                same = x.arrival_steps == y.arrival_steps and x.steps == y.steps
+                assert x.trajectory is not None and y.trajectory is not None
+                if not (same and np.array_equal(x.trajectory.positions, y.trajectory.positions)):
+                    raise RuntimeError("bench: skipping settled C3a fields changed an episode")
+    what = (
+        f"3.3 to the cap (leaders_followers, rule, {episodes} starts with and without leaders, "
+        f"max_steps {max_steps}, batched; {statistics.median(frac):.0%} of the C3a jobs settled)"
+    )
+    rows = [
+        timing.row(f"{what}, {'settled fields skipped' if b else 'every substep'}", "s", wall[b])
+        for b in (False, True)
+    ]
+    ratio = timing.ratio(
+        "3.3 to the cap: every substep / settled fields skipped (seconds; the same episodes)",
+        wall[False],
+        wall[True],
+    )
+    return {
+        "rows": rows,
+        "ratios": [ratio],
+        "summary": {"evaluation_settled_speedup": ratio["median"]},
+    }
+
+
 def run(s: BenchSettings, progress: Progress) -> dict[str, Any]:
-    """Both cores: ``threads`` and ``evaluation`` of this module."""
-    parts = [threads(s, progress), evaluation(s, progress)]
+    """Both cores: ``threads``, ``evaluation`` and ``settling`` of this module."""
+    parts = [threads(s, progress), evaluation(s, progress), settling(s, progress)]
     summary: dict[str, Any] = {}
     for part in parts:
         summary.update(part["summary"])

@@ -31,6 +31,7 @@ __all__ = [
     "hold",
     "layout",
     "load",
+    "settled",
     "stencil",
     "store",
 ]
@@ -193,6 +194,29 @@ def load(C: Array, A: Array, B: Array, p: int, lo: int, zero: Any) -> None:
             dst[ix] = row[ix]
         for ix in range(nx, p - 1):
             dst[ix] = zero
+
+
+@njit(cache=True)
+def settled(before: Array, after: Array, ny: int, nx: int, p: int, lo: int) -> bool:
+    """Whether buffers ``before`` and ``after`` hold the same bits at every node.
+
+    Then a substep (with the same held nodes) maps the field to itself, and so does every
+    further one: the rest of a call's substeps would store these very bits. Equal values of
+    another sign of zero count as different, and NaN is never equal, so the answer is exact.
+    """
+    a_all = before[lo:]
+    b_all = after[lo:]
+    for iy in range(ny):
+        a = a_all[iy * p : iy * p + nx]
+        b = b_all[iy * p : iy * p + nx]
+        for ix in range(nx):
+            x = a[ix]
+            y = b[ix]
+            if x != y:
+                return False
+            if x == 0 and math.copysign(1.0, x) != math.copysign(1.0, y):
+                return False
+    return True
 
 
 @njit(cache=True, inline="always")

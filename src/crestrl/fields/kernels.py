@@ -31,6 +31,13 @@ stores and loads of the loop apart modulo 4 KiB, which otherwise stalls loads on
 dependencies. Indices inside loops are a loop variable plus a small constant (views, unsigned
 held indices), so numba emits no negative-index wraparound code there.
 
+Settled fields: a field whose held nodes stay where they are converges, and after a few
+thousand particle steps one substep leaves it bit for bit as it was (the 3.3 followers under the
+paper's rule jitter in clusters that hold the same nodes). Every kernel here then skips the rest
+of that field's substeps, which would store the same bits; the check costs one comparison pass
+after the first substep. :func:`diffuse_sources` can run them all instead (``settle``; the
+world's ``settle_c3a``), to show that the fields are the same and to time the difference.
+
 The building blocks (layout, ghosts, stencil, holds) live in :mod:`crestrl.fields.ftcs`.
 
 The kernels trust their arguments (no shape checks beyond what is needed for memory safety);
@@ -58,6 +65,7 @@ from crestrl.fields.ftcs import (
     hold,
     layout,
     load,
+    settled,
     stencil,
     store,
 )
@@ -114,12 +122,15 @@ def _run(
     absorbing: bool,
     substeps: int,
     scratch: Array,
-) -> None:
+    settle: bool,
+) -> bool:
     """``substeps`` substeps on ``C`` through the padded scratch (see the module docstring).
 
     ``nodes[:count]`` are held nodes as scratch indices (from :func:`held_nodes`), held at
     ``values[:count]`` (``C``'s dtype); ``scratch`` is a 1-D array of ``C``'s dtype with at
-    least ``layout(...)[3]`` entries.
+    least ``layout(...)[3]`` entries. With ``settle``, a field that the first substep leaves
+    bit for bit as it was is settled: the other substeps are skipped, as they would store
+    the same bits (:func:`crestrl.fields.ftcs.settled`). Returns whether it was.
     """
     ny, nx = C.shape
     # Scalars in the field's dtype: a float64 r would silently promote float32 arithmetic.
@@ -141,6 +152,9 @@ def _run(
             if absorbing:
                 absorb(B, ny, nx, p, lo, zero)
             hold(B, nodes, values, count)
+            if it == 0 and settle and substeps > 1 and settled(A, B, ny, nx, p, lo):
+                store(C, B, p, lo)
+                return True
         else:
             fill_ghosts(B, ny, nx, p, lo)
             stencil(B, A, ny, p, lo, rr, aa)
@@ -148,6 +162,7 @@ def _run(
                 absorb(A, ny, nx, p, lo, zero)
             hold(A, nodes, values, count)
     store(C, B if substeps % 2 == 1 else A, p, lo)
+    return False
 
 
 @njit(cache=True)
@@ -197,7 +212,7 @@ def diffuse(
     nodes = np.empty(held.shape[0], dtype=np.uint64)
     count = held_nodes(held, ny, nx, p, lo, nodes)
     values = np.full(count, value, dtype=C.dtype)
-    _run(C, nodes, values, count, r, decay_dt, absorbing, substeps, np.empty(need, C.dtype))
+    _run(C, nodes, values, count, r, decay_dt, absorbing, substeps, np.empty(need, C.dtype), True)
 
 
 @njit(cache=True, parallel=True)
@@ -235,7 +250,18 @@ def _diffuse_others_nb(
                         held[c, m] = table[s, j]
                         m += 1
             count = held_nodes(held[c, :m], ny, nx, p, lo, nodes[c])
-            _run(fields[f], nodes[c], values, count, r, decay_dt, absorbing, substeps, scratch[c])
+            _run(
+                fields[f],
+                nodes[c],
+                values,
+                count,
+                r,
+                decay_dt,
+                absorbing,
+                substeps,
+                scratch[c],
+                True,
+            )
 
 
 def diffuse_others(
@@ -300,7 +326,18 @@ def _diffuse_batch_nb(
     for c in prange(chunks):
         for f in range(c, F, chunks):
             count = held_nodes(held_per_field[f], ny, nx, p, lo, nodes[c])
-            _run(fields[f], nodes[c], values, count, r, decay_dt, absorbing, substeps, scratch[c])
+            _run(
+                fields[f],
+                nodes[c],
+                values,
+                count,
+                r,
+                decay_dt,
+                absorbing,
+                substeps,
+                scratch[c],
+                True,
+            )
 
 
 def diffuse_batch(
@@ -356,7 +393,8 @@ def _diffuse_sources_nb(
     absorbing: bool,
     substeps: int,
     chunks: int,
-) -> None:
+    settle: bool,
+) -> int:
     J = jobs.shape[0]
     _, S, K = tables.shape
     if values.shape[0] != S:
@@ -388,6 +426,7 @@ def _diffuse_sources_nb(
     # Sources in increasing value (stable): a node two disks share keeps the larger value.
     order = np.argsort(values, kind="mergesort")
     size = ny * nx
+    settled_jobs = np.zeros(chunks, dtype=np.int64)
     for c in prange(chunks):
         for j in range(c, J, chunks):
             kind = jobs[j, JOB_FIELD]
@@ -411,7 +450,11 @@ def _diffuse_sources_nb(
                 field = leaders[b]
             else:
                 field = own[b, jobs[j, JOB_SLOT]]
-            _run(field, nodes[c], held[c], m, r, decay_dt, absorbing, substeps, scratch[c])
+            if _run(
+                field, nodes[c], held[c], m, r, decay_dt, absorbing, substeps, scratch[c], settle
+            ):
+                settled_jobs[c] += 1
+    return int(settled_jobs.sum())
 
 
 def diffuse_sources(
@@ -425,7 +468,9 @@ def diffuse_sources(
     decay_dt: float,
     absorbing: bool,
     substeps: int,
-) -> None:
+    *,
+    settle: bool = True,
+) -> int:
     """Every C3a field of a batch of worlds in one parallel call, each held at its sources.
 
     One job per field. Job ``j`` (a row of ``jobs``) diffuses the field named by its
@@ -449,11 +494,17 @@ def diffuse_sources(
         values: the value each source holds its nodes at, ``(S,)`` or one for all; a node
             that two sources hold keeps the larger value; a source of value 0 holds nothing.
         r, decay_dt, absorbing, substeps: as in :func:`diffuse`.
+        settle: skip the rest of a field's substeps once the first leaves it bit for bit
+            unchanged (a settled field: every further substep would too). The fields are the
+            same either way; off only to show that (tested) and to time it (``crestrl bench``).
+
+    Returns:
+        How many of the jobs were settled.
     """
     threads = numba.get_num_threads()
     chunks = 1 if threads == 1 else threads * _CHUNKS_PER_THREAD
     with numba.parallel_chunksize(1):
-        _diffuse_sources_nb(
+        return _diffuse_sources_nb(
             shared,
             leaders,
             own,
@@ -467,6 +518,7 @@ def diffuse_sources(
             absorbing,
             substeps,
             chunks,
+            settle,
         )
 
 

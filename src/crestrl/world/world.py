@@ -197,6 +197,13 @@ class World:
         # under 'others' only drawings and recorded frames read it, so a caller that needs
         # neither may set this False to skip it (world.c3a then keeps its last values).
         self.keep_shared_c3a = True
+        # Paper-scheme C3a fields that one substep leaves bit for bit unchanged skip the rest
+        # of their substeps (crestrl.fields.kernels.diffuse_sources): the same fields, less
+        # work; False runs every substep (for the test that they agree and the benchmark).
+        self.settle_c3a = True
+        #: Paper-scheme C3a jobs (one field, one particle step) run and settled so far.
+        self.c3a_jobs = 0
+        self.c3a_jobs_settled = 0
         self.c3a_others: Array | None = None
         self.c3a_leaders: Array | None = None
         # Cells that read C3a from a field of their own (made by every other cell): all of
@@ -628,17 +635,20 @@ class World:
                 own = (col + cells.start).astype(np.int64)
                 jobs.append(self._c3a_jobs(fk.OWN, idx[row], row, own, stop, slots=own))
         empty = np.zeros((0, *self.grid.shape))
-        fk.diffuse_sources(
+        all_jobs = np.concatenate(jobs)
+        self.c3a_jobs += len(all_jobs)
+        self.c3a_jobs_settled += fk.diffuse_sources(
             self.c3a,
             empty if self.c3a_leaders is None else self.c3a_leaders,
             empty[None] if self.c3a_others is None else self.c3a_others,
             tables,
-            np.concatenate(jobs),
+            all_jobs,
             self.c3a_values,
             self._c3a_r,
             cfg.decay * cfg.dt,
             cfg.boundary == "absorbing",
             self.config.c3a_substeps,
+            settle=self.settle_c3a,
         )
 
     @staticmethod
