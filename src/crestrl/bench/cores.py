@@ -131,6 +131,10 @@ def threads(s: BenchSettings, progress: Progress) -> dict[str, Any]:
     }
 
 
+def _starts(episodes: int) -> str:
+    return f"{episodes} start" if episodes == 1 else f"{episodes} starts"
+
+
 def _cores_eval_runner(
     batched: bool, episodes: int, max_steps: int
 ) -> Callable[[], tuple[float, float]]:
@@ -176,7 +180,7 @@ def evaluation(s: BenchSettings, progress: Progress) -> dict[str, Any]:
     names = {False: "one episode at a time", True: "batched (one world per episode)"}
     rows = [
         timing.row(
-            f"3.3 evaluation (leaders_followers, rule, {episodes} starts with and without "
+            f"3.3 evaluation (leaders_followers, rule, {_starts(episodes)} with and without "
             f"leaders, max_steps {max_steps}), {names[b]} (cores used "
             f"{statistics.median(used[b]):.2f})",
             "episodes/min",
@@ -252,7 +256,7 @@ def settling(s: BenchSettings, progress: Progress) -> dict[str, Any]:
                 if not (same and np.array_equal(x.trajectory.positions, y.trajectory.positions)):
                     raise RuntimeError("bench: skipping settled C3a fields changed an episode")
     what = (
-        f"3.3 to the cap (leaders_followers, rule, {episodes} starts with and without leaders, "
+        f"3.3 to the cap (leaders_followers, rule, {_starts(episodes)} with and without leaders, "
         f"max_steps {max_steps}, batched; {statistics.median(frac):.0%} of the C3a jobs settled)"
     )
     rows = [
