@@ -82,14 +82,17 @@ test-marl: $(MARL_VENV)/.installed-marl
 
 # -W: any warning fails (broken cross-references, bad docstring markup, a public name without
 # a docstring); -n: every reference into crestrl is checked; -E: every page is read again, so
-# no warning hides in a saved environment. Needs nothing but PyPI.
+# no warning hides in a saved environment. Needs nothing but PyPI. Doctrees that builds before
+# -d wrote into the site (they hold this checkout's paths) are removed first.
 docs: $(VENV)/.installed-docs
+	rm -rf docs/_build/html/.doctrees
 	$(BIN)/sphinx-build -E -W --keep-going -n -q -b html -d build/doctrees docs docs/_build/html
 	@echo "docs: docs/_build/html/index.html"
 
 # The same build without running the tutorials (their pages show the code, no outputs): for
 # iterating on the other pages. `make docs` is the build that counts.
 docs-fast: $(VENV)/.installed-docs
+	rm -rf docs/_build/html/.doctrees
 	CRESTRL_DOCS_TUTORIALS=0 $(BIN)/sphinx-build -E -W --keep-going -n -q -b html -d build/doctrees docs docs/_build/html
 	@echo "docs (tutorials not run): docs/_build/html/index.html"
 
