@@ -250,18 +250,8 @@ def _diffuse_others_nb(
                         held[c, m] = table[s, j]
                         m += 1
             count = held_nodes(held[c, :m], ny, nx, p, lo, nodes[c])
-            _run(
-                fields[f],
-                nodes[c],
-                values,
-                count,
-                r,
-                decay_dt,
-                absorbing,
-                substeps,
-                scratch[c],
-                True,
-            )
+            work = scratch[c]
+            _run(fields[f], nodes[c], values, count, r, decay_dt, absorbing, substeps, work, True)
 
 
 def diffuse_others(
@@ -326,18 +316,8 @@ def _diffuse_batch_nb(
     for c in prange(chunks):
         for f in range(c, F, chunks):
             count = held_nodes(held_per_field[f], ny, nx, p, lo, nodes[c])
-            _run(
-                fields[f],
-                nodes[c],
-                values,
-                count,
-                r,
-                decay_dt,
-                absorbing,
-                substeps,
-                scratch[c],
-                True,
-            )
+            work = scratch[c]
+            _run(fields[f], nodes[c], values, count, r, decay_dt, absorbing, substeps, work, True)
 
 
 def diffuse_batch(
