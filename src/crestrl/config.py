@@ -648,6 +648,13 @@ class TrainConfig:
     init_from: str = _f(
         "", "A previous run directory whose final networks initialise this run (paper 3.2)."
     )
+    continue_from: str = _f(
+        "",
+        "A previous run of the same learners that this run continues: each learning type "
+        "takes its whole learner from there (networks, targets, optimisers, noise, counters; "
+        "not the replay memory, refilled here), after init_from. How the budget study trains "
+        "2x from 1x, 4x from 2x and so on.",
+    )
     learn: tuple[Literal["leader", "follower"], ...] = _flist(
         (),
         "Cell types that learn (empty = every type present). The others act without noise "

@@ -98,6 +98,23 @@ def test_a_damaged_actor_is_refused_by_name_in_one_line(tmp_path, capsys):
     assert not (tmp_path / "ev").exists()
 
 
+def test_an_exported_budget_multiple_names_the_run_it_continues_by_key(tmp_path):
+    src = fake_reproduce(tmp_path / "rep", ["single_leader", "leaders_cil"], seeds=(11,))
+    run = fake_run(src / "runs" / "budget2x" / "leaders_cil", "leaders_cil", 11)
+    cfg = planning.stage_config(
+        "leaders_cil", planning.BUDGETS["tiny"], 11, None, src / "runs" / "seed0" / "leaders_cil"
+    )
+    (run / "config.toml").write_text(cfg.to_toml())
+    report = json.loads((src / "report.json").read_text())
+    report["runs"]["budget2x/leaders_cil"] = "runs/budget2x/leaders_cil"
+    (src / "report.json").write_text(json.dumps(report))
+    pretrained.export_set(src, tmp_path / "set")
+    text = (tmp_path / "set" / "budget2x" / "leaders_cil" / "config.toml").read_text()
+    assert 'continue_from = "seed0/leaders_cil"' in text and str(tmp_path) not in text
+    first = (tmp_path / "set" / "seed0" / "leaders_cil" / "config.toml").read_text()
+    assert 'continue_from = ""' in first
+
+
 def test_a_set_round_trips_and_refuses_a_changed_manifest(tmp_path):
     src = fake_reproduce(tmp_path / "rep", ["single_leader", "leaders_cil"])
     pset = pretrained.export_set(src, tmp_path / "set")

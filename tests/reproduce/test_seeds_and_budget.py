@@ -1,6 +1,7 @@
 """Training seeds, the budget study and the report's tables over them, without training:
 ``train_run`` is replaced by a stand-in that records each config and marks the run finished."""
 
+import itertools
 import json
 
 import pytest
@@ -97,13 +98,15 @@ def test_budget_study_trains_the_collective_stages_longer_from_the_first_seed(
         else:
             assert run == by_seed[0][stage]
     assert by_scale[1] == by_seed[0]
-    for m in planning.BUDGET_SCALES[1:]:
+    for before, m in itertools.pairwise(planning.BUDGET_SCALES):
         runs = by_scale[m]
         assert set(planning.COLLECTIVE) <= set(runs)
         for stage in planning.COLLECTIVE:
             cfg = fake_training[f"budget{m}x/{stage}"]
             assert cfg.seed == seeds[0]
-            assert cfg.train.total_env_steps == m * budget.train[stage]
+            # the steps from the multiple before to this one, continuing its learners
+            assert cfg.train.total_env_steps == (m - before) * budget.train[stage]
+            assert cfg.train.continue_from == str(by_scale[before][stage].resolve())
             parent = planning.STAGES[stage].init
             # parents outside the study are the first seed's runs, inside it the study's own
             where = f"budget{m}x" if parent in planning.COLLECTIVE else "seed0"
@@ -199,6 +202,39 @@ def test_the_report_gives_training_and_evaluation_time_apart():
     ]
     md = report_md(report_json([], {**meta, "training": training}))
     assert "the 2 training stages took 3.0 min in all, each on one core" in md
+
+
+def test_the_training_table_counts_a_continued_run_with_the_runs_before_it(tmp_path):
+    from crestrl.reproduce.run import _training_table
+
+    runs = {}
+    for key, steps, cont in (
+        ("seed0/leaders_coa", 360, None),
+        ("budget2x/leaders_coa", 360, "seed0/leaders_coa"),
+        ("budget4x/leaders_coa", 720, "budget2x/leaders_coa"),
+    ):
+        run = tmp_path / key
+        (run / "final").mkdir(parents=True)
+        sets = [f"train.continue_from={str(runs[cont])!r}"] if cont else []
+        (run / "config.toml").write_text(load_config("leaders_coa", sets).to_toml())
+        info = {"env_steps": steps, "episodes": 1, "wall_seconds": 1.0}
+        (run / "final" / "training.json").write_text(json.dumps(info))
+        runs[key] = run
+    table = _training_table(runs, tmp_path, None)
+    assert [(t["continues"], t["world_steps_total"]) for t in table] == [
+        (None, 360),
+        ("seed0/leaders_coa", 720),
+        ("budget2x/leaders_coa", 1440),
+    ]
+    md = report_md(report_json([], {**_META, "training": table}))
+    assert "| leaders_coa | 360 | 1 | 720 (+360) | 1,440 (+720) |" in md
+    assert "each multiple continues the one before it" in md
+    # a report of runs that continue nothing says nothing of it
+    for t in table:
+        t["continues"] = None
+    md = report_md(report_json([], {**_META, "training": table}))
+    assert "| leaders_coa | 360 | 1 | 360 | 720 |" in md
+    assert "continues" not in md
 
 
 def test_scaled_multiplies_only_the_named_stages():
@@ -327,9 +363,17 @@ def test_an_executor_gets_every_stage_after_the_one_it_starts_from(tmp_path, fak
             continue
         # the job waits for the planned stage whose run it starts from, in its own prefix or
         # (budget study, stages outside it) the first seed's
-        (wait,) = after[key]
+        wait, *goes_on = after[key]
         assert cfg.train.init_from == str((tmp_path / "runs" / wait).resolve()), key
         assert wait.endswith(f"/{parent}")
+        # and a budget multiple after the one before it, whose learners it continues
+        before = {"budget2x": "seed0", "budget4x": "budget2x", "budget8x": "budget4x"}
+        prefix = key.split("/")[0]
+        if prefix in before or prefix == "budget16x":
+            assert goes_on == [f"{before.get(prefix, 'budget8x')}/{stage}"], key
+            assert cfg.train.continue_from == str((tmp_path / "runs" / goes_on[0]).resolve())
+        else:
+            assert goes_on == [] and cfg.train.continue_from == "", key
     # the same runs and configs as training one stage after another in this process
     fake_training.clear()
     again = tmp_path / "sequential"

@@ -8,8 +8,11 @@ is the same.
 Every learned stage is trained from ``--train-seeds K`` independent seeds
 (:func:`crestrl.seeding.training_seeds`); the runs of seed i live in ``DIR/runs/seed{i}/`` and
 each stage starts from its parent stage of the same seed. The budget study trains the
-collective stages (``COLLECTIVE``) again at 2x to 16x their training budget with the first
-seed, into ``DIR/runs/budget{m}x/``; the stages they start from are the first seed's.
+collective stages (``COLLECTIVE``) on to 2x, 4x, 8x and 16x their training budget with the
+first seed, into ``DIR/runs/budget{m}x/``: each multiple continues the one before
+(``train.continue_from``: its learners whole, the replay memory refilled) for the steps
+that make up the difference, so 16x costs 16 budgets in all and no single run outlasts a
+working session; the stages they start from are the first seed's.
 """
 
 from __future__ import annotations
@@ -44,6 +47,7 @@ __all__ = [
     "Budget",
     "PlannedStage",
     "Stage",
+    "continued",
     "gamma_label",
     "paper_fields",
     "paper_gamma",
@@ -293,6 +297,15 @@ def scaled(budget: Budget, factor: int, stages: Collection[str] = COLLECTIVE) ->
     return dataclasses.replace(budget, name=f"{budget.name} x{factor}", train=train)
 
 
+def continued(budget: Budget, factor: int, before: int) -> Budget:
+    """The budget of the budget study's multiple ``factor`` trained on from the multiple
+    ``before``: the collective stages get the ``factor - before`` budgets that make up the
+    difference (each run continues the one before, ``train.continue_from``)."""
+    if not 0 < before < factor:
+        raise ValueError(f"budget multiple {factor} cannot continue multiple {before}")
+    return dataclasses.replace(scaled(budget, factor - before), name=f"{budget.name} x{factor}")
+
+
 def portable(budget: Budget) -> Budget:
     """``budget`` with every stage trained in portable numerics (``numerics.portable``)."""
     sets = {name: (*budget.extra_sets.get(name, ()), "numerics.portable=true") for name in STAGES}
@@ -359,9 +372,15 @@ def stages_for(targets: Sequence[str], given: Collection[str] = ()) -> list[str]
     return order
 
 
-def stage_config(name: str, budget: Budget, seed: int, init_run: Path | None) -> Config:
+def stage_config(
+    name: str,
+    budget: Budget,
+    seed: int,
+    init_run: Path | None,
+    continue_run: Path | None = None,
+) -> Config:
     """The config of training stage ``name`` under ``budget``: its scenario, sets and budget,
-    initialised from ``init_run``.
+    initialised from ``init_run`` and continuing the learners of ``continue_run``.
     """
     st = STAGES[name]
     sets = [*st.sets, *budget.extra_sets.get(name, ())]
@@ -370,6 +389,8 @@ def stage_config(name: str, budget: Budget, seed: int, init_run: Path | None) ->
         sets.append(f"train.total_env_steps={steps}")
     if init_run is not None:
         sets.append(f"train.init_from={str(init_run)!r}")
+    if continue_run is not None:
+        sets.append(f"train.continue_from={str(continue_run)!r}")
     cfg = load_config(st.scenario, sets)
     return cfg.replace(seed=seed)
 
@@ -389,12 +410,12 @@ def relative(path: Path, out: Path) -> str:
 @dataclass(frozen=True)
 class PlannedStage:
     """A stage to train: its key (``PREFIX/STAGE``), resolved config, run directory and the
-    key of the planned stage it starts from (None: its parent is trained already or given)."""
+    keys of the planned stages it starts from or continues (none: trained already or given)."""
 
     key: str
     config: Config
     run: Path
-    after: str | None
+    after: tuple[str, ...] = ()
 
 
 def plan_stages(
@@ -406,10 +427,13 @@ def plan_stages(
     log: Callable[[str], None],
     prefix: str = "seed0",
     planned: Sequence[PlannedStage] = (),
+    continues: dict[str, Path] | None = None,
 ) -> tuple[dict[str, Path], list[PlannedStage]]:
     """The run directory of every stage in ``names`` (``out/runs/PREFIX/STAGE``, or given),
-    and the stages among them still to train, each after the stage it starts from (planned
-    here or in ``planned``, the plans made before: a given run may still be one of those)."""
+    and the stages among them still to train, each after the stages it starts from and
+    continues (``continues``: stage -> run, ``train.continue_from``), planned here or in
+    ``planned`` (the plans made before: a given run may still be one of those)."""
+    continues = continues or {}
     runs: dict[str, Path] = {}
     todo: list[PlannedStage] = []
     for name in names:
@@ -420,7 +444,14 @@ def plan_stages(
             continue
         init = STAGES[name].init
         # a parent planned here starts its child from where it will be trained
-        cfg = stage_config(name, budget, seed, runs[init].resolve() if init else None)
+        cont = continues.get(name)
+        cfg = stage_config(
+            name,
+            budget,
+            seed,
+            runs[init].resolve() if init else None,
+            cont.resolve() if cont is not None else None,
+        )
         run = out / "runs" / prefix / name
         runs[name] = run
         if _finished(run) and (run / "config.toml").read_text() == cfg.to_toml():
@@ -429,7 +460,9 @@ def plan_stages(
         if resumable(run, cfg):
             log(f"stage {key}: continues from its checkpoint in {relative(run, out)}")
         pending = {st.run: st.key for st in (*planned, *todo)}
-        todo.append(PlannedStage(key, cfg, run, pending.get(runs[init]) if init else None))
+        parents = [runs[init]] if init else []
+        after = tuple(pending[p] for p in (*parents, *([cont] if cont else [])) if p in pending)
+        todo.append(PlannedStage(key, cfg, run, after))
     return runs, todo
 
 
@@ -513,7 +546,7 @@ def run_planned(
             train_stage,
             (st.config, st.run.resolve(), st.key, False),
             cpus=max(1, st.config.train.sim_threads),
-            after=(st.after,) if st.after else (),
+            after=st.after,
         )
         for st in todo
     ]

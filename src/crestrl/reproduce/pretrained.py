@@ -180,6 +180,7 @@ def export_set(source: Path, dest: Path, *, force: bool = False) -> PretrainedSe
     The runs are those ``source/report.json`` names (``runs``: key -> path relative to
     ``source``); each exported config names the stage it started from by its key.
     """
+    from crestrl.config import load_config
     from crestrl.training.actors import export_actors
 
     report_path = source / "report.json"
@@ -213,10 +214,14 @@ def export_set(source: Path, dest: Path, *, force: bool = False) -> PretrainedSe
             prefix, name = key.split("/", 1)
             init = STAGES[name].init if name in STAGES else None
             init_key = runs.get(f"{prefix}/{init}", "") if init else ""
+            run = next(r for r, k in where.items() if k == key)
+            # a budget multiple continues the one before: named by its key, not its path
+            cont = load_config(run / "config.toml").train.continue_from
             export_actors(
-                next(r for r, k in where.items() if k == key),
+                run,
                 inside(stage, key, what=f"{report_path}: run key"),
                 init_from=init_key,
+                continue_from=where.get(Path(cont).resolve(), cont) if cont else "",
             )
         sums = {k: file_sha256(stage / k / MANIFEST) for k in sorted(set(runs.values()))}
         atomic.write_json(

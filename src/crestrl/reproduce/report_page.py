@@ -457,7 +457,18 @@ def _training(training: Sequence[Mapping[str, Any]], pretrained: bool) -> list[s
         "",
         "World steps each stage trained for (summed over its parallel worlds) and its training "
         f"episodes for each seed ({', '.join(seeds)})"
-        + (f" and budget-study run ({', '.join(scales)}; '=' reuses seed0's run)" if scales else "")
+        + (
+            f" and budget-study run ({', '.join(scales)}; "
+            + (
+                "each multiple continues the one before it, so a cell gives the whole and, "
+                "after +, the steps that run added; "
+                if any(t.get("continues") for t in training)
+                else ""
+            )
+            + "'=' reuses seed0's run)"
+            if scales
+            else ""
+        )
         + ", beside the paper's budget of the same stage."
         + (
             " Each run's actors ship as `pretrained:RUN` (e.g. `pretrained:seed0/leaders_coa`)."
@@ -480,7 +491,12 @@ def _training(training: Sequence[Mapping[str, Any]], pretrained: bool) -> list[s
                 continue
             t = runs[p]
             reused = pretrained and t["path"] != f"pretrained:{t['run']}"
-            cells.append("=" if reused else _count(t["world_steps"]))
+            if reused:
+                cells.append("=")
+            elif t.get("continues") and t.get("world_steps_total") is not None:
+                cells.append(f"{_count(t['world_steps_total'])} (+{_count(t['world_steps'])})")
+            else:
+                cells.append(_count(t["world_steps"]))
         paper = next(iter(runs.values()))["paper"]
         lines.append(
             f"| {stage} | {' / '.join(steps)} | {episodes} | "

@@ -13,6 +13,7 @@ reuses the parts evaluated with the same policies, budget, seed and code.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -45,6 +46,7 @@ from crestrl.reproduce.planning import (
     TARGETS,
     Budget,
     PlannedStage,
+    continued,
     gamma_label,
     paper_fields,
     paper_gamma,
@@ -53,7 +55,6 @@ from crestrl.reproduce.planning import (
     relative,
     run_key,
     run_planned,
-    scaled,
     stages_for,
 )
 from crestrl.reproduce.pretrained import PACKAGE_SET, PretrainedSet, training_info
@@ -286,11 +287,18 @@ def _learned_runs(
     todo: list[PlannedStage] = []
 
     def get(
-        names: Sequence[str], prefix: str, b: Budget, s: int, g: dict[str, Path]
+        names: Sequence[str],
+        prefix: str,
+        b: Budget,
+        s: int,
+        g: dict[str, Path],
+        continues: dict[str, Path] | None = None,
     ) -> dict[str, Path]:
         if pretrained is not None:
             return pretrained.runs_for(prefix, names)
-        runs, planned = plan_stages(names, out, b, s, g, log, prefix, planned=todo)
+        runs, planned = plan_stages(
+            names, out, b, s, g, log, prefix, planned=todo, continues=continues
+        )
         todo.extend(planned)
         return runs
 
@@ -304,8 +312,12 @@ def _learned_runs(
         by_scale[1] = by_seed[0]
         first = {n: r for n, r in by_seed[0].items() if n not in COLLECTIVE}
         names = stages_for(["budget"], first)
-        for m in budget_scales(pretrained)[1:]:
-            by_scale[m] = get(names, f"budget{m}x", scaled(budget, m), seeds[0], first)
+        scales = budget_scales(pretrained)
+        for before, m in itertools.pairwise(scales):
+            # each multiple trains on from the one before: its collective stages continue
+            goes_on = {n: r for n, r in by_scale[before].items() if n in COLLECTIVE}
+            b = continued(budget, m, before)
+            by_scale[m] = get(names, f"budget{m}x", b, seeds[0], first, goes_on)
         held = pretrained is None or f"{FIELDS_CONTROL}/leaders_coa" in pretrained.runs
         if held:
             # the other stages, and the parents outside the control, are the first seed's
@@ -337,7 +349,25 @@ def budget_scales(pretrained: PretrainedSet | None) -> tuple[int, ...]:
 
 def _training_table(runs: dict[str, Path], out: Path, pretrained: PretrainedSet | None) -> list:
     """World steps and episodes each run trained, from its ``training.json``, beside the
-    paper's budget of the stage."""
+    paper's budget of the stage; a run that continued another (the budget study's
+    multiples) also names it and counts the steps of the whole chain."""
+    by_path = {r.resolve(): k for k, r in runs.items()}
+
+    def continued(key: str) -> str | None:
+        cfg = runs[key] / "config.toml"
+        cont = load_config(cfg).train.continue_from if cfg.is_file() else ""
+        if not cont:
+            return None
+        # a trained run names a path, an exported one the key (export_set)
+        return cont if cont in runs else by_path.get(Path(cont).resolve())
+
+    def total(key: str) -> int | None:
+        own, before = training_info(runs[key]).get("env_steps"), continued(key)
+        if own is None or before is None:
+            return own
+        more = total(before)
+        return None if more is None else int(own) + more
+
     table = []
     for key, run in runs.items():
         stage = key.split("/", 1)[1]
@@ -348,6 +378,8 @@ def _training_table(runs: dict[str, Path], out: Path, pretrained: PretrainedSet 
                 "stage": stage,
                 "path": pretrained.name_of(run) if pretrained else relative(run, out),
                 "world_steps": info.get("env_steps"),
+                "continues": continued(key),
+                "world_steps_total": total(key),
                 "episodes": info.get("episodes"),
                 "wall_seconds": info.get("wall_seconds"),
                 "paper_episodes": PAPER_EPISODES[stage][0],

@@ -109,18 +109,20 @@ def _save_actor(agent: DDPG, target: bool, path: Path) -> None:
     atomic.write_stream(path, lambda fh: fh.write(buf.getvalue()))
 
 
-def export_actors(run: Path, dest: Path, *, init_from: str = "") -> None:
+def export_actors(run: Path, dest: Path, *, init_from: str = "", continue_from: str = "") -> None:
     """Write the actors of the finished run ``run`` into the new directory ``dest``.
 
-    ``init_from`` replaces the run's ``train.init_from`` in the exported config (a name for
-    the stage it started from, instead of a path of the machine it trained on).
+    ``init_from`` and ``continue_from`` replace the run's ``train.init_from`` and
+    ``train.continue_from`` in the exported config (names for the stages it started from and
+    continued, instead of paths of the machine it trained on).
     """
     cfg = load_config(run / "config.toml")
     agents = load_agents(run)
     dest.mkdir(parents=True)
     for group, agent in sorted(agents.items()):
         _save_actor(agent, cfg.train.use_target_actor, dest / f"{group}.npz")
-    cfg = cfg.replace(train=dataclasses.replace(cfg.train, init_from=init_from))
+    named = dataclasses.replace(cfg.train, init_from=init_from, continue_from=continue_from)
+    cfg = cfg.replace(train=named)
     atomic.write_text(dest / "config.toml", cfg.to_toml())
     info = run / "final" / "training.json"
     if not info.is_file():

@@ -35,7 +35,7 @@ from crestrl.envs.batch import BatchEnv
 from crestrl.envs.task import FeatureGroup
 from crestrl.policies.rules import rule_directions
 from crestrl.seeding import derived_seed
-from crestrl.training.learners import init_from, learning_types, make_agents
+from crestrl.training.learners import continue_from, init_from, learning_types, make_agents
 from crestrl.world import check_state
 
 __all__ = ["Collector", "Episode", "Store", "train_config_for_env"]
@@ -116,6 +116,11 @@ class Collector:
             init_from(self.agents, self.groups, Path(tc.init_from)) if tc.init_from else set()
         )
         self.learning = learning_types(config, self.groups)
+        # A continuation's noise decays on from the exploring steps its learners had counted.
+        self.steps_before = 0
+        if tc.continue_from:
+            continue_from(self.agents, self.groups, self.learning, Path(tc.continue_from))
+            self.steps_before = max(self.agents[n].env_steps for n in self.learning)
         self.store: Store = store if store is not None else self._remember
         nb = tc.n_worlds
         self.left = np.zeros(nb, dtype=np.int64)  # env steps left of each world's decision
@@ -189,7 +194,7 @@ class Collector:
             if g.name not in self.learning:
                 continue
             agent = self.agents[g.name]
-            agent.env_steps = env_steps  # the noise decays over env steps
+            agent.env_steps = self.steps_before + env_steps  # the noise decays over env steps
             o = self.obs[g.name]
             nb, n, d = o.shape
             raw, dirs = agent.act(o.reshape(nb * n, d), explore=True)

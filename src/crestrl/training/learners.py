@@ -4,7 +4,8 @@ All cells of a type share its learner (actor, critic, replay memory). ``train.le
 the types that learn (all by default); the others are frozen: driven by their network when
 ``train.init_from`` brought one, else by the agent-based rule. ``train.init_from`` copies the
 networks of a previous run, widening their first layer to observation features added since
-(:func:`widen_inputs`).
+(:func:`widen_inputs`); ``train.continue_from`` then hands each learning type its whole
+learner from a previous run of the same learners (:func:`continue_from`).
 """
 
 from __future__ import annotations
@@ -20,7 +21,14 @@ from crestrl.errors import CrestrlError
 from crestrl.seeding import derived_seed
 from crestrl.training.actors import load_agents
 
-__all__ = ["agent_config", "init_from", "learning_types", "make_agents", "widen_inputs"]
+__all__ = [
+    "agent_config",
+    "continue_from",
+    "init_from",
+    "learning_types",
+    "make_agents",
+    "widen_inputs",
+]
 
 
 def agent_config(config: Config, group: str) -> DDPGConfig:
@@ -88,6 +96,53 @@ def init_from(agents: dict[str, DDPG], groups: tuple[FeatureGroup, ...], run: Pa
         agent.load_state_dict(agent_state)
         done.add(g.name)
     return done
+
+
+def continue_from(
+    agents: dict[str, DDPG],
+    groups: tuple[FeatureGroup, ...],
+    learning: set[str],
+    run: Path,
+) -> None:
+    """Give every learning type the whole learner of the training run ``run``: networks,
+    targets, optimisers, noise and counters, all but the replay memory, which refills here.
+
+    The learners must be the same (observation features, time input, network shapes): a
+    continuation that widened or narrowed a network would not be one.
+    """
+    if not (run / "final").is_dir() and not (run / "checkpoint").is_dir():
+        raise CrestrlError(
+            f"train.continue_from: {run} is not a training run (no final/ or checkpoint/); "
+            "exported actors hold no optimiser or noise to continue"
+        )
+    src = load_agents(run)
+    cfg_path = run / "config.toml"
+    src_groups = (
+        {g.name: g for g in task.feature_groups(load_config(cfg_path))} if cfg_path.exists() else {}
+    )
+    for g in groups:
+        if g.name not in learning:
+            continue
+        if g.name not in src:
+            raise CrestrlError(
+                f"train.continue_from: {run} holds no {g.name} learner (it has {sorted(src)})"
+            )
+        old = src_groups.get(g.name)
+        agent, theirs = agents[g.name], src[g.name]
+        if old is not None and old.features != g.features:
+            raise CrestrlError(
+                f"train.continue_from: the {g.name} observation {list(g.features)} differs "
+                f"from the continued run's {list(old.features)}"
+            )
+        if theirs.config.time_input != agent.config.time_input:
+            raise CrestrlError(
+                f"train.continue_from: {g.name}_agent.time_input differs from the continued "
+                f"run's ({theirs.config.time_input})"
+            )
+        try:
+            agent.load_state_dict(theirs.state_dict(include_replay=False))
+        except ValueError as exc:
+            raise CrestrlError(f"train.continue_from: {g.name}: {exc}") from None
 
 
 def _input_columns(features: tuple[str, ...]) -> list[str]:
