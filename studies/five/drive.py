@@ -1,0 +1,65 @@
+"""Train the stages of the five-seed study (`reproduce all --train-seeds 5 --portable`) and
+stop before the evaluation, in an order that puts the longest chain first.
+
+    python studies/five/drive.py OUT [KEY_PATTERN,...]
+
+OUT must stay /work/five: each kept stage's config.toml names its parents by absolute path,
+and a stage is reused only when its config text is the same. KEY_PATTERNs (fnmatch, e.g.
+``seed0/single_leader,*/leaders_coa``) are trained first, in that order. The stages already
+finished in OUT are reused; restore the kept ones first with ``python studies/five/keep.py
+restore``.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import os
+import sys
+from pathlib import Path
+
+from crestrl import numerics
+
+if not numerics.active():  # portable numerics are set before anything imports torch or numba
+    env = numerics.switched(True, os.environ)
+    os.execve(sys.executable, [sys.executable, *sys.argv], env)
+
+from crestrl.experiments.executors import make_executor  # noqa: E402
+from crestrl.reproduce import run as R  # noqa: E402
+
+
+class TrainedAll(Exception):
+    """Raised after the training to skip the evaluation."""
+
+
+def main() -> None:
+    out = Path(sys.argv[1])
+    first = [p for p in (sys.argv[2] if len(sys.argv) > 2 else "").split(",") if p]
+    original = R.run_planned
+
+    def rank(st) -> int:
+        hits = [i for i, p in enumerate(first) if fnmatch.fnmatch(st.key, p)]
+        return hits[0] if hits else len(first)
+
+    def ordered(todo, out_, log, executor=None):
+        todo = sorted(todo, key=rank)  # stable: the plan's order within a rank
+        for st in todo:
+            print(f"planned {st.key} after {list(st.after)}", flush=True)
+        original(todo, out_, log, executor)
+        raise TrainedAll
+
+    R.run_planned = ordered
+    try:
+        R.reproduce(
+            ["all"],
+            out,
+            train_seeds=5,
+            force=True,
+            executor=make_executor("local", jobs=2),
+            numerics_portable=True,
+        )
+    except TrainedAll:
+        print("all planned stages trained", flush=True)
+
+
+if __name__ == "__main__":
+    main()
