@@ -65,6 +65,19 @@ def _check_diamond(results, path):
     assert all(r.value["key"] == k for k, r in results.items())
 
 
+def test_a_free_local_worker_takes_the_first_ready_job_in_the_order_given(tmp_path):
+    # c waits for a and is listed before b: once a is done, c goes first, although b was
+    # ready from the start (handed to the pool at once, b would have run before c)
+    path = tmp_path / "order.txt"
+    jobs = [
+        Job("a", stamp, (path, "a")),
+        Job("c", stamp, (path, "c"), after=("a",)),
+        Job("b", stamp, (path, "b")),
+    ]
+    LocalExecutor(1).run(jobs)
+    assert path.read_text().split() == ["a", "c", "b"]
+
+
 def test_local_jobs_run_after_their_dependencies_in_worker_processes(tmp_path):
     path = tmp_path / "order.txt"
     seen = []

@@ -210,7 +210,10 @@ def _die_with_driver(driver: int) -> None:
 
 
 class LocalExecutor(Executor):
-    """A pool of ``jobs`` spawned worker processes on this machine."""
+    """A pool of ``jobs`` spawned worker processes on this machine. A job is handed to a
+    worker only when one is free, the first ready job in the order given: the list order is
+    the priority (a long chain listed first is not kept waiting behind every job that was
+    ready before it)."""
 
     name = "local"
 
@@ -237,7 +240,8 @@ class LocalExecutor(Executor):
         ) as pool:
             try:
                 while waiting or running:
-                    for job in [j for j in waiting if all(d in results for d in j.after)]:
+                    ready = [j for j in waiting if all(d in results for d in j.after)]
+                    for job in ready[: workers - len(running)]:
                         waiting.remove(job)
                         running[pool.submit(_call, job, self.name)] = job
                     finished, _ = wait(running, return_when=FIRST_COMPLETED)
