@@ -237,6 +237,16 @@ def test_the_training_table_counts_a_continued_run_with_the_runs_before_it(tmp_p
     assert "continues" not in md
 
 
+def test_the_budget_table_says_how_the_multiples_were_trained():
+    from crestrl.reproduce.report_page import _budget
+
+    row = {"claim": "3.2-cluster", "policy": "learned", "holds_1x": True, "holds_2x": False}
+    row |= {"moves": "yes -> no"}
+    assert "trained again from the first training seed at 1x, 2x" in "\n".join(_budget([row]))
+    text = "\n".join(_budget([row], continued=True))
+    assert "each multiple continuing the one before" in text and "again" not in text
+
+
 def test_scaled_multiplies_only_the_named_stages():
     full = planning.BUDGETS["full"]
     twice = planning.scaled(full, 2)

@@ -311,7 +311,9 @@ def _figure(path: str) -> list[str]:
 CONTROL_NAMES = {"paperfields": "1x on the paper's fields"}
 
 
-def _budget(rows: Sequence[Mapping[str, Any]]) -> list[str]:
+def _budget(rows: Sequence[Mapping[str, Any]], continued: bool = False) -> list[str]:
+    """The budget study's table; ``continued``: each multiple trained on from the one before
+    (``train.continue_from``), not again from the start."""
     scales = [k.removeprefix("holds_") for k in rows[0] if k.startswith("holds_")]
     controls = [k.removeprefix("control_") for k in rows[0] if k.startswith("control_")]
     controls = [c for c in controls if not c.startswith("summary_")]
@@ -320,10 +322,18 @@ def _budget(rows: Sequence[Mapping[str, Any]]) -> list[str]:
         "",
         "## Does training longer move the collective claims?",
         "",
-        "Each collective stage trained again from the first training seed at "
-        + ", ".join(scales)
-        + " its training budget (1x: the first seed's runs above), evaluated on the same "
-        "starts. The numbers at each budget are in each claim's section above and in "
+        (
+            "Each collective stage trained on from the first training seed's run to "
+            + ", ".join(scales)
+            + " its training budget, each multiple continuing the one before (1x: the first "
+            "seed's runs above), evaluated on the same starts."
+            if continued
+            else "Each collective stage trained again from the first training seed at "
+            + ", ".join(scales)
+            + " its training budget (1x: the first seed's runs above), evaluated on the same "
+            "starts."
+        )
+        + " The numbers at each budget are in each claim's section above and in "
         "`budget/claims.csv`."
         + (
             " The control: the stages that train on the cheap C3a fields (`c3a.scheme = "
@@ -622,7 +632,8 @@ def report_md(report: Mapping[str, Any]) -> str:
             if _part_of(f) == part and f.endswith(".png"):
                 lines += _figure(f)
     if budget_rows:
-        lines += _budget(budget_rows)
+        continued = any(t.get("continues") for t in report.get("training") or ())
+        lines += _budget(budget_rows, continued)
         lines += [line for f in figures if f == BUDGET_FIGURE for line in _figure(f)]
     if report.get("gamma_study"):
         lines += _gamma(report["gamma_study"])
