@@ -5,9 +5,9 @@ stop before the evaluation, in an order that puts the longest chain first.
 
 OUT must stay /work/five: each kept stage's config.toml names its parents by absolute path,
 and a stage is reused only when its config text is the same. KEY_PATTERNs (fnmatch, e.g.
-``seed0/single_leader,*/leaders_coa``) are trained first, in that order. The stages already
-finished in OUT are reused; restore the kept ones first with ``python studies/five/keep.py
-restore``.
+``seed0/single_leader,*/leaders_coa``) are trained first, in that order (default: ORDER, the
+budget study's leaders_coa chain first, the longest). The stages already finished in OUT are
+reused; restore the kept ones first with ``python studies/five/keep.py restore``.
 """
 
 from __future__ import annotations
@@ -23,8 +23,26 @@ if not numerics.active():  # portable numerics are set before anything imports t
     env = numerics.switched(True, os.environ)
     os.execve(sys.executable, [sys.executable, *sys.argv], env)
 
-from crestrl.experiments.executors import make_executor  # noqa: E402
-from crestrl.reproduce import run as R  # noqa: E402
+from crestrl.experiments.executors import make_executor
+from crestrl.reproduce import run as R
+
+#: The default order: the leaders_coa chain (16 budgets one after another), the leaders_cil
+#: chain, the first seed, the 3.1 networks the other seeds start from, the rest.
+ORDER = (
+    "seed0/single_leader",
+    "seed0/leaders_coa",
+    *(f"budget{m}x/leaders_coa" for m in (2, 4, 8, 16)),
+    "seed0/leaders_cil",
+    *(f"budget{m}x/leaders_cil" for m in (2, 4, 8, 16)),
+    "seed0/*",
+    "seed1/single_leader",
+    "seed2/single_leader",
+    "seed*/*",
+    "budget2x/*",
+    "budget4x/*",
+    "budget8x/*",
+    "*",
+)
 
 
 class TrainedAll(Exception):
@@ -33,7 +51,7 @@ class TrainedAll(Exception):
 
 def main() -> None:
     out = Path(sys.argv[1])
-    first = [p for p in (sys.argv[2] if len(sys.argv) > 2 else "").split(",") if p]
+    first = [p for p in sys.argv[2].split(",") if p] if len(sys.argv) > 2 else list(ORDER)
     original = R.run_planned
 
     def rank(st) -> int:
