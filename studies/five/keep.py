@@ -2,6 +2,7 @@
 
     python studies/five/keep.py save [OUT]      # OUT/{runs,parts}/KEY -> studies/five/...
     python studies/five/keep.py restore [OUT]   # studies/five/{runs,parts}/KEY -> OUT/...
+    python studies/five/keep.py status          # the kept stages: env steps, wall minutes
 
 OUT defaults to /work/five. A stage is kept once it has finished (``final/training.json``),
 without its checkpoints (they hold the replay memory) and TensorBoard logs; its networks,
@@ -11,6 +12,7 @@ config, logs and metadata are what the next stage and the evaluation read. An ev
 
 from __future__ import annotations
 
+import json
 import shutil
 import sys
 from pathlib import Path
@@ -26,8 +28,25 @@ def finished(top: Path) -> list[Path]:
     return sorted(runs + [p.parent for p in top.glob("parts/*/part.json")])
 
 
+def status() -> None:
+    """A table of the kept stages: env steps and the wall minutes each trained for."""
+    total = 0.0
+    print("| stage | env steps | wall min |\n|---|---|---|")
+    for run in finished(HERE):
+        if run.parent.parent.name != "runs":
+            continue
+        info = json.loads((run / "final" / "training.json").read_text())
+        total += info["wall_seconds"] / 60
+        key = run.relative_to(HERE / "runs")
+        print(f"| {key} | {info['env_steps']:,} | {info['wall_seconds'] / 60:.1f} |")
+    print(f"| all kept | | {total:.0f} |")
+
+
 def main() -> None:
     what = sys.argv[1]
+    if what == "status":
+        status()
+        return
     out = Path(sys.argv[2] if len(sys.argv) > 2 else "/work/five")
     src, dest = (out, HERE) if what == "save" else (HERE, out)
     for done in finished(src):
