@@ -57,6 +57,12 @@ def learning_types(config: Config, groups: tuple[FeatureGroup, ...]) -> set[str]
     return learning
 
 
+def _run_groups(run: Path) -> dict[str, FeatureGroup]:
+    """The feature groups of a previous run, by cell type, from its config (none without one)."""
+    cfg = run / "config.toml"
+    return {g.name: g for g in task.feature_groups(load_config(cfg))} if cfg.exists() else {}
+
+
 def init_from(agents: dict[str, DDPG], groups: tuple[FeatureGroup, ...], run: Path) -> set[str]:
     """Copy the networks of a previous run into the learners of the same cell types; returns
     the types that got one.
@@ -66,12 +72,7 @@ def init_from(agents: dict[str, DDPG], groups: tuple[FeatureGroup, ...], run: Pa
     network first acts exactly as before and learns to use the new cue.
     """
     src = load_agents(run)
-    src_cfg_path = run / "config.toml"
-    src_groups = (
-        {g.name: g for g in task.feature_groups(load_config(src_cfg_path))}
-        if src_cfg_path.exists()
-        else {}
-    )
+    src_groups = _run_groups(run)
     done: set[str] = set()
     for g in groups:
         if g.name not in src:
@@ -116,10 +117,7 @@ def continue_from(
             "exported actors hold no optimiser or noise to continue"
         )
     src = load_agents(run)
-    cfg_path = run / "config.toml"
-    src_groups = (
-        {g.name: g for g in task.feature_groups(load_config(cfg_path))} if cfg_path.exists() else {}
-    )
+    src_groups = _run_groups(run)
     for g in groups:
         if g.name not in learning:
             continue
